@@ -1,0 +1,1 @@
+"""The brdflab GUI and command line."""

@@ -1,0 +1,1 @@
+"""The ``brdflab`` command line: one module per command, each with ``register`` and ``run``."""

@@ -1,0 +1,1 @@
+"""brdflab's engine: pure numpy/scipy, no Qt, no device I/O."""

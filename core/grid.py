@@ -1,0 +1,149 @@
+"""The Rusinkiewicz half/diff grid of MERL tables, at any resolution.
+
+A grid has ``n_th`` θh bins, ``n_td`` θd bins and ``n_pd`` φd bins over
+θh, θd ∈ [0, π/2) and φd ∈ [0, π) (reciprocity folds φd + π onto φd).
+The index maps are those of MERL's reference reader (``BRDFRead.cpp``),
+generalised from (90, 90, 180) to any size:
+
+- θh: ``floor(sqrt(θh / (π/2)) · n_th)``, θh ≤ 0 → 0 (bins dense near the peak);
+- θd: ``floor(θd / (π/2) · n_td)``;
+- φd: φd < 0 → φd + π, then ``floor(φd / π · n_pd)``;
+
+each clamped to the valid range.
+
+Tabulation convention
+---------------------
+A table stores one value per bin, and where in the bin that value was taken
+matters (REFERENCE.md: ~27 % RMS on gold-paint). brdflab tabulates at the
+**lower edge** of each bin, ``θh = (i/n_th)² · π/2``, ``θd = j/n_td · π/2``,
+``φd = k/n_pd · π`` — the positions at which the MERL fitting code placed the
+stored values. ``TABULATION = "lower-edge"`` names it wherever it is used;
+``centres()`` gives the bin centres for validity and binning geometry.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+HALF_PI = np.pi / 2
+TABULATION = "lower-edge"
+
+
+@dataclass(frozen=True)
+class Grid:
+    """Bin layout of an isotropic BRDF table.
+
+    Parameters
+    ----------
+    n_th, n_td, n_pd : int
+        Number of θh, θd and φd bins. MERL's files are (90, 90, 180).
+    """
+
+    n_th: int = 90
+    n_td: int = 90
+    n_pd: int = 180
+
+    def __post_init__(self) -> None:
+        for name in ("n_th", "n_td", "n_pd"):
+            value = getattr(self, name)
+            if not isinstance(value, int | np.integer) or value < 1:
+                raise ValueError(f"grid size {name} must be a positive integer, got {value!r}")
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        """(n_th, n_td, n_pd)."""
+        return (self.n_th, self.n_td, self.n_pd)
+
+    @property
+    def size(self) -> int:
+        """Number of bins per channel."""
+        return self.n_th * self.n_td * self.n_pd
+
+    # -- angle -> index -------------------------------------------------------------------------
+
+    def theta_h_index(self, theta_h: np.ndarray) -> np.ndarray:
+        """θh (radians) → bin index, non-linear as in the reference reader."""
+        theta_h = np.asarray(theta_h, dtype=np.float64)
+        with np.errstate(invalid="ignore"):
+            t = np.sqrt(np.maximum(theta_h, 0.0) / HALF_PI * self.n_th * self.n_th)
+        return _clamped_floor(t, self.n_th)
+
+    def theta_d_index(self, theta_d: np.ndarray) -> np.ndarray:
+        """θd (radians) → bin index."""
+        return _clamped_floor(np.asarray(theta_d, dtype=np.float64) / HALF_PI * self.n_td, self.n_td)
+
+    def phi_d_index(self, phi_d: np.ndarray) -> np.ndarray:
+        """φd (radians, any sign in [-π, π]) → bin index, folded by reciprocity."""
+        phi_d = np.asarray(phi_d, dtype=np.float64)
+        phi_d = np.where(phi_d < 0.0, phi_d + np.pi, phi_d)
+        return _clamped_floor(phi_d / np.pi * self.n_pd, self.n_pd)
+
+    def flat_index(self, i_th: np.ndarray, i_td: np.ndarray, i_pd: np.ndarray) -> np.ndarray:
+        """Index within one channel block: ``i_pd + n_pd·(i_td + n_td·i_th)``."""
+        return np.asarray(i_pd) + self.n_pd * (np.asarray(i_td) + self.n_td * np.asarray(i_th))
+
+    def unravel(self, flat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Inverse of :meth:`flat_index`."""
+        i_th, i_td, i_pd = np.unravel_index(np.asarray(flat), self.shape)
+        return i_th, i_td, i_pd
+
+    def index(
+        self, theta_h: np.ndarray, theta_d: np.ndarray, phi_d: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(θh, θd, φd) → (i_th, i_td, i_pd)."""
+        return self.theta_h_index(theta_h), self.theta_d_index(theta_d), self.phi_d_index(phi_d)
+
+    # -- index -> angle -------------------------------------------------------------------------
+
+    def theta_h_edges(self) -> np.ndarray:
+        """θh bin edges, shape (n_th + 1,), radians: ``(i/n_th)² · π/2``."""
+        return (np.arange(self.n_th + 1) / self.n_th) ** 2 * HALF_PI
+
+    def theta_d_edges(self) -> np.ndarray:
+        """θd bin edges, shape (n_td + 1,), radians."""
+        return np.arange(self.n_td + 1) / self.n_td * HALF_PI
+
+    def phi_d_edges(self) -> np.ndarray:
+        """φd bin edges, shape (n_pd + 1,), radians."""
+        return np.arange(self.n_pd + 1) / self.n_pd * np.pi
+
+    def positions(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """1-D tabulation positions (lower edges) of θh, θd, φd; see the module notes."""
+        return self.theta_h_edges()[:-1], self.theta_d_edges()[:-1], self.phi_d_edges()[:-1]
+
+    def centres(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """1-D bin centres of θh, θd, φd (θh centre in the index's square-root space)."""
+        th = ((np.arange(self.n_th) + 0.5) / self.n_th) ** 2 * HALF_PI
+        td = (np.arange(self.n_td) + 0.5) / self.n_td * HALF_PI
+        pd = (np.arange(self.n_pd) + 0.5) / self.n_pd * np.pi
+        return th, td, pd
+
+    def mesh(self, *, where: str = "positions") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """3-D arrays (θh, θd, φd) of shape ``self.shape`` at ``"positions"`` or ``"centres"``."""
+        axes = self.positions() if where == "positions" else self.centres()
+        return np.meshgrid(*axes, indexing="ij")
+
+    @cached_property
+    def valid(self) -> np.ndarray:
+        """Bool mask, shape ``self.shape``: both directions above the horizon at the bin centre."""
+        th, td, pd = self.centres()
+        a = np.cos(td)[None, :, None] * np.cos(th)[:, None, None]
+        b = (np.sin(td)[None, :, None] * np.cos(pd)[None, None, :]) * np.sin(th)[:, None, None]
+        mask = (a - b > 0) & (a + b > 0)
+        mask.setflags(write=False)
+        return mask
+
+    def __str__(self) -> str:
+        return f"{self.n_th}x{self.n_td}x{self.n_pd}"
+
+
+MERL_GRID = Grid(90, 90, 180)
+
+
+def _clamped_floor(t: np.ndarray, n: int) -> np.ndarray:
+    # NaN maps to bin 0, as the reader's int cast of a failed comparison chain would.
+    t = np.nan_to_num(t, nan=0.0, posinf=n - 1, neginf=0.0)
+    return np.clip(np.floor(t), 0, n - 1).astype(np.intp)
