@@ -14,12 +14,18 @@ def _unit(v: np.ndarray) -> np.ndarray:
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
-def _rotate(v: np.ndarray, axis: tuple[float, float, float], angle: np.ndarray) -> np.ndarray:
-    """Rodrigues' rotation of vectors ``v`` (N, 3) about a fixed unit ``axis`` by ``angle`` (N,)."""
-    k = np.asarray(axis, dtype=np.float64)
-    c = np.cos(angle)[:, None]
-    s = np.sin(angle)[:, None]
-    return v * c + k * ((v @ k)[:, None] * (1.0 - c)) + np.cross(k, v) * s
+def _rotate_z(v: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Rotate vectors (N, 3) about z by ``angle`` (N,): Rodrigues' formula for that axis."""
+    c, s = np.cos(angle), np.sin(angle)
+    x, y, z = v[:, 0], v[:, 1], v[:, 2]
+    return np.stack([x * c - y * s, x * s + y * c, z], axis=-1)
+
+
+def _rotate_y(v: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Rotate vectors (N, 3) about y by ``angle`` (N,)."""
+    c, s = np.cos(angle), np.sin(angle)
+    x, y, z = v[:, 0], v[:, 1], v[:, 2]
+    return np.stack([x * c + z * s, y, z * c - x * s], axis=-1)
 
 
 def half_diff(
@@ -42,7 +48,7 @@ def half_diff(
     h = _unit(wi + wo)
     theta_h = np.arccos(np.clip(h[:, 2], -1.0, 1.0))
     phi_h = np.arctan2(h[:, 1], h[:, 0])
-    d = _rotate(_rotate(wi, (0.0, 0.0, 1.0), -phi_h), (0.0, 1.0, 0.0), -theta_h)
+    d = _rotate_y(_rotate_z(wi, -phi_h), -theta_h)
     theta_d = np.arccos(np.clip(d[:, 2], -1.0, 1.0))
     phi_d = np.arctan2(d[:, 1], d[:, 0])
     return theta_h, phi_h, theta_d, phi_d
@@ -73,7 +79,7 @@ def from_half_diff(
     )
     st = np.sin(td)
     d = np.stack([st * np.cos(pd), st * np.sin(pd), np.cos(td)], axis=-1)
-    wi = _rotate(_rotate(d, (0.0, 1.0, 0.0), th), (0.0, 0.0, 1.0), ph)
+    wi = _rotate_z(_rotate_y(d, th), ph)
     h = np.stack([np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)], axis=-1)
     wo = 2.0 * np.sum(wi * h, axis=-1, keepdims=True) * h - wi
     return wi, wo

@@ -83,8 +83,8 @@ def load(path: str | os.PathLike, *, require_merl_dims: bool = False) -> Tabulat
     )
 
 
-def encode(brdf: TabulatedBrdf) -> bytes:
-    """The bytes of a MERL file for ``brdf`` (see :func:`save`)."""
+def _parts(brdf: TabulatedBrdf) -> tuple[bytes, np.ndarray]:
+    """Header bytes and float64 body (file units) of the MERL file for ``brdf``."""
     if brdf._file_body is not None:
         body = brdf._file_body
     else:
@@ -94,7 +94,13 @@ def encode(brdf: TabulatedBrdf) -> bytes:
         body = values / SCALE[:, None, None, None]
         body = np.where(np.isnan(values) | (values < 0), MISSING, body)
     header = np.asarray(brdf.grid.shape, dtype=HEADER).tobytes()
-    return header + np.ascontiguousarray(body, dtype=BODY).tobytes()
+    return header, np.ascontiguousarray(body, dtype=BODY)
+
+
+def encode(brdf: TabulatedBrdf) -> bytes:
+    """The bytes of a MERL file for ``brdf`` (see :func:`save`)."""
+    header, body = _parts(brdf)
+    return header + body.tobytes()
 
 
 def save(brdf: TabulatedBrdf, path: str | os.PathLike) -> Path:
@@ -109,11 +115,12 @@ def save(brdf: TabulatedBrdf, path: str | os.PathLike) -> Path:
         The path written.
     """
     path = Path(path)
-    data = encode(brdf)
+    header, body = _parts(brdf)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     try:
         with open(tmp, "wb") as f:
-            f.write(data)
+            f.write(header)
+            f.write(memoryview(body).cast("B"))
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)

@@ -1,0 +1,63 @@
+"""TabulatedBrdf lookups: nearest bin and trilinear."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from core.brdf import TabulatedBrdf
+from core.coords import from_half_diff
+from core.tabulate import tabulate
+
+
+def test_trilinear_hits_table_values_at_tabulation_positions(small_grid, rng):
+    values = rng.uniform(0.1, 1.0, (3, *small_grid.shape))
+    b = TabulatedBrdf(values)
+    th, td, pd = small_grid.positions()
+    i = rng.integers(1, small_grid.n_th - 1, 200)
+    j = rng.integers(1, small_grid.n_td - 1, 200)
+    k = rng.integers(0, small_grid.n_pd, 200)
+    got = b.eval_angles_trilinear(th[i], td[j], pd[k])
+    np.testing.assert_allclose(got, values[:, i, j, k].T, rtol=1e-9)
+
+
+def test_trilinear_is_exact_for_functions_linear_in_index_space(small_grid, rng):
+    g = small_grid
+    u, v, w = np.meshgrid(np.arange(g.n_th), np.arange(g.n_td), np.arange(g.n_pd), indexing="ij")
+    # φd wraps with period π, so keep the function independent of it.
+    f = 0.5 + 0.1 * u + 0.05 * v
+    b = TabulatedBrdf(np.stack([f, 2 * f, 3 * f]))
+    a = rng.uniform(0.0, g.n_th - 1, 300)
+    c = rng.uniform(0.0, g.n_td - 1, 300)
+    theta_h = (a / g.n_th) ** 2 * np.pi / 2
+    theta_d = c / g.n_td * np.pi / 2
+    phi_d = rng.uniform(0, np.pi, 300)
+    got = b.eval_angles_trilinear(theta_h, theta_d, phi_d)
+    want = 0.5 + 0.1 * a + 0.05 * c
+    np.testing.assert_allclose(got[:, 0], want, rtol=1e-9)
+    np.testing.assert_allclose(got[:, 2], 3 * want, rtol=1e-9)
+
+
+def test_trilinear_skips_missing_neighbours(small_grid):
+    values = np.full((3, *small_grid.shape), 2.0)
+    values[:, 3, 4, :] = np.nan
+    b = TabulatedBrdf(values)
+    th, td, pd = small_grid.positions()
+    # Halfway between a missing θh row and a measured one: only the measured one counts.
+    theta_h = (3.5 / small_grid.n_th) ** 2 * np.pi / 2
+    got = b.eval_angles_trilinear(np.array([theta_h]), np.array([td[4]]), np.array([pd[5]]))
+    np.testing.assert_allclose(got, 2.0)
+    all_missing = TabulatedBrdf(np.full((3, *small_grid.shape), np.nan))
+    assert np.isnan(all_missing.eval_angles_trilinear(th[:1], td[:1], pd[:1])).all()
+
+
+def test_nearest_eval_of_tabulated_function_at_positions(small_grid):
+    b = tabulate(lambda wi, wo: np.stack([wi[:, 2] * wo[:, 2]] * 3, axis=1), small_grid)
+    th, td, pd = small_grid.positions()
+    # Directions a hair inside each bin look up that bin's tabulated value.
+    i, j, k = np.meshgrid(np.arange(16), np.arange(16), np.arange(32), indexing="ij")
+    keep = small_grid.valid[i, j, k] & (i > 0) & (j > 0)
+    i, j, k = i[keep], j[keep], k[keep]
+    wi, wo = from_half_diff(th[i] + 1e-9, td[j] + 1e-9, pd[k] + 1e-9)
+    np.testing.assert_array_equal(b.eval(wi, wo)[:, 0], b.values[0, i, j, k])
+    assert np.isnan(b.values[:, ~small_grid.valid]).all()
+    assert b.meta["tabulation"] == "lower-edge"
