@@ -45,8 +45,8 @@ LAYERS: tuple[tuple[str, tuple[int, int]], ...] = (
     ("dense_3", (21, 3)),
 )
 
-#: Valid bins evaluated per step; bounds temporaries to ~CHUNK·21·4 bytes a few times over.
-CHUNK = 1 << 16
+#: Bins evaluated per step (whole θh rows, at least one); temporaries ~CHUNK·21·4 bytes.
+CHUNK = 1 << 14
 
 #: Outputs below 0 are clamped to this (the fit's small undershoots near zero).
 FLOOR = 0.0
@@ -118,7 +118,9 @@ def encode(theta_h: np.ndarray, theta_d: np.ndarray, phi_d: np.ndarray) -> np.nd
     ndarray, shape (N, 6), float64
         ``(sin θh, 0, cos θh, sin θd cos φd, sin θd sin φd, cos θd)``, N the broadcast size.
     """
-    th, td, pd = (np.ravel(a).astype(np.float64) for a in np.broadcast_arrays(theta_h, theta_d, phi_d))
+    th, td, pd = (
+        np.ravel(a).astype(np.float64) for a in np.broadcast_arrays(theta_h, theta_d, phi_d)
+    )
     st = np.sin(td)
     return np.stack(
         [np.sin(th), np.zeros_like(th), np.cos(th), st * np.cos(pd), st * np.sin(pd), np.cos(td)],
@@ -181,9 +183,7 @@ def load_network(path: str | os.PathLike, name: str | None = None) -> Network:
     return next(iter_networks(path, [name]))
 
 
-def iter_networks(
-    path: str | os.PathLike, names: Iterable[str] | None = None
-) -> Iterator[Network]:
+def iter_networks(path: str | os.PathLike, names: Iterable[str] | None = None) -> Iterator[Network]:
     """Yield the networks of a zip (all, sorted by name, or ``names`` in the order given).
 
     A single ``.h5`` yields its one network. Unknown names raise :class:`ConfigError` before
@@ -259,7 +259,7 @@ def _read_h5(source: io.BytesIO | Path, name: str, where: str) -> Network:
     kernels, biases = [], []
     try:
         with h5py.File(source, "r") as f:
-            root = f["model_weights"] if "model_weights" in f else f
+            root = f.get("model_weights", f)
             for layer, shape in LAYERS:
                 for part, want in (("kernel", shape), ("bias", shape[1:])):
                     key = f"{layer}/{layer}/{part}:0"
@@ -293,8 +293,7 @@ def decode(
     grid : Grid
         Bin layout; MERL's (90, 90, 180) by default.
     dtype : dtype, keyword-only
-        Arithmetic precision of the evaluation (float32 is ~2× faster and as exact as the
-        float32 weights).
+        Arithmetic precision of the evaluation; float32 matches the precision of the weights.
 
     Returns
     -------
@@ -355,25 +354,30 @@ def decode_values(
     diff = encode(0.0, td[:, None], pd[None, :])[:, 3:].astype(dtype)
     pre_h = half @ k1[:3]  # (n_th, 21)
     pre_d = diff @ k1[3:] + b1  # (n_td·n_pd, 21)
-    flat = out.reshape(3, grid.size)
-    idx, i_th, i_dd = _valid_indices(grid)
+    # Whole θh rows are evaluated, invalid bins included (~24 % more arithmetic), because
+    # gathering only the valid bins costs more than it saves; invalid bins are overwritten.
+    n_dd = grid.n_td * grid.n_pd
+    rows = max(1, CHUNK // n_dd)
+    buf = np.empty((rows, n_dd, pre_h.shape[1]), dtype=dtype)
     ok = True
-    for start in range(0, idx.size, CHUNK):
-        sl = slice(start, start + CHUNK)
-        h = pre_d[i_dd[sl]]
-        h += pre_h[i_th[sl]]
+    for i0 in range(0, grid.n_th, rows):
+        i1 = min(i0 + rows, grid.n_th)
+        h = buf[: i1 - i0]
+        np.add(pre_d[None, :, :], pre_h[i0:i1, None, :], out=h)
         np.maximum(h, 0, out=h)
-        y = _tail(h, k2, b2, k3, b3)
-        ok &= bool(np.isfinite(y).all())
-        flat[:, idx[sl]] = y.T
+        y = _tail(h.reshape(-1, h.shape[-1]), k2, b2, k3, b3)
+        ok &= bool(np.isfinite(y[grid.valid[i0:i1].ravel()]).all())
+        out[:, i0:i1] = y.T.reshape(3, i1 - i0, grid.n_td, grid.n_pd)
     if not ok:
-        raise FormatError(f"{network.source or network.name}: the network produces NaN or infinite values")
-    if idx.size < grid.size:
-        flat[:, ~grid.valid.ravel()] = invalid
+        where = network.source or network.name
+        raise FormatError(f"{where}: the network produces NaN or infinite values")
+    out[:, ~grid.valid] = invalid
     return out
 
 
-def _tail(h: np.ndarray, k2: np.ndarray, b2: np.ndarray, k3: np.ndarray, b3: np.ndarray) -> np.ndarray:
+def _tail(
+    h: np.ndarray, k2: np.ndarray, b2: np.ndarray, k3: np.ndarray, b3: np.ndarray
+) -> np.ndarray:
     """Layers 2 and 3 and the output map, from the first layer's activations (N, 21)."""
     h = h @ k2
     h += b2
@@ -384,18 +388,3 @@ def _tail(h: np.ndarray, k2: np.ndarray, b2: np.ndarray, k3: np.ndarray, b3: np.
         np.expm1(y, out=y)
     np.maximum(y, FLOOR, out=y)
     return y
-
-
-_INDEX_CACHE: dict[tuple[int, int, int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
-
-
-def _valid_indices(grid: Grid) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Flat valid indices, their θh index and their (θd, φd) index, cached per grid shape."""
-    key = grid.shape
-    if key not in _INDEX_CACHE:
-        idx = np.flatnonzero(grid.valid.ravel())
-        i_th, i_dd = np.divmod(idx, grid.n_td * grid.n_pd)
-        if len(_INDEX_CACHE) > 8:
-            _INDEX_CACHE.clear()
-        _INDEX_CACHE[key] = (idx, i_th, i_dd)
-    return _INDEX_CACHE[key]

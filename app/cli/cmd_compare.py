@@ -1,15 +1,37 @@
-"""Placeholder: replaced by its implementation."""
+"""``brdflab compare A.binary B.binary``: error metrics of A against B (B is the truth)."""
 
 from __future__ import annotations
 
-from core.errors import BrdflabError
+from core import merl, metrics
+
+# Rows of the table: metric key, label, and how a value is shown.
+_ROWS = (
+    ("relative_rms", "relative RMS", lambda v: f"{100 * v:.3f} %"),
+    ("cosine_weighted_rms", "cos-weighted RMS", lambda v: f"{100 * v:.3f} %"),
+    ("log_rmse", "log RMSE", lambda v: f"{v:.5f}"),
+)
 
 
 def register(sub):
-    p = sub.add_parser("compare", help="(not built yet)")
+    p = sub.add_parser(
+        "compare",
+        help="error metrics of A against B (relative RMS, cosine-weighted, log RMSE)",
+        description="Error metrics of estimate A against truth B on the bins that are "
+        "physically valid and measured in both.",
+    )
+    p.add_argument("estimate", metavar="A", help="MERL .binary file to judge")
+    p.add_argument("truth", metavar="B", help="MERL .binary file taken as the truth")
     p.set_defaults(func=run)
     return p
 
 
 def run(args, out) -> dict:
-    raise BrdflabError("not built yet")
+    estimate = merl.load(args.estimate)
+    truth = merl.load(args.truth)
+    result = {"estimate": args.estimate, "truth": args.truth, **metrics.compare(estimate, truth)}
+    out.say(f"{args.estimate} against {args.truth} (truth), {result['bins']:,} bins")
+    out.say(f"  {'metric':<18}{'all':>12}{'R':>12}{'G':>12}{'B':>12}")
+    for key, label, fmt in _ROWS:
+        cells = [result[key], *result["per_channel"][key]]
+        out.say(f"  {label:<18}" + "".join(f"{fmt(v):>12}" for v in cells))
+    return result

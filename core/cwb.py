@@ -1,0 +1,243 @@
+"""Common Wavelet Basis analysis (Matusik et al. 2003, section 5).
+
+Each corpus BRDF, per channel, is embedded in a zero-padded cube (256³ for MERL's
+90×90×180), transformed, and the largest coefficients that reconstruct it to a
+relative precision (3 % in the paper) are kept. The union over the corpus is the
+Common Wavelet Basis (CWB): a sorted array of flat coefficient indices.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+
+import numpy as np
+import pywt
+
+from .coords import cosines
+from .grid import Grid
+from .wavelets import coefficient_level, haar3, ihaar3
+
+DOMAINS = ("linear", "cosine", "log")
+
+
+def cube_side(grid: Grid) -> int:
+    """Smallest power of two that holds every axis of ``grid`` (256 for MERL)."""
+    return 1 << int(np.ceil(np.log2(max(grid.shape))))
+
+
+def _cos_weight(grid: Grid) -> np.ndarray:
+    ci, co = cosines(*grid.mesh())
+    return (np.clip(ci, 0, None) * np.clip(co, 0, None)).astype(np.float32)
+
+
+def to_domain(values: np.ndarray, grid: Grid, domain: str) -> np.ndarray:
+    """Map BRDF values (3, n_th, n_td, n_pd) into the analysis domain; NaN → 0.
+
+    ``linear``: f. ``cosine``: f·cosθi·cosθo (what a renderer integrates).
+    ``log``: ln(1 + f·cosθi·cosθo) (after Nielsen et al. 2015; tames the peak).
+    """
+    v = np.nan_to_num(np.asarray(values, dtype=np.float32), nan=0.0)
+    v = np.where(grid.valid, np.maximum(v, 0.0), 0.0)
+    if domain == "linear":
+        return v
+    w = _cos_weight(grid)
+    if domain == "cosine":
+        return v * w
+    if domain == "log":
+        return np.log1p(v * w)
+    raise ValueError(f"unknown domain {domain!r}; choose from {', '.join(DOMAINS)}")
+
+
+def from_domain(mapped: np.ndarray, grid: Grid, domain: str) -> np.ndarray:
+    """Inverse of :func:`to_domain` on valid bins (NaN at invalid bins, and where cos·cos = 0)."""
+    m = np.asarray(mapped, dtype=np.float64)
+    if domain == "linear":
+        out = m
+    else:
+        w = _cos_weight(grid).astype(np.float64)
+        num = np.expm1(m) if domain == "log" else m
+        with np.errstate(divide="ignore", invalid="ignore"):
+            out = np.where(w > 1e-6, num / w, np.nan)
+    return np.where(grid.valid, out, np.nan)
+
+
+class Transform:
+    """Forward/inverse 3-D wavelet transform of a cube, in one flat coefficient layout.
+
+    ``haar`` uses :mod:`core.wavelets`; any other PyWavelets name goes through
+    ``pywt.wavedecn`` (periodised, so the coefficient count equals the cube size).
+    """
+
+    def __init__(self, n: int, wavelet: str = "haar") -> None:
+        self.n = n
+        self.wavelet = wavelet
+        if wavelet != "haar":
+            if wavelet not in pywt.wavelist(kind="discrete"):
+                raise ValueError(f"unknown wavelet {wavelet!r} (PyWavelets discrete wavelets)")
+            proto = pywt.wavedecn(np.zeros((n,) * 3, np.float32), wavelet, mode="periodization")
+            _, self._slices = pywt.coeffs_to_array(proto)
+
+    def forward(self, cube: np.ndarray) -> np.ndarray:
+        if self.wavelet == "haar":
+            return haar3(cube)
+        coeffs = pywt.wavedecn(cube, self.wavelet, mode="periodization")
+        return pywt.coeffs_to_array(coeffs)[0].astype(np.float32)
+
+    def inverse(self, coeffs: np.ndarray) -> np.ndarray:
+        if self.wavelet == "haar":
+            return ihaar3(coeffs)
+        tree = pywt.array_to_coeffs(coeffs, self._slices, output_format="wavedecn")
+        return pywt.waverecn(tree, self.wavelet, mode="periodization").astype(np.float32)
+
+
+def embed(channel: np.ndarray, n: int) -> np.ndarray:
+    """Zero-pad one channel (n_th, n_td, n_pd) into the corner of an (n, n, n) cube."""
+    cube = np.zeros((n, n, n), dtype=np.float32)
+    cube[: channel.shape[0], : channel.shape[1], : channel.shape[2]] = channel
+    return cube
+
+
+def keep_largest(coeffs: np.ndarray, *, precision: float) -> np.ndarray:
+    """Flat indices of the fewest largest coefficients reconstructing to ``precision``.
+
+    For an orthonormal transform the relative error of dropping a set is
+    sqrt(Σ dropped c² / Σ c²), so drop the smallest while that stays ≤ ``precision``.
+    Only the non-zero coefficients are sorted (a padded BRDF has few), which is what
+    keeps the analysis of a whole corpus to minutes.
+
+    Parameters
+    ----------
+    coeffs : ndarray, any shape
+    precision : float, keyword-only
+        Relative L2 precision, e.g. 0.03.
+
+    Returns
+    -------
+    ndarray of int64, sorted flat indices.
+    """
+    flat = coeffs.ravel()
+    nz = np.flatnonzero(flat)
+    if nz.size == 0:
+        return nz.astype(np.int64)
+    energy = flat[nz].astype(np.float64) ** 2
+    order = np.argsort(energy, kind="stable")
+    dropped = np.cumsum(energy[order])
+    n_drop = int(np.searchsorted(dropped, precision**2 * dropped[-1], side="right"))
+    return np.sort(nz[order[n_drop:]]).astype(np.int64)
+
+
+@dataclass
+class CwbAnalysis:
+    """Result of :func:`analyze`.
+
+    Attributes
+    ----------
+    indices : ndarray of int64
+        Sorted flat coefficient indices of the CWB in the (n, n, n) cube.
+    n : int
+        Cube side.
+    counts : ndarray, shape (n_brdf, 3)
+        Coefficients kept per BRDF and channel.
+    names : list of str
+    precision, domain, wavelet : the options used.
+    """
+
+    indices: np.ndarray
+    n: int
+    grid: Grid
+    counts: np.ndarray
+    names: list[str]
+    precision: float
+    domain: str
+    wavelet: str
+    meta: dict = field(default_factory=dict)
+
+    def level_sizes(self) -> dict[int, int]:
+        """CWB coefficients per level (−1 the scaling coefficient, 0 the coarsest details)."""
+        levels, counts = np.unique(coefficient_level(self.indices, self.n), return_counts=True)
+        return {int(k): int(v) for k, v in zip(levels, counts, strict=True)}
+
+    def mask(self) -> np.ndarray:
+        """Bool cube (n, n, n): True at CWB coefficients."""
+        m = np.zeros(self.n**3, dtype=bool)
+        m[self.indices] = True
+        return m.reshape((self.n,) * 3)
+
+
+def analyze(
+    brdfs: Iterable[tuple[str, np.ndarray]],
+    grid: Grid,
+    *,
+    precision: float = 0.03,
+    domain: str = "linear",
+    wavelet: str = "haar",
+    progress: Callable[[int, str], None] | None = None,
+) -> CwbAnalysis:
+    """Find the Common Wavelet Basis of a set of BRDFs.
+
+    Parameters
+    ----------
+    brdfs : iterable of (name, values)
+        ``values`` of shape (3, n_th, n_td, n_pd) in 1/sr on ``grid`` (NaN allowed).
+    grid : Grid
+    precision : float, keyword-only
+        Per-BRDF, per-channel relative L2 precision (paper: 0.03).
+    domain : {"linear", "cosine", "log"}, keyword-only
+    wavelet : str, keyword-only
+        ``"haar"`` (the paper) or a PyWavelets name (e.g. ``"db2"``, ``"sym4"``).
+    progress : callable(done, name), keyword-only
+        Called after each BRDF.
+
+    Returns
+    -------
+    CwbAnalysis
+    """
+    n = cube_side(grid)
+    transform = Transform(n, wavelet)
+    union = np.zeros(n**3, dtype=bool)
+    counts, names = [], []
+    for done, (name, values) in enumerate(brdfs, start=1):
+        mapped = to_domain(values, grid, domain)
+        row = []
+        for channel in mapped:
+            kept = keep_largest(transform.forward(embed(channel, n)), precision=precision)
+            union[kept] = True
+            row.append(kept.size)
+        counts.append(row)
+        names.append(name)
+        if progress is not None:
+            progress(done, name)
+    return CwbAnalysis(
+        indices=np.flatnonzero(union).astype(np.int64),
+        n=n,
+        grid=grid,
+        counts=np.asarray(counts, dtype=np.int64).reshape(-1, 3),
+        names=names,
+        precision=precision,
+        domain=domain,
+        wavelet=wavelet,
+    )
+
+
+def project(values: np.ndarray, cwb: CwbAnalysis) -> np.ndarray:
+    """Represent a BRDF with the CWB only: transform, zero the rest, invert.
+
+    Parameters
+    ----------
+    values : ndarray, shape (3, n_th, n_td, n_pd)
+
+    Returns
+    -------
+    ndarray, shape (3, n_th, n_td, n_pd), 1/sr, NaN at invalid bins.
+    """
+    grid = cwb.grid
+    transform = Transform(cwb.n, cwb.wavelet)
+    mask = cwb.mask()
+    mapped = to_domain(values, grid, cwb.domain)
+    out = np.empty(mapped.shape, dtype=np.float64)
+    for c, channel in enumerate(mapped):
+        coeffs = transform.forward(embed(channel, cwb.n))
+        coeffs[~mask] = 0.0
+        out[c] = transform.inverse(coeffs)[: grid.n_th, : grid.n_td, : grid.n_pd]
+    return from_domain(out, grid, cwb.domain)

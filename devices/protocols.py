@@ -1,0 +1,196 @@
+"""What the scan needs from a rig: rotary and linear axes, a camera, and a clock.
+
+These are structural (:class:`typing.Protocol`, runtime-checkable), so a lab's own driver
+satisfies them without inheriting from brdflab. ``isinstance`` checks that the members exist,
+not their signatures; the driver tests check behaviour.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Protocol, runtime_checkable
+
+from .errors import SoftLimitError
+
+
+@runtime_checkable
+class Clock(Protocol):
+    """Time as drivers and simulators see it (see :mod:`devices.clock`)."""
+
+    def monotonic(self) -> float:
+        """Seconds on a monotonic clock."""
+        ...
+
+    def sleep(self, seconds: float) -> None:
+        """Wait ``seconds`` (a fake clock advances instead)."""
+        ...
+
+
+@dataclass(frozen=True)
+class SoftLimits:
+    """The closed range an axis may be commanded to, in the axis's user units.
+
+    Checked by the driver before anything is sent, so no command can pass them.
+    """
+
+    low: float
+    high: float
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.low) and math.isfinite(self.high)) or self.low > self.high:
+            raise ValueError(f"soft limits must be finite with low <= high, got {self}")
+
+    def __contains__(self, value: float) -> bool:
+        return self.low <= value <= self.high
+
+    def check(self, target: float, *, axis: str = "axis", units: str = "") -> float:
+        """Return ``target`` as a float, or raise :class:`SoftLimitError` naming the limits."""
+        value = float(target)
+        if not math.isfinite(value) or value not in self:
+            unit = f" {units}" if units else ""
+            raise SoftLimitError(
+                f"{axis}: target {target}{unit} is outside the soft limits "
+                f"[{self.low:g}, {self.high:g}]{unit}; nothing was sent"
+            )
+        return value
+
+
+@dataclass(frozen=True)
+class AxisStatus:
+    """One reading of an axis.
+
+    Attributes
+    ----------
+    position
+        Actual position in user units (degrees or millimetres).
+    moving
+        The axis is executing a move or homing.
+    in_position
+        Motion has finished and settled at the commanded target.
+    homed
+        The axis knows its reference position.
+    alarm
+        The device reports a fault; moves are refused until it is reset.
+    alarm_code
+        The device's code for the alarm (a number for Modbus drives, a flag such as
+        ``"FS"`` for Zaber), ``None`` without an alarm.
+    """
+
+    position: float
+    moving: bool
+    in_position: bool
+    homed: bool
+    alarm: bool = False
+    alarm_code: int | str | None = None
+
+
+@runtime_checkable
+class Axis(Protocol):
+    """A motorised axis. Methods block at most their timeout; :meth:`stop` always works.
+
+    ``move_to`` is ``start_move`` then ``wait``. A driver raises
+    :class:`~devices.errors.SoftLimitError` before sending a target outside ``limits``,
+    :class:`~devices.errors.DeviceAlarmError` when the device reports an alarm, and
+    :class:`~devices.errors.DeviceTimeoutError` when it does not answer or finish in time.
+    """
+
+    name: str
+    units: str
+    limits: SoftLimits
+
+    def connect(self) -> None:
+        """Open the link (idempotent) and read the device's state."""
+        ...
+
+    def close(self) -> None:
+        """Close the link (idempotent); the axis does not move on close."""
+        ...
+
+    def position(self) -> float:
+        """Actual position read from the device, in user units."""
+        ...
+
+    def status(self) -> AxisStatus:
+        """Read position and state flags from the device."""
+        ...
+
+    def start_move(self, target: float) -> None:
+        """Command an absolute move and return without waiting."""
+        ...
+
+    def wait(self, *, timeout: float | None = None) -> AxisStatus:
+        """Block until motion ends; raise if it ends in an alarm, a stop, or late."""
+        ...
+
+    def move_to(self, target: float, *, timeout: float | None = None) -> AxisStatus:
+        """Move to ``target`` and wait until the axis is in position."""
+        ...
+
+    def home(self, *, timeout: float | None = None) -> AxisStatus:
+        """Find the reference position and wait until homed."""
+        ...
+
+    def stop(self) -> None:
+        """Stop motion now. Never checks limits or state, retries, reconnects if it must."""
+        ...
+
+
+@runtime_checkable
+class RotaryAxis(Axis, Protocol):
+    """An axis in degrees: the light arm (role ``turntable``)."""
+
+
+@runtime_checkable
+class LinearAxis(Axis, Protocol):
+    """An axis in millimetres: the sample changer (role ``stage``)."""
+
+
+@dataclass(frozen=True)
+class RawFrame:
+    """One raw exposure on disk, as a camera wrote it (sketch for the camera drivers).
+
+    Attributes
+    ----------
+    path
+        The raw file (DNG or the vendor's raw format).
+    exposure_s
+        Exposure time actually used, in seconds.
+    metadata
+        What the camera reported: ISO, aperture, timestamp, serial, temperature, ...
+    """
+
+    path: Path
+    exposure_s: float
+    metadata: Mapping[str, object] = field(default_factory=dict)
+
+
+@runtime_checkable
+class Camera(Protocol):
+    """A camera that captures raw brackets to files (sketch; drivers come with issue 4b)."""
+
+    name: str
+
+    def connect(self) -> None:
+        """Open the camera (idempotent)."""
+        ...
+
+    def close(self) -> None:
+        """Release the camera (idempotent)."""
+        ...
+
+    def set_exposure(self, seconds: float) -> float:
+        """Set the exposure time; return the nearest time the camera supports."""
+        ...
+
+    def capture_bracket(
+        self, exposures_s: Sequence[float], directory: Path, stem: str
+    ) -> list[RawFrame]:
+        """Capture one raw frame per exposure into ``directory`` as ``{stem}_{i}.<ext>``."""
+        ...
+
+    def metadata(self) -> Mapping[str, object]:
+        """Model, serial, sensor size, black and white levels, CFA pattern."""
+        ...
