@@ -1,0 +1,1 @@
+"""Simulators that speak the real protocols over real transports (TCP sockets, ptys)."""
