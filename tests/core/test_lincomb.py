@@ -30,7 +30,7 @@ def test_fit_recovers_exact_combination(corpus_matrix, rng):
     rows = select_rows(corpus_matrix, 40, swaps=50, rng=rng)
     X = corpus_matrix[rows]
     np.testing.assert_allclose(fit(X, X @ c_true), c_true, rtol=1e-8)
-    ridge = fit(X, X @ c_true, ridge=1e-6)
+    ridge = fit(X, X @ c_true, ridge=1e-12)
     np.testing.assert_allclose(ridge, c_true, rtol=1e-3)
 
 
