@@ -42,12 +42,18 @@ def main() -> None:
         t_save_new = best_of(lambda: merl.save(fresh, Path(tmp) / "c.binary"))
     print(f"MERL file {size_mb:.1f} MB")
     print(f"  plain copy     {t_copy * 1e3:7.1f} ms  {size_mb / t_copy:7.0f} MB/s")
-    print(f"  load           {t_load * 1e3:7.1f} ms  {size_mb / t_load:7.0f} MB/s"
-          f"  ({t_load / t_copy:.1f}x copy)")
-    print(f"  save (loaded)  {t_save * 1e3:7.1f} ms  {size_mb / t_save:7.0f} MB/s"
-          f"  ({t_save / t_copy:.1f}x copy, includes fsync)")
-    print(f"  save (new)     {t_save_new * 1e3:7.1f} ms  {size_mb / t_save_new:7.0f} MB/s"
-          f"  ({t_save_new / t_copy:.1f}x copy, includes fsync)")
+    print(
+        f"  load           {t_load * 1e3:7.1f} ms  {size_mb / t_load:7.0f} MB/s"
+        f"  ({t_load / t_copy:.1f}x copy)"
+    )
+    print(
+        f"  save (loaded)  {t_save * 1e3:7.1f} ms  {size_mb / t_save:7.0f} MB/s"
+        f"  ({t_save / t_copy:.1f}x copy, includes fsync)"
+    )
+    print(
+        f"  save (new)     {t_save_new * 1e3:7.1f} ms  {size_mb / t_save_new:7.0f} MB/s"
+        f"  ({t_save_new / t_copy:.1f}x copy, includes fsync)"
+    )
 
     n = 1_000_000
     th, td = rng.uniform(0, np.pi / 2, (2, n))

@@ -35,7 +35,9 @@ class TabulatedBrdf:
     def __post_init__(self) -> None:
         values = np.asarray(self.values, dtype=np.float64)
         if values.ndim != 4 or values.shape[0] != 3:
-            raise ValueError(f"BRDF values must have shape (3, n_th, n_td, n_pd), got {values.shape}")
+            raise ValueError(
+                f"BRDF values must have shape (3, n_th, n_td, n_pd), got {values.shape}"
+            )
         if values.flags.writeable:
             # Freeze a private copy: the caller's array stays theirs, ours cannot drift.
             values = values.copy() if values is self.values else values
@@ -125,4 +127,6 @@ class TabulatedBrdf:
 
     def with_values(self, values: np.ndarray, *, name: str | None = None, **meta) -> TabulatedBrdf:
         """A new table on the same grid with other values (the file body is not carried over)."""
-        return TabulatedBrdf(values, name=self.name if name is None else name, meta={**self.meta, **meta})
+        return TabulatedBrdf(
+            values, name=self.name if name is None else name, meta={**self.meta, **meta}
+        )

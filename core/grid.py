@@ -28,6 +28,8 @@ from functools import cached_property
 
 import numpy as np
 
+from .errors import ConfigError
+
 HALF_PI = np.pi / 2
 TABULATION = "lower-edge"
 
@@ -73,7 +75,9 @@ class Grid:
 
     def theta_d_index(self, theta_d: np.ndarray) -> np.ndarray:
         """θd (radians) → bin index."""
-        return _clamped_floor(np.asarray(theta_d, dtype=np.float64) / HALF_PI * self.n_td, self.n_td)
+        return _clamped_floor(
+            np.asarray(theta_d, dtype=np.float64) / HALF_PI * self.n_td, self.n_td
+        )
 
     def phi_d_index(self, phi_d: np.ndarray) -> np.ndarray:
         """φd (radians, any sign in [-π, π]) → bin index, folded by reciprocity."""
@@ -147,3 +151,18 @@ def _clamped_floor(t: np.ndarray, n: int) -> np.ndarray:
     # NaN maps to bin 0, as the reader's int cast of a failed comparison chain would.
     t = np.nan_to_num(t, nan=0.0, posinf=n - 1, neginf=0.0)
     return np.clip(np.floor(t), 0, n - 1).astype(np.intp)
+
+
+def parse_grid(text: str) -> Grid:
+    """``"90x90x180"`` → ``Grid(90, 90, 180)``; a ConfigError names what is wrong."""
+    parts = text.lower().replace("×", "x").split("x")
+    try:
+        sizes = [int(p) for p in parts]
+        if len(sizes) != 3:
+            raise ValueError
+    except ValueError:
+        raise ConfigError(f"grid must look like 90x90x180, got {text!r}") from None
+    try:
+        return Grid(*sizes)
+    except ValueError as err:
+        raise ConfigError(f"grid {text}: {err}") from None

@@ -13,8 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
+from .atomic import atomic_write
 from .brdf import TabulatedBrdf
-from .errors import FormatError
+from .errors import BrdflabError, FormatError
 from .grid import Grid
 
 SCALE = np.array([1.0 / 1500.0, 1.15 / 1500.0, 1.66 / 1500.0])
@@ -78,9 +79,7 @@ def load(path: str | os.PathLike, *, require_merl_dims: bool = False) -> Tabulat
     values = body * SCALE[:, None, None, None]
     values[body < 0] = np.nan
     values.setflags(write=False)  # frozen here, so TabulatedBrdf need not copy it
-    return TabulatedBrdf(
-        values, name=path.stem, meta={"source": str(path)}, _file_body=body
-    )
+    return TabulatedBrdf(values, name=path.stem, meta={"source": str(path)}, _file_body=body)
 
 
 def _parts(brdf: TabulatedBrdf) -> tuple[bytes, np.ndarray]:
@@ -114,18 +113,8 @@ def save(brdf: TabulatedBrdf, path: str | os.PathLike) -> Path:
     Path
         The path written.
     """
-    path = Path(path)
     header, body = _parts(brdf)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     try:
-        with open(tmp, "wb") as f:
-            f.write(header)
-            f.write(memoryview(body).cast("B"))
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except FileNotFoundError:
-        raise FormatError(f"{path}: cannot write, folder {path.parent} does not exist") from None
-    finally:
-        tmp.unlink(missing_ok=True)
-    return path
+        return atomic_write(path, header, memoryview(body).cast("B"))
+    except BrdflabError as err:
+        raise FormatError(str(err)) from None

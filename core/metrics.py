@@ -101,35 +101,34 @@ def _gather(estimate: BrdfLike, truth: BrdfLike) -> tuple[np.ndarray, np.ndarray
     return a, b, cosine_weights(_shared_grid(mask.shape))[mask]
 
 
-def _relative(err2: np.ndarray, ref2: np.ndarray, per_channel: bool) -> float | np.ndarray:
-    """sqrt(Σ err² / Σ ref²) over everything or per channel (rows)."""
-    num = err2.sum(axis=1) if per_channel else err2.sum()
-    den = ref2.sum(axis=1) if per_channel else ref2.sum()
+def _ratio(parts: tuple[np.ndarray, np.ndarray], per_channel: bool) -> float | np.ndarray:
+    """sqrt(num / den) per channel, or of the sums over channels."""
+    num, den = parts if per_channel else (parts[0].sum(), parts[1].sum())
     # A black truth has no scale: zero error is 0, any error is infinitely wrong.
-    with np.errstate(divide="ignore", invalid="ignore"):
-        out = np.where(
-            den > 0, np.sqrt(num / np.where(den > 0, den, 1.0)), np.where(num > 0, np.inf, 0.0)
-        )
+    safe = np.where(den > 0, den, 1.0)
+    out = np.where(den > 0, np.sqrt(num / safe), np.where(num > 0, np.inf, 0.0))
     return out if per_channel else float(out)
 
 
-def _rel_rms(a: np.ndarray, b: np.ndarray, w: np.ndarray, per_channel: bool):
-    return _relative((a - b) ** 2, b**2, per_channel)
+# Each metric as per-channel (numerator, denominator) sums of squares over the compared bins,
+# from f̂, f (3, M) and c = cos θi·cos θo (M,), so overall and per-channel values share one pass.
 
 
-def _cos_rms(a: np.ndarray, b: np.ndarray, w: np.ndarray, per_channel: bool):
-    return _relative(((a - b) * w) ** 2, (b * w) ** 2, per_channel)
+def _rel_parts(a: np.ndarray, b: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return ((a - b) ** 2).sum(axis=1), (b**2).sum(axis=1)
 
 
-def _log_rmse(a: np.ndarray, b: np.ndarray, w: np.ndarray, per_channel: bool):
+def _cos_parts(a: np.ndarray, b: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return (((a - b) * w) ** 2).sum(axis=1), ((b * w) ** 2).sum(axis=1)
+
+
+def _log_parts(a: np.ndarray, b: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     # Clip negatives (a reconstruction's undershoot): no BRDF is negative, and log1p needs > -1.
-    d2 = (np.log1p(np.clip(a, 0.0, None) * w) - np.log1p(np.clip(b, 0.0, None) * w)) ** 2
-    out = np.sqrt(d2.mean(axis=1) if per_channel else d2.mean())
-    return out if per_channel else float(out)
+    d = np.log1p(np.clip(a, 0.0, None) * w) - np.log1p(np.clip(b, 0.0, None) * w)
+    return (d**2).sum(axis=1), np.full(3, float(w.size))
 
 
-#: The metrics on gathered values (f̂, f, c) of the compared bins, by the names ``compare`` uses.
-_METRICS = {"relative_rms": _rel_rms, "cosine_weighted_rms": _cos_rms, "log_rmse": _log_rmse}
+_METRICS = {"relative_rms": _rel_parts, "cosine_weighted_rms": _cos_parts, "log_rmse": _log_parts}
 
 
 def relative_rms(
@@ -154,7 +153,7 @@ def relative_rms(
     ConfigError
         Different grids, wrong shapes, or no bin to compare.
     """
-    return _rel_rms(*_gather(estimate, truth), per_channel)
+    return _ratio(_rel_parts(*_gather(estimate, truth)), per_channel)
 
 
 def cosine_weighted_rms(
@@ -164,7 +163,7 @@ def cosine_weighted_rms(
 
     Parameters, returns and raises as :func:`relative_rms`.
     """
-    return _cos_rms(*_gather(estimate, truth), per_channel)
+    return _ratio(_cos_parts(*_gather(estimate, truth)), per_channel)
 
 
 def log_rmse(
@@ -175,7 +174,7 @@ def log_rmse(
     Negative values are clipped to 0 first. Parameters and raises as :func:`relative_rms`;
     the result is in natural-log units.
     """
-    return _log_rmse(*_gather(estimate, truth), per_channel)
+    return _ratio(_log_parts(*_gather(estimate, truth)), per_channel)
 
 
 def compare(estimate: BrdfLike, truth: BrdfLike) -> dict:
@@ -199,8 +198,10 @@ def compare(estimate: BrdfLike, truth: BrdfLike) -> dict:
     """
     a, b, w = _gather(estimate, truth)
     result: dict = {"bins": int(w.size)}
-    result.update({name: fn(a, b, w, False) for name, fn in _METRICS.items()})
-    result["per_channel"] = {
-        name: [float(v) for v in fn(a, b, w, True)] for name, fn in _METRICS.items()
-    }
+    per_channel: dict = {}
+    for name, parts_of in _METRICS.items():
+        parts = parts_of(a, b, w)
+        result[name] = _ratio(parts, False)
+        per_channel[name] = [float(v) for v in _ratio(parts, True)]
+    result["per_channel"] = per_channel
     return result

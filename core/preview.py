@@ -20,6 +20,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from .atomic import atomic_write
 from .brdf import TabulatedBrdf
 from .errors import BrdflabError, ConfigError
 from .grid import Grid
@@ -406,18 +407,7 @@ def write_png(path: str | os.PathLike, img8: np.ndarray) -> Path:
         if img8.shape[2] not in (3, 4):
             raise BrdflabError(f"{path}: cannot write an image with {img8.shape[2]} channels")
         img8 = img8[..., [2, 1, 0, 3][: img8.shape[2]]]
-    if not path.parent.is_dir():
-        raise BrdflabError(f"{path}: cannot write, folder {path.parent} does not exist")
     ok, buf = cv2.imencode(".png", np.ascontiguousarray(img8))
     if not ok:
         raise BrdflabError(f"{path}: PNG encoding failed")
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        with open(tmp, "wb") as f:
-            f.write(buf.tobytes())
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-    return path
+    return atomic_write(path, buf.tobytes())

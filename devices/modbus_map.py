@@ -74,6 +74,20 @@ class RegisterMap:
         last = max(a + w for a, w in spans)
         return first, last - first
 
+    def runs(self) -> list[tuple[int, int]]:
+        """``(first, count)`` of each contiguous run of mapped registers, for block reads
+        that never touch an unmapped address (drives answer those with exception 2)."""
+        spans = sorted(
+            (self.address(n), 2 if n in ("target", "actual") else 1) for n in self.REGISTERS
+        )
+        runs: list[list[int]] = []
+        for a, w in spans:
+            if runs and runs[-1][0] + runs[-1][1] == a:
+                runs[-1][1] += w
+            else:
+                runs.append([a, w])
+        return [(a, n) for a, n in runs]
+
     def to_counts(self, degrees: float) -> int:
         """Degrees to drive counts, rounded to the nearest count."""
         return round(degrees * self.counts_per_degree)
@@ -125,3 +139,19 @@ class RegisterMap:
         bits = [getattr(self.bits, f.name) for f in fields(StatusBits)]
         if len(set(bits)) != len(bits):
             raise sec.error("status_bits", f"status bits must differ, got {bits}")
+
+
+def int32_to_registers(value: int, word_order: str = "big") -> list[int]:
+    """A signed 32-bit value as two 16-bit registers in ``word_order`` (``"big"``: high first)."""
+    if not -(2**31) <= value < 2**31:
+        raise ValueError(f"{value} does not fit in int32")
+    u = value & 0xFFFFFFFF
+    words = [u >> 16, u & 0xFFFF]
+    return words if word_order == "big" else words[::-1]
+
+
+def registers_to_int32(words: list[int], word_order: str = "big") -> int:
+    """Two 16-bit registers in ``word_order`` as a signed 32-bit value."""
+    hi, lo = words if word_order == "big" else words[::-1]
+    u = (hi << 16) | lo
+    return u - (1 << 32) if u & 0x80000000 else u

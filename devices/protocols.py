@@ -52,7 +52,7 @@ class SoftLimits:
         if not math.isfinite(value) or value not in self:
             unit = f" {units}" if units else ""
             raise SoftLimitError(
-                f"{axis}: target {target}{unit} is outside the soft limits "
+                f"{axis}: target {value:g}{unit} is outside the soft limits "
                 f"[{self.low:g}, {self.high:g}]{unit}; nothing was sent"
             )
         return value

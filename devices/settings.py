@@ -8,6 +8,7 @@ of a silently ignored setting. Driver plugins read their settings through the sa
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Mapping
 from typing import Any
@@ -126,7 +127,7 @@ class Section:
         if not value:
             raise self.error(key, "expected at least one number, got an empty list")
         out = tuple(self._number(f"{key}[{i}]", v, None, None, positive) for i, v in enumerate(value))
-        if increasing and any(b <= a for a, b in zip(out, out[1:], strict=False)):
+        if increasing and any(b <= a for a, b in itertools.pairwise(out)):
             raise self.error(key, f"expected increasing values, got {list(out)}")
         return out
 

@@ -42,7 +42,9 @@ def run(args, out) -> dict:
     out.say(f"{args.file}: {s['name']}")
     out.say(f"  dims        {' x '.join(map(str, s['dims']))} ({s['bins']:,} bins per channel)")
     out.say(f"  valid bins  {s['valid_bins']:,} (both directions above the horizon)")
-    out.say(f"  measured    {s['measured_bins']:,} bins, {s['measured_valid_bins']:,} of them valid")
+    out.say(
+        f"  measured    {s['measured_bins']:,} bins, {s['measured_valid_bins']:,} of them valid"
+    )
     if s["mean"] is not None:
         fmt = lambda v: " ".join(f"{x:.4g}" for x in v)  # noqa: E731
         out.say(f"  min (RGB)   {fmt(s['min'])} 1/sr")

@@ -38,7 +38,9 @@ class Output:
         if not self.json_mode:
             print(line, file=self.stream)
 
-    def progress(self, done: int, total: int, what: str = "", *, started: float | None = None) -> None:
+    def progress(
+        self, done: int, total: int, what: str = "", *, started: float | None = None
+    ) -> None:
         """Progress with an ETA on stderr, at most ten updates a second."""
         now = time.monotonic()
         if done < total and now - self._last_progress < 0.1:
@@ -53,8 +55,12 @@ class Output:
             remaining = (now - started) / done * (total - done)
             eta = f", ETA {remaining:.0f} s"
         end = "\n" if done >= total else ""
-        print(f"\r{what}: {done}/{total} ({100 * done / max(total, 1):.0f} %{eta})  ",
-              end=end, file=self.err, flush=True)
+        print(
+            f"\r{what}: {done}/{total} ({100 * done / max(total, 1):.0f} %{eta})  ",
+            end=end,
+            file=self.err,
+            flush=True,
+        )
 
     def finish(self, result: dict | None) -> None:
         if self.json_mode:

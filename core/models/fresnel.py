@@ -54,15 +54,20 @@ def reflectance(cos_theta: np.ndarray, eta: np.ndarray, k: np.ndarray | float = 
     n2 = np.broadcast_to(n2, (3,))
     # u = n·cos θt; the principal root keeps |rs|, |rp| <= 1 (Re u >= 0) for every case.
     u = np.sqrt(n2[None, :] - (1.0 - c * c))
-    rs = (c - u) / (c + u)
-    rp = (n2 * c - u) / (n2 * c + u)
+    rs = _ratio(c - u, c + u)
+    rp = _ratio(n2 * c - u, n2 * c + u)
     return np.clip(0.5 * (np.abs(rs) ** 2 + np.abs(rp) ** 2), 0.0, 1.0)
+
+
+def _ratio(num: np.ndarray, den: np.ndarray) -> np.ndarray:
+    # den = 0 only for an index of exactly 1 at grazing, where there is no interface: r = 0.
+    return np.divide(num, den, out=np.zeros(np.broadcast(num, den).shape, complex), where=den != 0)
 
 
 def schlick(cos_theta: np.ndarray, f0: np.ndarray) -> np.ndarray:
     """Schlick's approximation ``F0 + (1 - F0)(1 - cos θ)^5``; shapes as :func:`reflectance`."""
     c = np.clip(np.asarray(cos_theta, dtype=np.float64), 0.0, 1.0)[:, None]
-    f0 = np.asarray(f0, dtype=np.float64)
+    f0 = np.broadcast_to(np.asarray(f0, dtype=np.float64), (3,))
     return f0 + (1.0 - f0) * (1.0 - c) ** 5
 
 
@@ -167,4 +172,3 @@ def make_fresnel(
             f"conductor Fresnel needs eta and k, or name a metal ({', '.join(CONDUCTORS)})"
         )
     return Conductor(eta, k)
-

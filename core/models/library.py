@@ -29,7 +29,9 @@ from .ward import Ward
 _HUES = ("red", "orange", "yellow", "lime", "green", "teal", "cyan", "blue", "violet", "magenta")
 
 
-def _colour(rng: np.random.Generator, *, lo: float = 0.03, hi: float = 0.9) -> tuple[np.ndarray, str]:
+def _colour(
+    rng: np.random.Generator, *, lo: float = 0.03, hi: float = 0.9
+) -> tuple[np.ndarray, str]:
     """A pigment albedo (linear RGB in [lo, hi]) and a word for it."""
     hue, sat = rng.random(), rng.uniform(0.0, 0.9)
     value = np.exp(rng.uniform(np.log(lo), np.log(hi)))  # dark colours as likely as bright
@@ -59,8 +61,9 @@ def _matte(rng: np.random.Generator) -> Material:
     sigma = round(float(rng.uniform(0.15, 0.9)), 3)
     variant = str(rng.choice(["qualitative", "fujii"]))
     # The qualitative model overshoots its albedo by < 1 % at grazing; keep ρ <= 0.9.
-    return OrenNayar(albedo=np.minimum(rgb, 0.9), sigma=sigma, variant=variant,
-                     name=f"{word}-matte-s{sigma:g}")
+    return OrenNayar(
+        albedo=np.minimum(rgb, 0.9), sigma=sigma, variant=variant, name=f"{word}-matte-s{sigma:g}"
+    )
 
 
 def _plastic(rng: np.random.Generator) -> Material:
@@ -68,8 +71,7 @@ def _plastic(rng: np.random.Generator) -> Material:
     cls = GGX if rng.random() < 0.6 else Beckmann
     alpha = _rough(rng, 0.03, 0.5)
     ior = round(float(rng.uniform(1.4, 1.7)), 3)
-    return cls(roughness=alpha, ior=ior, diffuse=rgb,
-               name=f"{word}-plastic-{cls.model}-a{alpha:g}")
+    return cls(roughness=alpha, ior=ior, diffuse=rgb, name=f"{word}-plastic-{cls.model}-a{alpha:g}")
 
 
 def _paint(rng: np.random.Generator) -> Material:
@@ -86,8 +88,9 @@ def _metal_ggx(rng: np.random.Generator) -> Material:
 def _metal_beckmann(rng: np.random.Generator) -> Material:
     metal, alpha = _metal(rng), _rough(rng, 0.01, 0.4)
     shadowing = str(rng.choice(["correlated", "separable"]))
-    return Beckmann(roughness=alpha, fresnel=metal, shadowing=shadowing,
-                    name=f"{metal}-beckmann-a{alpha:g}")
+    return Beckmann(
+        roughness=alpha, fresnel=metal, shadowing=shadowing, name=f"{metal}-beckmann-a{alpha:g}"
+    )
 
 
 def _metallic_paint(rng: np.random.Generator) -> Material:
@@ -104,16 +107,21 @@ def _ward(rng: np.random.Generator) -> Material:
     rgb, word = _colour(rng)
     spec = round(float(rng.uniform(0.02, 0.2)), 4)
     alpha = _rough(rng, 0.03, 0.5)
-    return Ward(diffuse=np.round(rgb * (1.0 - spec), 4), specular=spec, alpha=alpha,
-                name=f"{word}-ward-a{alpha:g}")
+    return Ward(
+        diffuse=np.round(rgb * (1.0 - spec), 4),
+        specular=spec,
+        alpha=alpha,
+        name=f"{word}-ward-a{alpha:g}",
+    )
 
 
 def _ashikhmin(rng: np.random.Generator) -> Material:
     rgb, word = _colour(rng)
     spec = round(float(rng.uniform(0.03, 0.3)), 4)
     exponent = round(float(np.exp(rng.uniform(np.log(10.0), np.log(5000.0)))), 1)
-    return AshikhminShirley(diffuse=rgb, specular=spec, exponent=exponent,
-                            name=f"{word}-ashikhmin-n{exponent:g}")
+    return AshikhminShirley(
+        diffuse=rgb, specular=spec, exponent=exponent, name=f"{word}-ashikhmin-n{exponent:g}"
+    )
 
 
 def _retro(rng: np.random.Generator) -> Material:
@@ -122,8 +130,14 @@ def _retro(rng: np.random.Generator) -> Material:
     rho = round(float(rng.uniform(0.1, 0.4)), 3)
     exponent = round(float(rng.uniform(3.0, 40.0)), 2)
     c = round(float(rng.uniform(0.8, 1.0)), 3)
-    return Lafortune(diffuse=np.round(rgb * (1.0 - rho), 4), rho=rho, cx=c, cz=c, exponent=exponent,
-                     name=f"{word}-retro-lafortune-n{exponent:g}")
+    return Lafortune(
+        diffuse=np.round(rgb * (1.0 - rho), 4),
+        rho=rho,
+        cx=c,
+        cz=c,
+        exponent=exponent,
+        name=f"{word}-retro-lafortune-n{exponent:g}",
+    )
 
 
 def _off_specular(rng: np.random.Generator) -> Material:
@@ -131,10 +145,16 @@ def _off_specular(rng: np.random.Generator) -> Material:
     rgb, word = _colour(rng)
     cz = round(float(rng.uniform(0.6, 0.95)), 3)
     rho = round(float(rng.uniform(0.2, 0.5)), 3)
-    spec = Lafortune(diffuse=np.round(rgb * (1.0 - rho), 4), rho=rho, cx=-1.0, cz=cz,
-                     exponent=round(float(rng.uniform(5.0, 60.0)), 2))
-    retro = Lafortune(diffuse=0.0, rho=1.0, cx=0.9, cz=0.9,
-                      exponent=round(float(rng.uniform(2.0, 10.0)), 2))
+    spec = Lafortune(
+        diffuse=np.round(rgb * (1.0 - rho), 4),
+        rho=rho,
+        cx=-1.0,
+        cz=cz,
+        exponent=round(float(rng.uniform(5.0, 60.0)), 2),
+    )
+    retro = Lafortune(
+        diffuse=0.0, rho=1.0, cx=0.9, cz=0.9, exponent=round(float(rng.uniform(2.0, 10.0)), 2)
+    )
     w = round(float(rng.uniform(0.05, 0.2)), 3)
     return Mixture([(1.0 - w, spec), (w, retro)], name=f"{word}-off-specular-cz{cz:g}")
 

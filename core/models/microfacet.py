@@ -103,4 +103,3 @@ class Beckmann(Microfacet):
 
     model = "beckmann"
     distribution = BeckmannDistribution
-

@@ -88,7 +88,7 @@ class MotionAxis:
         self.accel = float(accel)
         self.settle_s = float(settle_s)
         self.home_position = float(home_position)
-        self.homed = homed
+        self._homed = homed
         self.alarm_code = 0
         self.stalled = False  # fault hook: motion freezes but the axis still says "moving"
         self.target = float(position)
@@ -106,7 +106,7 @@ class MotionAxis:
             self._phases = []
             if self._homing:
                 self._homing = False
-                self.homed = True
+                self._homed = True
 
     def position(self) -> float:
         """Position now."""
@@ -141,6 +141,13 @@ class MotionAxis:
             )
 
     @property
+    def homed(self) -> bool:
+        """The axis has its reference (set when a homing move arrives)."""
+        with self._lock:
+            self._update(self.clock.monotonic())
+            return self._homed
+
+    @property
     def alarm(self) -> bool:
         """An alarm is latched (``alarm_code`` non-zero)."""
         return self.alarm_code != 0
@@ -155,10 +162,9 @@ class MotionAxis:
     def home(self, speed: float | None = None) -> None:
         """Move to the home position and mark the axis homed when it arrives."""
         with self._lock:
-            self.homed = False
             self._start(self.home_position, speed or self.speed)
-            self._homing = True
-            self._update(self.clock.monotonic())  # already there: homed at once
+            self._homing = bool(self._phases)
+            self._homed = not self._homing  # already at home: referenced at once
 
     def stop(self) -> None:
         """Decelerate to rest; the target becomes where it stops."""

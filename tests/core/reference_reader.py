@@ -60,6 +60,8 @@ def phi_diff_index(phi_diff):
 
 def lookup_index(wi, wo):
     th, _, td, pd = std_coords_to_half_diff_coords(wi, wo)
-    return phi_diff_index(pd) + theta_diff_index(td) * RES_PD // 2 + theta_half_index(
-        th
-    ) * RES_PD // 2 * RES_TD
+    return (
+        phi_diff_index(pd)
+        + theta_diff_index(td) * RES_PD // 2
+        + theta_half_index(th) * RES_PD // 2 * RES_TD
+    )

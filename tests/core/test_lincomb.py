@@ -18,7 +18,9 @@ def corpus_matrix(rng):
 
 def test_swaps_lower_the_condition_number(corpus_matrix, rng):
     seen = []
-    rows = select_rows(corpus_matrix, 60, swaps=150, rng=rng, progress=lambda d, t, c: seen.append(c))
+    rows = select_rows(
+        corpus_matrix, 60, swaps=150, rng=rng, progress=lambda d, t, c: seen.append(c)
+    )
     assert rows.shape == (60,) and np.unique(rows).size == 60
     assert seen == sorted(seen, reverse=True)  # swaps are kept only when they help
     start = condition(_unit_rows(corpus_matrix[np.random.default_rng(0).choice(4000, 60)]))

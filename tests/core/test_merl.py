@@ -105,7 +105,9 @@ def test_non_finite_values_are_refused(tmp_path, small_grid, value):
     body[2, 1, 2, 3] = value
     path = tmp_path / "nan.binary"
     write_raw(path, small_grid.shape, body)
-    with pytest.raises(FormatError, match=r"1 NaN or infinite values \(first at channel 2, bin \(1, 2, 3\)\)"):
+    with pytest.raises(
+        FormatError, match=r"1 NaN or infinite values \(first at channel 2, bin \(1, 2, 3\)\)"
+    ):
         merl.load(path)
 
 

@@ -14,7 +14,9 @@ from core.wavelets import coefficient_level, haar3, ihaar3
 def test_haar_is_orthonormal_and_inverts(rng):
     x = rng.normal(size=(32, 32, 32)).astype(np.float32)
     c = haar3(x)
-    assert np.sum(c.astype(np.float64) ** 2) == pytest.approx(np.sum(x.astype(np.float64) ** 2), rel=1e-5)
+    assert np.sum(c.astype(np.float64) ** 2) == pytest.approx(
+        np.sum(x.astype(np.float64) ** 2), rel=1e-5
+    )
     np.testing.assert_allclose(ihaar3(c), x, atol=1e-5)
 
 
