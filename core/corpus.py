@@ -35,11 +35,13 @@ import os
 import secrets
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
 
 from . import merl, nbrdf
+from .atomic import fsync_dir, fsync_file
 from .brdf import TabulatedBrdf
 from .errors import ConfigError, FormatError
 from .grid import MERL_GRID, TABULATION, Grid
@@ -182,7 +184,7 @@ def _open_source(source: Source, grid: Grid) -> _Plan:
 
                 yield net.name, fill
 
-        return _Plan(names, {n: f"{Path(path).name}:{n}.h5" for n in names}, nbrdf_tables)
+        return _Plan(names, {n: f"{Path(path).name}:{n}" for n in names}, nbrdf_tables)
 
     raise ConfigError(f"source {source}: unknown kind {source.kind!r}")
 
@@ -213,26 +215,6 @@ def resample(brdf: TabulatedBrdf, grid: Grid, *, chunk: int = 1 << 17) -> np.nda
         sl = slice(s, s + chunk)
         flat[:, idx[sl]] = brdf.eval_angles_trilinear(th[i_th[sl]], td[i_td[sl]], pd[i_pd[sl]]).T
     return flat.reshape(3, *grid.shape)
-
-
-def parse_grid(spec: str | Grid) -> Grid:
-    """Parse a grid size such as ``"90x90x180"`` (n_th x n_td x n_pd).
-
-    Raises
-    ------
-    ConfigError
-        Not three positive integers separated by ``x``.
-    """
-    if isinstance(spec, Grid):
-        return spec
-    parts = str(spec).lower().replace("×", "x").split("x")
-    try:
-        sizes = [int(p) for p in parts]
-    except ValueError:
-        sizes = []
-    if len(sizes) != 3 or min(sizes) < 1 or max(sizes) > 4096:
-        raise ConfigError(f"grid {spec!r}: expected N_THxN_TDxN_PD, e.g. 90x90x180")
-    return Grid(*sizes)
 
 
 def split_names(names: str | Iterable[str] | None) -> list[str]:
@@ -282,7 +264,7 @@ class Corpus:
     def __contains__(self, name: object) -> bool:
         return name in self._index
 
-    @property
+    @cached_property
     def _index(self) -> dict[str, int]:
         return {n: i for i, n in enumerate(self.names)}
 
@@ -472,7 +454,7 @@ def build(
                 del mm  # unmap: the pages written leave this process's memory
             if progress is not None:
                 progress(i + 1, len(names), name)
-        _fsync_file(tmp_values)
+        fsync_file(tmp_values)
         meta = {
             "format": FORMAT,
             "schema": SCHEMA,
@@ -503,24 +485,11 @@ def build(
         (out_dir / JSON_NAME).unlink(missing_ok=True)
         os.replace(tmp_values, out_dir / VALUES_NAME)
         os.replace(tmp_json, out_dir / JSON_NAME)
-        _fsync_dir(out_dir)
+        fsync_dir(out_dir)
     finally:
         tmp_values.unlink(missing_ok=True)
         tmp_json.unlink(missing_ok=True)
     return load(out_dir)
-
-
-def _fsync_file(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def _fsync_dir(path: Path) -> None:
-    with contextlib.suppress(OSError):  # not every filesystem lets a folder be fsynced
-        _fsync_file(path)
 
 
 def _remove_stale_temporaries(out_dir: Path) -> None:

@@ -113,12 +113,14 @@ class RigConfig:
 
     def snapshot(self) -> dict[str, Any]:
         """Plain data for a session file (JSON-able)."""
+        geometry = _plain(dataclasses.asdict(self.geometry))
+        geometry["limits"] = {r: [lim.low, lim.high] for r, lim in self.geometry.limits.items()}
         return {
             "name": self.name,
             "description": self.description,
             "file": self.file,
             "roles": {r: {"driver": rc.driver, **rc.settings} for r, rc in self.roles.items()},
-            "geometry": _plain(dataclasses.asdict(self.geometry)),
+            "geometry": geometry,
         }
 
 
@@ -127,8 +129,6 @@ def _plain(obj: Any) -> Any:
         return {k: _plain(v) for k, v in obj.items()}
     if isinstance(obj, list | tuple):
         return [_plain(v) for v in obj]
-    if isinstance(obj, SoftLimits):
-        return [obj.low, obj.high]
     return obj
 
 
@@ -205,8 +205,10 @@ def _geometry(sec: Section, roles: Mapping[str, RoleConfig]) -> Geometry:
         distortion=cam.floats("distortion", (0.0,) * 5),
     )
     if len(intrinsics.distortion) not in (4, 5, 8, 12, 14):
-        raise cam.error("distortion", f"expected 4, 5, 8, 12 or 14 coefficients (OpenCV), "
-                                      f"got {len(intrinsics.distortion)}")
+        raise cam.error(
+            "distortion",
+            f"expected 4, 5, 8, 12 or 14 coefficients (OpenCV), got {len(intrinsics.distortion)}",
+        )
     cam.finish()
     lim = sec.table("limits", required=True)
     limits: dict[str, SoftLimits] = {}

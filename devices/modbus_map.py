@@ -105,8 +105,9 @@ class RegisterMap:
         kwargs["word_order"] = sec.str("word_order", d.word_order, choices=("big", "little"))
         for name in cls.REGISTERS:
             kwargs[name] = sec.int(name, getattr(d, name), min=base, max=base + 65535)
-        kwargs["counts_per_degree"] = sec.float("counts_per_degree", d.counts_per_degree,
-                                                positive=True)
+        kwargs["counts_per_degree"] = sec.float(
+            "counts_per_degree", d.counts_per_degree, positive=True
+        )
         kwargs["speed_units_per_degree_s"] = sec.float(
             "speed_units_per_degree_s", d.speed_units_per_degree_s, positive=True
         )

@@ -74,13 +74,27 @@ class ModbusTransport:
 
     @classmethod
     def rtu(
-        cls, port: str, *, baudrate: int, parity: str, stopbits: int, bytesize: int,
-        timeout: float, retries: int, **kw,
+        cls,
+        port: str,
+        *,
+        baudrate: int,
+        parity: str,
+        stopbits: int,
+        bytesize: int,
+        timeout: float,
+        retries: int,
+        **kw,
     ) -> ModbusTransport:
         """A transport over Modbus RTU on a serial line (``port`` may be a pyserial URL)."""
         client = ModbusSerialClient(
-            port, framer=FramerType.RTU, baudrate=baudrate, parity=parity, stopbits=stopbits,
-            bytesize=bytesize, timeout=timeout, retries=retries,
+            port,
+            framer=FramerType.RTU,
+            baudrate=baudrate,
+            parity=parity,
+            stopbits=stopbits,
+            bytesize=bytesize,
+            timeout=timeout,
+            retries=retries,
         )
         return cls(client, **kw)
 
@@ -112,19 +126,23 @@ class ModbusTransport:
             ),
         )
         if len(rr.registers) != count:
-            raise DeviceError(f"{self.name}: asked for {count} registers at {address}, "
-                              f"got {len(rr.registers)}")
+            raise DeviceError(
+                f"{self.name}: asked for {count} registers at {address}, got {len(rr.registers)}"
+            )
         return list(rr.registers)
 
     def write(self, address: int, values: list[int]) -> None:
         """Write holding registers from 0-based ``address`` (function 6 for one, 16 for more)."""
         what = f"write {values} at register {address}"
         if len(values) == 1:
-            self._call(what, lambda: self.client.write_register(
-                address, values[0], device_id=self.device_id))
+            self._call(
+                what,
+                lambda: self.client.write_register(address, values[0], device_id=self.device_id),
+            )
         else:
-            self._call(what, lambda: self.client.write_registers(
-                address, values, device_id=self.device_id))
+            self._call(
+                what, lambda: self.client.write_registers(address, values, device_id=self.device_id)
+            )
 
     def _call(self, what: str, request: Callable[[], object]):
         with self._lock:

@@ -17,7 +17,7 @@ from .settings import Section
 
 
 class ModbusTurntable:
-    """A rotary axis behind a Modbus register map (satisfies :class:`~devices.protocols.RotaryAxis`).
+    """A rotary axis behind a Modbus register map (a :class:`~devices.protocols.RotaryAxis`).
 
     Parameters
     ----------
@@ -37,6 +37,9 @@ class ModbusTurntable:
         Default limits for :meth:`wait` after a move and after homing.
     tolerance_deg
         How far from the target a finished move may end and still count as arrived.
+    start_grace_s
+        How long after the move command an idle, in-position status away from the target is
+        read as "not started yet" (drives raise the moving bit a scan cycle or more late).
     name
         Label in messages.
     """
@@ -55,6 +58,7 @@ class ModbusTurntable:
         move_timeout_s: float = 60.0,
         home_timeout_s: float = 120.0,
         tolerance_deg: float = 0.05,
+        start_grace_s: float = 0.5,
         name: str = "turntable",
     ) -> None:
         self.transport = transport
@@ -66,7 +70,9 @@ class ModbusTurntable:
         self.move_timeout_s = move_timeout_s
         self.home_timeout_s = home_timeout_s
         self.tolerance_deg = tolerance_deg
+        self.start_grace_s = start_grace_s
         self.name = name
+        self._commanded_at = 0.0
         self.target: float | None = None
         self.last_position: float | None = None
         self._homing = False
@@ -115,7 +121,8 @@ class ModbusTurntable:
 
         a = self.map.address("actual")
         position = self.map.to_degrees(
-            registers_to_int32([words[a], words[a + 1]], self.map.word_order))
+            registers_to_int32([words[a], words[a + 1]], self.map.word_order)
+        )
         self.last_position = position
         bits, word = self.map.bits, reg("status")
         alarm = bool(word >> bits.alarm & 1)
@@ -135,26 +142,33 @@ class ModbusTurntable:
         counts = self.map.to_counts(degrees)
         speed = round(self.speed_deg_s * self.map.speed_units_per_degree_s)
         if not 0 < speed <= 0xFFFF:
-            raise DeviceError(f"{self.name}: speed {self.speed_deg_s} deg/s does not fit the "
-                              "speed register")
+            raise DeviceError(
+                f"{self.name}: speed {self.speed_deg_s} deg/s does not fit the speed register"
+            )
         self._raise_if_alarm(self.status())
         self._stopped.clear()
         self._homing = False
-        self.transport.write(self.map.address("target"),
-                             int32_to_registers(counts, self.map.word_order))
+        self.transport.write(
+            self.map.address("target"), int32_to_registers(counts, self.map.word_order)
+        )
         self.transport.write(self.map.address("speed"), [speed])
         self.transport.write(self.map.address("command"), [self.map.commands.move])
         self.target = degrees
+        self._commanded_at = self.clock.monotonic()
 
     def wait(self, *, timeout: float | None = None) -> AxisStatus:
         """Poll until the move ends; raise on alarm, on stop short of target, or after timeout."""
-        limit = timeout if timeout is not None else (
-            self.home_timeout_s if self._homing else self.move_timeout_s)
+        limit = (
+            timeout
+            if timeout is not None
+            else (self.home_timeout_s if self._homing else self.move_timeout_s)
+        )
         deadline = self.clock.monotonic() + limit
         while True:
             st = self.status()
             self._raise_if_alarm(st)
-            if not st.moving and (st.in_position or self._stopped.is_set()):
+            idle = not st.moving and (st.in_position or self._stopped.is_set())
+            if idle and not self._not_started(st):
                 return self._finished(st)
             if self.clock.monotonic() >= deadline:
                 what = "homing" if self._homing else f"move to {self.target:g} deg"
@@ -189,6 +203,16 @@ class ModbusTurntable:
         return self.status()
 
     # -- helpers ------------------------------------------------------------------------------
+    def _not_started(self, st: AxisStatus) -> bool:
+        """Idle and in position at the old place, just after the command: the drive lags."""
+        return (
+            not self._homing
+            and not self._stopped.is_set()
+            and self.target is not None
+            and abs(st.position - self.target) > self.tolerance_deg
+            and self.clock.monotonic() - self._commanded_at < self.start_grace_s
+        )
+
     def _raise_if_alarm(self, st: AxisStatus) -> None:
         if st.alarm:
             raise DeviceAlarmError(
@@ -208,10 +232,12 @@ class ModbusTurntable:
         if self.target is not None and abs(st.position - self.target) > self.tolerance_deg:
             if self._stopped.is_set():
                 raise MoveStoppedError(
-                    f"{self.name}: stopped at {st.position:g} deg, short of {self.target:g} deg")
+                    f"{self.name}: stopped at {st.position:g} deg, short of {self.target:g} deg"
+                )
             raise DeviceError(
                 f"{self.name}: move ended at {st.position:g} deg, "
-                f"{abs(st.position - self.target):g} deg from the target {self.target:g} deg")
+                f"{abs(st.position - self.target):g} deg from the target {self.target:g} deg"
+            )
         return st
 
 
@@ -231,6 +257,7 @@ def _driver_kwargs(sec: Section) -> dict:
         "move_timeout_s": sec.float("move_timeout_s", 60.0, positive=True),
         "home_timeout_s": sec.float("home_timeout_s", 120.0, positive=True),
         "tolerance_deg": sec.float("tolerance_deg", 0.05, min=0.0),
+        "start_grace_s": sec.float("start_grace_s", 0.5, min=0.0),
     }
 
 
@@ -246,10 +273,12 @@ def from_tcp_settings(
     kwargs = _driver_kwargs(sec)
     rmap = RegisterMap.from_section(sec.table("map"))
     sec.finish()
-    transport = ModbusTransport.tcp(host, port, device_id=device_id, reconnects=reconnects,
-                                    name=name, **common)
-    return ModbusTurntable(transport, register_map=rmap, limits=limits, clock=clock, name=name,
-                           **kwargs)
+    transport = ModbusTransport.tcp(
+        host, port, device_id=device_id, reconnects=reconnects, name=name, **common
+    )
+    return ModbusTurntable(
+        transport, register_map=rmap, limits=limits, clock=clock, name=name, **kwargs
+    )
 
 
 def from_rtu_settings(
@@ -269,7 +298,9 @@ def from_rtu_settings(
     kwargs = _driver_kwargs(sec)
     rmap = RegisterMap.from_section(sec.table("map"))
     sec.finish()
-    transport = ModbusTransport.rtu(port, device_id=device_id, reconnects=reconnects, name=name,
-                                    **serial, **common)
-    return ModbusTurntable(transport, register_map=rmap, limits=limits, clock=clock, name=name,
-                           **kwargs)
+    transport = ModbusTransport.rtu(
+        port, device_id=device_id, reconnects=reconnects, name=name, **serial, **common
+    )
+    return ModbusTurntable(
+        transport, register_map=rmap, limits=limits, clock=clock, name=name, **kwargs
+    )

@@ -48,7 +48,10 @@ class PlaceholderCamera:
 
 
 def from_settings(
-    sec: Section, *, limits: SoftLimits | None = None, clock: Clock | None = None,
+    sec: Section,
+    *,
+    limits: SoftLimits | None = None,
+    clock: Clock | None = None,
     name: str = "camera",
 ) -> PlaceholderCamera:
     """Keep every key of the role table as plain data (validated by the camera session)."""

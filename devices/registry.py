@@ -47,8 +47,10 @@ def load(name: str, *, where: str = "driver") -> Factory:
             try:
                 return ep.load()
             except Exception as err:  # a broken plugin must not look like a brdflab bug
-                raise ConfigError(f"{where}: driver {name!r} ({ep.value}) failed to load: "
-                                  f"{type(err).__name__}: {err}") from err
+                raise ConfigError(
+                    f"{where}: driver {name!r} ({ep.value}) failed to load: "
+                    f"{type(err).__name__}: {err}"
+                ) from err
     if name in BUILTIN:
         module, _, attr = BUILTIN[name].partition(":")
         return getattr(importlib.import_module(module), attr)

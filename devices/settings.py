@@ -43,7 +43,9 @@ class Section:
 
     def __init__(self, data: Mapping[str, Any], *, file: str, path: str = "") -> None:
         if not isinstance(data, Mapping):
-            raise ConfigError(f"{file}: {path or 'top level'}: expected a table, got {_describe(data)}")
+            raise ConfigError(
+                f"{file}: {path or 'top level'}: expected a table, got {_describe(data)}"
+            )
         self.data = dict(data)
         self.file = file
         self.path = path
@@ -115,8 +117,13 @@ class Section:
         return self._number(key, value, min, max, positive)
 
     def floats(
-        self, key: str, default: Any = _MISSING, *, length: int | None = None,
-        positive: bool = False, increasing: bool = False,
+        self,
+        key: str,
+        default: Any = _MISSING,
+        *,
+        length: int | None = None,
+        positive: bool = False,
+        increasing: bool = False,
     ) -> tuple[float, ...]:
         """A list of finite numbers, of ``length`` if given."""
         value = self._get(key, default)
@@ -126,7 +133,9 @@ class Section:
             raise self.error(key, f"expected {length} numbers, got {len(value)}")
         if not value:
             raise self.error(key, "expected at least one number, got an empty list")
-        out = tuple(self._number(f"{key}[{i}]", v, None, None, positive) for i, v in enumerate(value))
+        out = tuple(
+            self._number(f"{key}[{i}]", v, None, None, positive) for i, v in enumerate(value)
+        )
         if increasing and any(b <= a for a, b in itertools.pairwise(out)):
             raise self.error(key, f"expected increasing values, got {list(out)}")
         return out

@@ -6,6 +6,7 @@ a pty path and ``socket://host:port`` all work with the same code.
 
 from __future__ import annotations
 
+import contextlib
 import threading
 import time
 
@@ -170,7 +171,9 @@ class ZaberStage:
         if self._port is None:
             try:
                 self._port = serial.serial_for_url(
-                    self.url, baudrate=self.baudrate, timeout=self.timeout_s,
+                    self.url,
+                    baudrate=self.baudrate,
+                    timeout=self.timeout_s,
                     write_timeout=self.timeout_s,
                 )
             except (serial.SerialException, OSError, ValueError) as err:
@@ -188,10 +191,8 @@ class ZaberStage:
             sock.close()
             port._socket = None
             port.is_open = False
-        try:
+        with contextlib.suppress(serial.SerialException, OSError):  # broken: just let it go
             port.close()
-        except (serial.SerialException, OSError):
-            pass  # already broken; we only want it gone
 
     # -- reads --------------------------------------------------------------------------------
     def _mm(self, data: str) -> float:
@@ -231,8 +232,11 @@ class ZaberStage:
 
     def wait(self, *, timeout: float | None = None) -> AxisStatus:
         """Poll until IDLE; raise on a fault flag, on a stop short of target, or after timeout."""
-        limit = timeout if timeout is not None else (
-            self.home_timeout_s if self._homing else self.move_timeout_s)
+        limit = (
+            timeout
+            if timeout is not None
+            else (self.home_timeout_s if self._homing else self.move_timeout_s)
+        )
         deadline = self.clock.monotonic() + limit
         while True:
             st = self.status()
@@ -242,7 +246,8 @@ class ZaberStage:
             if self.clock.monotonic() >= deadline:
                 what = "homing" if self._homing else f"move to {self.target:g} mm"
                 raise DeviceTimeoutError(
-                    f"{self.name}: {what} not finished after {limit:g} s (at {st.position:g} mm)")
+                    f"{self.name}: {what} not finished after {limit:g} s (at {st.position:g} mm)"
+                )
             self.clock.sleep(self.poll_s)
 
     def move_to(self, target: float, *, timeout: float | None = None) -> AxisStatus:

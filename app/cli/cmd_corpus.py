@@ -14,6 +14,7 @@ import time
 
 from core import corpus
 from core.errors import ConfigError
+from core.grid import parse_grid
 
 
 def register(sub):
@@ -73,7 +74,7 @@ def run_build(args, out) -> dict:
     exclude = corpus.split_names(args.exclude)
     if args.paper_holdout:
         exclude += [n for n in corpus.PAPER_TEST_MATERIALS if n not in exclude]
-    grid = corpus.parse_grid(args.grid)
+    grid = parse_grid(args.grid)
     started = time.monotonic()
 
     def progress(done: int, total: int, name: str) -> None:

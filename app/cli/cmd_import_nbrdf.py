@@ -8,12 +8,13 @@ written as unmeasured (−1).
 from __future__ import annotations
 
 import time
+import zipfile
 from pathlib import Path
 
 from core import merl, nbrdf
-from core.corpus import parse_grid, split_names
+from core.corpus import split_names
 from core.errors import ConfigError
-from core.grid import TABULATION
+from core.grid import TABULATION, parse_grid
 
 
 def register(sub):
@@ -32,7 +33,8 @@ def register(sub):
     p.add_argument(
         "--out",
         metavar="DIR|F",
-        help="folder for a zip's materials (created if missing); a .binary file for one material",
+        help="folder for a zip's materials (created if missing); the file for one .h5 "
+        "or a *.binary name",
     )
     p.add_argument("--grid", default="90x90x180", help="table size N_THxN_TDxN_PD (default MERL's)")
     p.add_argument("--list", action="store_true", help="list the materials and write nothing")
@@ -80,8 +82,10 @@ def run(args, out) -> dict:
 
 
 def _targets(source: Path, out: Path, names: list[str]) -> dict[str, Path]:
-    """Output path of each material: ``OUT`` itself for one file, else ``OUT/<name>.binary``."""
-    as_file = out.suffix.lower() == ".binary" and not out.is_dir()
+    """Output path of each material: ``OUT`` itself for a ``.h5`` or a ``.binary`` name (one
+    material), else ``OUT/<name>.binary`` in a folder (created if missing)."""
+    single_h5 = not zipfile.is_zipfile(source)
+    as_file = (single_h5 or out.suffix.lower() == ".binary") and not out.is_dir()
     if as_file:
         if len(names) != 1:
             raise ConfigError(

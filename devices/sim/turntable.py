@@ -19,6 +19,7 @@ import contextlib
 import threading
 from dataclasses import dataclass
 
+from pymodbus import FramerType
 from pymodbus.constants import ExcCodes
 from pymodbus.pdu import ModbusPDU
 from pymodbus.server import ModbusTcpServer
@@ -66,6 +67,11 @@ class TurntableSimulator:
         Hardware travel: targets beyond ±travel answer exception 3.
     home_speed_deg_s
         Speed of homing moves.
+    position_deg
+        Where the arm starts.
+    framer
+        ``FramerType.SOCKET`` (Modbus TCP) or ``FramerType.RTU`` (RTU frames over TCP, which a
+        serial client reaches as ``socket://127.0.0.1:N``: the RTU driver's test transport).
     """
 
     def __init__(
@@ -81,10 +87,12 @@ class TurntableSimulator:
         travel_deg: float = 200.0,
         home_speed_deg_s: float = 30.0,
         position_deg: float = 0.0,
+        framer: FramerType = FramerType.SOCKET,
     ) -> None:
         self.map = register_map or RegisterMap()
         self.clock = clock or RealClock()
         self.device_id = device_id
+        self.framer = framer
         self.host = "127.0.0.1"
         self.port = port
         cpd = self.map.counts_per_degree
@@ -193,8 +201,11 @@ class TurntableSimulator:
         entries = [
             SimData(m.address("target"), count=2, datatype=DataType.REGISTERS),
             SimData(m.address("actual"), count=2, datatype=DataType.REGISTERS, readonly=True),
-            SimData(m.address("speed"), values=round(10 * m.speed_units_per_degree_s),
-                    datatype=DataType.REGISTERS),
+            SimData(
+                m.address("speed"),
+                values=round(10 * m.speed_units_per_degree_s),
+                datatype=DataType.REGISTERS,
+            ),
             SimData(m.address("command"), datatype=DataType.REGISTERS),
             SimData(m.address("status"), datatype=DataType.REGISTERS, readonly=True),
             SimData(m.address("alarm_code"), datatype=DataType.REGISTERS, readonly=True),
@@ -226,6 +237,7 @@ class TurntableSimulator:
         server = ModbusTcpServer(
             device,
             address=(self.host, self.port),
+            framer=self.framer,
             trace_pdu=self._trace_pdu,
             trace_packet=self._trace_packet,
             trace_connect=self._trace_connect,

@@ -91,6 +91,34 @@ def test_import_a_single_h5(capsys, nbrdf_zip, tmp_path):
     assert status == 0 and out["count"] == 1
     want = nbrdf.decode(nbrdf.load_network(tmp_path / "chrome.h5"), Grid(8, 8, 16)).values
     np.testing.assert_allclose(merl.load(tmp_path / "c.binary").values, want, equal_nan=True)
+    (tmp_path / "d").mkdir()
+    assert (
+        main(
+            [
+                "import-nbrdf",
+                str(tmp_path / "chrome.h5"),
+                "--grid",
+                "8x8x16",
+                "--out",
+                str(tmp_path / "d"),
+            ]
+        )
+        == 0
+    )
+    assert (
+        main(
+            [
+                "import-nbrdf",
+                str(tmp_path / "chrome.h5"),
+                "--grid",
+                "8x8x16",
+                "--out",
+                str(tmp_path / "plain"),
+            ]
+        )
+        == 0
+    )
+    assert (tmp_path / "d" / "chrome.binary").is_file() and (tmp_path / "plain").is_file()
 
 
 def test_import_list(capsys, nbrdf_zip):
@@ -104,7 +132,7 @@ def test_import_list(capsys, nbrdf_zip):
         (["--name", "gold-pant", "--out", "{tmp}/x"], "no material 'gold-pant' (did you mean"),
         (["--out", "{tmp}/all.binary"], "a file name, but"),
         ([], "--out DIR|F is required"),
-        (["--grid", "9x9", "--out", "{tmp}/x"], "grid '9x9'"),
+        (["--grid", "9x9", "--out", "{tmp}/x"], "grid must look like 90x90x180, got '9x9'"),
     ],
 )
 def test_import_errors_are_one_line(capsys, nbrdf_zip, tmp_path, args, message):

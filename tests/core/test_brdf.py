@@ -22,7 +22,7 @@ def test_trilinear_hits_table_values_at_tabulation_positions(small_grid, rng):
 
 def test_trilinear_is_exact_for_functions_linear_in_index_space(small_grid, rng):
     g = small_grid
-    u, v, w = np.meshgrid(np.arange(g.n_th), np.arange(g.n_td), np.arange(g.n_pd), indexing="ij")
+    u, v, _w = np.meshgrid(np.arange(g.n_th), np.arange(g.n_td), np.arange(g.n_pd), indexing="ij")
     # φd wraps with period π, so keep the function independent of it.
     f = 0.5 + 0.1 * u + 0.05 * v
     b = TabulatedBrdf(np.stack([f, 2 * f, 3 * f]))

@@ -56,8 +56,8 @@ def test_round_trip_directions(rng):
 
 def test_half_vector_bisects_and_swap_is_phi_d_plus_pi(rng):
     wi, wo = random_hemisphere(rng, 1000), random_hemisphere(rng, 1000)
-    th, ph, td, pd = half_diff(wi, wo)
-    th_s, ph_s, td_s, pd_s = half_diff(wo, wi)
+    th, _ph, td, pd = half_diff(wi, wo)
+    th_s, _ph_s, td_s, pd_s = half_diff(wo, wi)
     # Reciprocity in these coordinates: swapping wi and wo is φd → φd + π.
     np.testing.assert_allclose(th_s, th, atol=1e-12)
     np.testing.assert_allclose(td_s, td, atol=1e-9)
@@ -88,6 +88,6 @@ def test_specular_configuration():
 
 
 def test_accepts_single_vectors_and_unnormalised():
-    th, ph, td, pd = half_diff([0.0, 0.0, 2.0], [0.0, 0.0, 5.0])
+    th, _ph, td, _pd = half_diff([0.0, 0.0, 2.0], [0.0, 0.0, 5.0])
     assert th.shape == (1,)
     assert th[0] == pytest.approx(0.0) and td[0] == pytest.approx(0.0)

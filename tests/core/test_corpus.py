@@ -14,7 +14,7 @@ import pytest
 from core import corpus, merl, nbrdf
 from core.brdf import TabulatedBrdf
 from core.errors import ConfigError, FormatError
-from core.grid import Grid
+from core.grid import Grid, parse_grid
 from core.models.base import Material
 
 TINY = Grid(8, 8, 16)
@@ -165,10 +165,10 @@ def test_parse_source_and_grid():
     for bad in ("synthetic:0", "synthetic:x", "merl:", "nbrdf", "binary:x"):
         with pytest.raises(ConfigError, match="source"):
             corpus.parse_source(bad)
-    assert corpus.parse_grid("90x90x180") == Grid(90, 90, 180)
+    assert parse_grid("90x90x180") == Grid(90, 90, 180)
     for bad in ("90x90", "0x4x4", "axbxc", ""):
         with pytest.raises(ConfigError, match="grid"):
-            corpus.parse_grid(bad)
+            parse_grid(bad)
 
 
 def test_default_source_is_the_shared_zip(nbrdf_zip):

@@ -57,7 +57,7 @@ def test_cube_side_for_merl_is_256():
 
 
 def _smooth_materials(grid, n, rng):
-    th, td, pd = grid.mesh()
+    th, _td, _pd = grid.mesh()
     for i in range(n):
         rough = rng.uniform(0.05, 0.3)
         spec = np.exp(-((th / rough) ** 2))

@@ -49,8 +49,14 @@ def stage_sim(clock: FakeClock) -> Iterator[StageSimulator]:
 def stage(request, stage_sim: StageSimulator, clock: FakeClock) -> Iterator[ZaberStage]:
     """The Zaber driver over TCP (``socket://``) and over a pty: the same code on both."""
     url = stage_sim.url if request.param == "socket" else stage_sim.pty_path
-    axis = ZaberStage(url, limits=SoftLimits(0.0, 90.0), microsteps_per_mm=20000.0, clock=clock,
-                      timeout_s=IO_TIMEOUT, retries=1)
+    axis = ZaberStage(
+        url,
+        limits=SoftLimits(0.0, 90.0),
+        microsteps_per_mm=20000.0,
+        clock=clock,
+        timeout_s=IO_TIMEOUT,
+        retries=1,
+    )
     axis.connect()
     yield axis
     axis.close()

@@ -10,6 +10,7 @@ import pytest
 from devices.errors import (
     DeviceAlarmError,
     DeviceConnectionError,
+    DeviceError,
     DeviceRejectedError,
     DeviceTimeoutError,
     MoveStoppedError,
@@ -17,7 +18,7 @@ from devices.errors import (
 )
 from devices.modbus_map import RegisterMap, int32_to_registers, registers_to_int32
 from devices.modbus_transport import ModbusTransport
-from devices.modbus_turntable import ModbusTurntable
+from devices.modbus_turntable import ModbusTurntable, from_rtu_settings
 from devices.protocols import RotaryAxis, SoftLimits
 from devices.sim.turntable import TurntableSimulator
 
@@ -151,12 +152,12 @@ def test_stop_during_move(turntable, turntable_sim, clock):
     assert 10.0 < st.position < 150.0 and not st.moving
 
 
-def test_stop_from_another_thread_ends_a_wait(turntable_sim):
+def test_stop_from_another_thread_ends_a_wait():
     """Real clock: a worker waits on a long move, the main thread stops it."""
-    transport = ModbusTransport.tcp(*turntable_sim.address, timeout=1.0, retries=1)
+    sim = TurntableSimulator().start()
+    transport = ModbusTransport.tcp(*sim.address, timeout=1.0, retries=1)
     axis = ModbusTurntable(transport, limits=SoftLimits(-170, 170), poll_s=0.005)
     axis.connect()
-    turntable_sim.clock = turntable_sim.axis.clock = axis.clock  # real time for this test
     result: list[BaseException] = []
 
     def worker() -> None:
@@ -171,6 +172,7 @@ def test_stop_from_another_thread_ends_a_wait(turntable_sim):
     axis.stop()
     t.join(5)
     axis.close()
+    sim.stop()
     assert not t.is_alive()
     assert result and isinstance(result[0], MoveStoppedError)
 
@@ -197,13 +199,51 @@ def test_home(turntable, turntable_sim, clock):
 
 
 def test_custom_map_little_endian_4xxxx_numbering(clock):
-    rmap = RegisterMap(base=40001, word_order="little", target=40101, actual=40103, speed=40110,
-                       command=40111, status=40112, alarm_code=40113, counts_per_degree=1000.0)
+    rmap = RegisterMap(
+        base=40001,
+        word_order="little",
+        target=40101,
+        actual=40103,
+        speed=40110,
+        command=40111,
+        status=40112,
+        alarm_code=40113,
+        counts_per_degree=1000.0,
+    )
     with TurntableSimulator(clock=clock, register_map=rmap) as sim:
         transport = ModbusTransport.tcp(*sim.address, timeout=IO_TIMEOUT, retries=1)
-        axis = ModbusTurntable(transport, register_map=rmap, limits=SoftLimits(-90, 90),
-                               clock=clock)
+        axis = ModbusTurntable(
+            transport, register_map=rmap, limits=SoftLimits(-90, 90), clock=clock
+        )
         with axis:
             assert axis.move_to(-1.5).position == pytest.approx(-1.5)
         # -1500 counts, low word first, at protocol address 100.
         assert writes(sim)[0] == (16, 100, (0x10000 - 1500, 0xFFFF))
+
+
+def test_rtu_driver_over_socket_url(clock):
+    """Driver ``modbus-rtu``: RTU frames through pyserial's socket:// to an RTU-framed sim."""
+    from pymodbus import FramerType
+
+    from devices.settings import Section
+
+    with TurntableSimulator(clock=clock, framer=FramerType.RTU) as sim:
+        sec = Section(
+            {"port": f"socket://127.0.0.1:{sim.port}", "baudrate": 115200, "timeout_s": IO_TIMEOUT},
+            file="rig.toml",
+            path="turntable",
+        )
+        axis = from_rtu_settings(sec, limits=SoftLimits(-90, 90), clock=clock)
+        with axis:
+            assert axis.move_to(5.0).position == pytest.approx(5.0)
+        assert writes(sim)[:1] == [(16, 0, (0, 500))]
+
+
+def test_drive_that_ignores_the_move_is_caught_after_the_grace(
+    turntable, turntable_sim, clock, monkeypatch
+):
+    monkeypatch.setattr(turntable_sim, "_command", lambda code, image, start: None)
+    t0 = clock.monotonic()
+    with pytest.raises(DeviceError, match="move ended at 0 deg, 10 deg from the target"):
+        turntable.move_to(10.0)
+    assert clock.monotonic() - t0 >= turntable.start_grace_s

@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 
 from devices.clock import FakeClock, RealClock
-from devices.protocols import AxisStatus, Clock, SoftLimits
 from devices.errors import SoftLimitError
+from devices.protocols import AxisStatus, Clock, SoftLimits
 from devices.sim.motion import MotionAxis
 
 

@@ -64,7 +64,7 @@ def test_home_and_homed_flag(stage, stage_sim):
     assert not stage.status().homed  # the sim starts without a reference: flag WR
     st = stage.home()
     assert st.homed and st.position == 0.0
-    assert stage.sent[-2:][0] == b"/1 home\n" or b"/1 home\n" in stage.sent
+    assert b"/1 home\n" in stage.sent
 
 
 def test_soft_limit_refused_before_anything_is_sent(stage, stage_sim):
@@ -136,8 +136,14 @@ def test_stalled_move_times_out(stage, stage_sim, clock):
 
 
 def test_tcp_drop_mid_move_reopens_and_rereads(stage_sim, clock):
-    axis = ZaberStage(stage_sim.url, limits=SoftLimits(0, 90), microsteps_per_mm=20000.0,
-                      clock=clock, timeout_s=IO_TIMEOUT, retries=2)
+    axis = ZaberStage(
+        stage_sim.url,
+        limits=SoftLimits(0, 90),
+        microsteps_per_mm=20000.0,
+        clock=clock,
+        timeout_s=IO_TIMEOUT,
+        retries=2,
+    )
     with axis:
         axis.start_move(40.0)
         clock.advance(1.0)
@@ -147,8 +153,13 @@ def test_tcp_drop_mid_move_reopens_and_rereads(stage_sim, clock):
 
 
 def test_info_and_alert_lines_are_skipped(stage_sim, clock):
-    axis = ZaberStage(stage_sim.pty_path, limits=SoftLimits(0, 90), microsteps_per_mm=20000.0,
-                      clock=clock, timeout_s=IO_TIMEOUT)
+    axis = ZaberStage(
+        stage_sim.pty_path,
+        limits=SoftLimits(0, 90),
+        microsteps_per_mm=20000.0,
+        clock=clock,
+        timeout_s=IO_TIMEOUT,
+    )
     with axis:
         stage_sim.prefix_next("#01 1 some info\r\n!01 1 IDLE --\r\n")
         assert axis.position() == 0.0

@@ -1,0 +1,80 @@
+"""``brdflab device ROLE status|home|move --to X --rig RIG.toml|sim``: drive one axis."""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+from collections.abc import Iterator
+from dataclasses import asdict
+
+from core.errors import ConfigError
+
+
+def register(sub):
+    p = sub.add_parser("device", help="read or move one axis of a rig (turntable, stage)")
+    p.add_argument("role", choices=("turntable", "stage"), help="which axis")
+    p.add_argument("action", choices=("status", "home", "move"), help="what to do")
+    p.add_argument("--to", type=float, default=None, help="target of move (degrees or mm)")
+    p.add_argument("--rig", default="sim", help="rig file, or 'sim' (simulators in-process)")
+    p.add_argument("--timeout", type=float, default=None, help="seconds a move or home may take")
+    p.set_defaults(func=run)
+    return p
+
+
+@contextlib.contextmanager
+def open_rig(rig_arg: str) -> Iterator:
+    """The rig config; for ``sim`` the simulators run in-process on free ports meanwhile."""
+    from devices.config import load_rig
+
+    rig = load_rig(rig_arg)
+    if rig_arg != "sim":
+        yield rig
+        return
+    from devices.sim.stage import StageSimulator
+    from devices.sim.turntable import TurntableSimulator
+
+    with TurntableSimulator(port=0) as tt, StageSimulator(port=0) as st:
+        rig = rig.with_settings("turntable", host="127.0.0.1", port=tt.port)
+        rig = rig.with_settings("stage", port=st.url)
+        yield rig
+
+
+def run(args, out) -> dict:
+    if args.action == "move" and args.to is None:
+        raise ConfigError("move: --to is required")
+    if args.action != "move" and args.to is not None:
+        raise ConfigError(f"{args.action}: --to only goes with move")
+    # The drivers turn every pymodbus failure into one clear error; its own log is noise here.
+    logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
+    with open_rig(args.rig) as rig:
+        axis = rig.build(args.role)
+        axis.connect()
+        try:
+            if args.action == "status":
+                st = axis.status()
+            elif args.action == "home":
+                st = _interruptible(axis, lambda: axis.home(timeout=args.timeout))
+            else:
+                st = _interruptible(axis, lambda: axis.move_to(args.to, timeout=args.timeout))
+        finally:
+            axis.close()
+    result = {
+        "role": args.role,
+        "driver": rig.roles[args.role].driver,
+        "units": axis.units,
+        **asdict(st),
+    }
+    flags = [n for n in ("moving", "in_position", "homed", "alarm") if result[n]]
+    out.say(f"{args.role}: {st.position:g} {axis.units}  ({', '.join(flags) or 'idle'})")
+    if st.alarm:
+        out.say(f"  alarm code {st.alarm_code}")
+    return result
+
+
+def _interruptible(axis, action):
+    """Run a move; Ctrl-C stops the axis before the interrupt goes on."""
+    try:
+        return action()
+    except KeyboardInterrupt:
+        axis.stop()
+        raise
