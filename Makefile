@@ -20,7 +20,7 @@ setup: $(BIN)/brdflab
 # compare it with a real MERL material decoded from the shared Neural-BRDF networks.
 run: setup
 	@mkdir -p $(OUT)
-	$(BIN)/brdflab synth ggx --param roughness=0.15 --param albedo=0.3,0.2,0.1 --out $(OUT)/ggx.binary
+	$(BIN)/brdflab synth ggx --param roughness=0.15 --param fresnel=gold --param diffuse=0.05 --out $(OUT)/ggx.binary
 	$(BIN)/brdflab info $(OUT)/ggx.binary
 	$(BIN)/brdflab render $(OUT)/ggx.binary --view sphere --out $(OUT)/ggx-sphere.png
 	$(BIN)/brdflab render $(OUT)/ggx.binary --view slice --out $(OUT)/ggx-slice.png

@@ -350,6 +350,21 @@ def auto_exposure(img: np.ndarray, *, percentile: float = 99.0) -> float:
     return 1.0 / float(np.percentile(lit, percentile)) if lit.size else 1.0
 
 
+def log_compress(img: np.ndarray, *, percentile: float = 5.0) -> np.ndarray:
+    """``log(1 + f / f_ref)``, f_ref a low percentile of the positive values, for images
+    whose range spans decades (a specular slice: a peak of 10³ 1/sr over a 10⁻² body).
+
+    Parameters
+    ----------
+    img : ndarray, any shape, linear values (NaN allowed, kept)
+    """
+    positive = img[np.isfinite(img) & (img > 0)]
+    if positive.size == 0:
+        return img
+    ref = float(np.percentile(positive, percentile))
+    return np.log1p(np.clip(img, 0.0, None) / ref)
+
+
 def to_srgb8(
     img: np.ndarray, *, exposure: float = 1.0, auto: bool = True, percentile: float = 99.0
 ) -> np.ndarray:

@@ -59,7 +59,7 @@ def register(sub):
         "towards up (default 45,135: upper left)",
     )
     p.add_argument("--exposure", type=float, help="fixed exposure multiplier (default: automatic)")
-    p.add_argument("--scale", choices=preview.SCALES, default="log", help="polar: radial scale")
+    p.add_argument("--scale", choices=preview.SCALES, default="log", help="polar: radial scale; slice: value scale")
     p.add_argument(
         "--nearest",
         action="store_true",
@@ -90,6 +90,8 @@ def run(args, out) -> dict:
             result["light"] = [float(np.degrees(a)) for a in args.light]
         else:
             img = preview.slice_image(brdf, phi_d=np.radians(args.phi_d))
+            if args.scale == "log":
+                img = preview.log_compress(img)
             # Whole-pixel blocks per bin: the slice is a table, not a picture to smooth.
             k = max(1, size // max(img.shape[:2]))
             img = np.repeat(np.repeat(img, k, axis=0), k, axis=1)

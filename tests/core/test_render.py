@@ -182,3 +182,13 @@ def test_full_resolution_glossy_sphere(tmp_path):
     assert img.max() > 10 * img[img > 0].min()
     out = preview.write_png(tmp_path / "s.png", preview.to_srgb8(img))
     assert cv2.imread(str(out)).shape == (128, 128, 3)
+
+
+def test_log_compress_is_monotonic_and_keeps_missing():
+    from core.preview import log_compress
+
+    img = np.array([[0.01, 0.1, 1.0, 1000.0, np.nan]])
+    out = log_compress(img, percentile=0.0)
+    assert np.all(np.diff(out[0, :4]) > 0)
+    assert out[0, 0] == pytest.approx(np.log(2.0))  # the reference value maps to log 2
+    assert np.isnan(out[0, 4])
