@@ -59,7 +59,9 @@ def register(sub):
         "towards up (default 45,135: upper left)",
     )
     p.add_argument("--exposure", type=float, help="fixed exposure multiplier (default: automatic)")
-    p.add_argument("--scale", choices=preview.SCALES, default="log", help="polar: radial scale; slice: value scale")
+    p.add_argument(
+        "--scale", choices=preview.SCALES, default="log", help="polar: radial; slice: values"
+    )
     p.add_argument(
         "--nearest",
         action="store_true",
