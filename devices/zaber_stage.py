@@ -86,6 +86,8 @@ class ZaberStage:
         self.name = name
         self.target: float | None = None
         self.sent: list[bytes] = []  # every command line written, for logs and tests
+        self.reconnect_count = 0
+        self._opened_once = False
         self._port: serial.SerialBase | None = None
         self._homing = False
         self._stopped = threading.Event()
@@ -178,6 +180,8 @@ class ZaberStage:
                 )
             except (serial.SerialException, OSError, ValueError) as err:
                 raise DeviceConnectionError(f"{self.name}: cannot open {self.url}: {err}") from err
+            self.reconnect_count += self._opened_once
+            self._opened_once = True
         return self._port
 
     def _drop_port(self) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 import threading
 from collections.abc import Callable
 
@@ -71,5 +72,18 @@ def serve(args, out, wait: Callable[[], None]) -> dict:
         sim.stop()
 
 
+def _wait_for_signal() -> None:
+    """Block until Ctrl-C or SIGTERM (a service manager's stop), both as KeyboardInterrupt."""
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        threading.Event().wait()
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def run(args, out) -> dict:
-    return serve(args, out, threading.Event().wait)
+    return serve(args, out, _wait_for_signal)

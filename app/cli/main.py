@@ -18,7 +18,17 @@ from core.errors import BrdflabError
 from .output import Output
 
 # Command modules, in the order ``brdflab --help`` lists them.
-COMMANDS = ("gui", "info", "synth", "import_nbrdf", "corpus", "compare", "render")
+COMMANDS = (
+    "gui",
+    "info",
+    "synth",
+    "import_nbrdf",
+    "corpus",
+    "compare",
+    "render",
+    "sim",
+    "device",
+)
 
 
 class _Parser(argparse.ArgumentParser):

@@ -86,7 +86,7 @@ class StageSimulator:
         self._slave: int | None = None
         self._pty_buf = bytearray()
         self._wake_r, self._wake_w = -1, -1
-        self._drop = False
+        self._drop: threading.Event | None = None
 
     # -- lifecycle ----------------------------------------------------------------------------
     def start(self) -> StageSimulator:
@@ -168,10 +168,12 @@ class StageSimulator:
             self.axis.reset_alarm()
 
     def drop_connections(self) -> None:
-        """Close every TCP client from the server side."""
+        """Close every TCP client from the server side; returns once they are closed."""
+        done = threading.Event()
         with self._lock:
-            self._drop = True
+            self._drop = done
         os.write(self._wake_w, b"d")
+        done.wait(5)
 
     # -- loop ---------------------------------------------------------------------------------
     def _loop(self) -> None:
@@ -200,11 +202,12 @@ class StageSimulator:
 
     def _maybe_drop(self) -> None:
         with self._lock:
-            drop, self._drop = self._drop, False
-        if drop:
+            drop, self._drop = self._drop, None
+        if drop is not None:
             for sock in list(self._clients):
                 sock.close()
             self._clients.clear()
+            drop.set()
 
     def _serve_client(self, sock: socket.socket) -> None:
         try:

@@ -113,6 +113,7 @@ class TurntableSimulator:
         self._loop: asyncio.AbstractEventLoop | None = None
         self._server: ModbusTcpServer | None = None
         self._thread: threading.Thread | None = None
+        self._image: list[int] = []
         self._first, count = self.map.block()
         self._registers = count
 
@@ -189,7 +190,9 @@ class TurntableSimulator:
             return [r for r in self.requests if r.is_write]
 
     def registers(self) -> list[int]:
-        """A snapshot of the register block as a client would read it now."""
+        """A snapshot of the register block as a client would read it now (after start)."""
+        if self._server is None:
+            raise RuntimeError("the simulator is not running")
         with self._lock:
             regs = self._image
             self._refresh(regs)

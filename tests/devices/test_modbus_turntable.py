@@ -247,3 +247,10 @@ def test_drive_that_ignores_the_move_is_caught_after_the_grace(
     with pytest.raises(DeviceError, match="move ended at 0 deg, 10 deg from the target"):
         turntable.move_to(10.0)
     assert clock.monotonic() - t0 >= turntable.start_grace_s
+
+
+def test_simulator_register_image_follows_the_model(turntable, turntable_sim):
+    turntable.move_to(-1.0)
+    regs = turntable_sim.registers()
+    assert regs[2:4] == [0xFFFF, 0x10000 - 100]  # actual = -100 counts
+    assert regs[6] == 0b0010  # in position, not moving, not homed, no alarm

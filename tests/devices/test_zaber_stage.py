@@ -148,8 +148,12 @@ def test_tcp_drop_mid_move_reopens_and_rereads(stage_sim, clock):
         axis.start_move(40.0)
         clock.advance(1.0)
         stage_sim.drop_connections()
+        n = len(axis.sent)
         st = axis.wait()
         assert st.position == pytest.approx(40.0)
+        assert axis.reconnect_count == 1
+        # After reopening, the stage goes on by re-reading the position: polls only, no resend.
+        assert set(axis.sent[n:]) == {b"/1 1 get pos\n"}
 
 
 def test_info_and_alert_lines_are_skipped(stage_sim, clock):
