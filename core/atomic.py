@@ -21,8 +21,11 @@ def atomic_write(path: str | os.PathLike, *chunks: bytes | memoryview) -> Path:
         The target folder does not exist.
     """
     path = Path(path)
+    if path.is_dir():
+        raise BrdflabError(f"{path}: is a folder; give a file name")
     if not path.parent.is_dir():
-        raise BrdflabError(f"{path}: cannot write, folder {path.parent} does not exist")
+        what = "is not a folder" if path.parent.exists() else "does not exist"
+        raise BrdflabError(f"{path}: cannot write, {path.parent} {what}")
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     try:
         with open(tmp, "wb") as f:
@@ -31,6 +34,8 @@ def atomic_write(path: str | os.PathLike, *chunks: bytes | memoryview) -> Path:
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
+    except OSError as err:
+        raise BrdflabError(f"{path}: cannot write: {err.strerror or err}") from None
     finally:
         tmp.unlink(missing_ok=True)
     fsync_dir(path.parent)

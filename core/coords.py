@@ -1,8 +1,11 @@
 """Rusinkiewicz half/diff coordinates, exactly as MERL's reference reader converts them.
 
 Directions are unit vectors in the local shading frame (z = surface normal).
-The only departure from ``BRDFRead.cpp`` is that cosines are clipped to
-[-1, 1] before ``acos``, so rounding never turns a direction into NaN.
+The arithmetic follows ``BRDFRead.cpp`` operation for operation (Rodrigues'
+rotation included), with two departures: cosines are clipped to [-1, 1] before
+``acos``, so rounding never turns a direction into NaN, and numpy's vectorised
+``cos``/``acos``/``atan2`` may differ from the C library's by an ulp — which moves a
+lookup to the neighbouring bin only for inputs within a few ulps of a bin edge.
 """
 
 from __future__ import annotations
@@ -18,14 +21,15 @@ def _rotate_z(v: np.ndarray, angle: np.ndarray) -> np.ndarray:
     """Rotate vectors (N, 3) about z by ``angle`` (N,): Rodrigues' formula for that axis."""
     c, s = np.cos(angle), np.sin(angle)
     x, y, z = v[:, 0], v[:, 1], v[:, 2]
-    return np.stack([x * c - y * s, x * s + y * c, z], axis=-1)
+    # z·c + z·(1 − c), not z: the reference's general formula rounds this way.
+    return np.stack([x * c - y * s, x * s + y * c, z * c + z * (1.0 - c)], axis=-1)
 
 
 def _rotate_y(v: np.ndarray, angle: np.ndarray) -> np.ndarray:
     """Rotate vectors (N, 3) about y by ``angle`` (N,)."""
     c, s = np.cos(angle), np.sin(angle)
     x, y, z = v[:, 0], v[:, 1], v[:, 2]
-    return np.stack([x * c + z * s, y, z * c - x * s], axis=-1)
+    return np.stack([x * c + z * s, y * c + y * (1.0 - c), z * c - x * s], axis=-1)
 
 
 def half_diff(

@@ -31,6 +31,8 @@ import numpy as np
 from .errors import ConfigError
 
 HALF_PI = np.pi / 2
+#: Largest bin count per axis (also the bound ``core.merl`` accepts in a file header).
+MAX_BINS = 4096
 TABULATION = "lower-edge"
 
 
@@ -51,8 +53,10 @@ class Grid:
     def __post_init__(self) -> None:
         for name in ("n_th", "n_td", "n_pd"):
             value = getattr(self, name)
-            if not isinstance(value, int | np.integer) or value < 1:
-                raise ValueError(f"grid size {name} must be a positive integer, got {value!r}")
+            if not isinstance(value, int | np.integer) or not 1 <= value <= MAX_BINS:
+                raise ValueError(
+                    f"grid size {name} must be an integer in 1..{MAX_BINS}, got {value!r}"
+                )
 
     @property
     def shape(self) -> tuple[int, int, int]:

@@ -16,7 +16,7 @@ import numpy as np
 from .atomic import atomic_write
 from .brdf import TabulatedBrdf
 from .errors import BrdflabError, FormatError
-from .grid import Grid
+from .grid import MAX_BINS, Grid
 
 SCALE = np.array([1.0 / 1500.0, 1.15 / 1500.0, 1.66 / 1500.0])
 HEADER = np.dtype("<i4")
@@ -54,7 +54,7 @@ def load(path: str | os.PathLike, *, require_merl_dims: bool = False) -> Tabulat
     if len(data) < 12:
         raise FormatError(f"{path}: truncated header ({len(data)} bytes, a MERL file needs 12)")
     dims = np.frombuffer(data, HEADER, count=3)
-    if np.any(dims < 1) or np.any(dims > 4096):
+    if np.any(dims < 1) or np.any(dims > MAX_BINS):
         raise FormatError(f"{path}: implausible dimensions {tuple(int(d) for d in dims)}")
     grid = Grid(*(int(d) for d in dims))
     if require_merl_dims and grid.shape != (90, 90, 180):

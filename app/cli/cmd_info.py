@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
-
 from core import merl
 
 
@@ -31,7 +29,6 @@ def summarize(brdf) -> dict:
         "min": vals.min(axis=1).tolist() if finite_any else None,
         "max": vals.max(axis=1).tolist() if finite_any else None,
         "mean": vals.mean(axis=1).tolist() if finite_any else None,
-        "negative_bins": int(np.sum(np.any(brdf.values < 0, axis=0))),
     }
 
 

@@ -10,6 +10,7 @@ from core import merl, preview
 
 VIEWS = ("sphere", "slice", "polar")
 #: Image size of each view when --size is not given (polar: width; slice: at least this).
+MAX_SIZE = 16384
 DEFAULT_SIZE = {"sphere": 256, "slice": 360, "polar": 512}
 
 
@@ -18,8 +19,25 @@ def _positive_int(text: str) -> int:
         value = int(text)
     except ValueError:
         value = 0
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    if not 1 <= value <= MAX_SIZE:
+        raise argparse.ArgumentTypeError(f"expected an integer in 1..{MAX_SIZE}, got {text!r}")
+    return value
+
+
+def _finite_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = np.nan
+    if not np.isfinite(value):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    value = _finite_float(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
     return value
 
 
@@ -48,8 +66,12 @@ def register(sub):
     p.add_argument(
         "--size", type=_positive_int, help="pixels: sphere 256, slice 360, polar width 512"
     )
-    p.add_argument("--theta-i", type=float, default=30.0, help="polar: incidence angle, degrees")
-    p.add_argument("--phi-d", type=float, default=90.0, help="slice: phiD of the slice, degrees")
+    p.add_argument(
+        "--theta-i", type=_finite_float, default=30.0, help="polar: incidence angle, degrees"
+    )
+    p.add_argument(
+        "--phi-d", type=_finite_float, default=90.0, help="slice: phiD of the slice, degrees"
+    )
     p.add_argument(
         "--light",
         type=_light,
@@ -58,7 +80,9 @@ def register(sub):
         help="sphere: light direction in degrees, theta from the view, phi from image right "
         "towards up (default 45,135: upper left)",
     )
-    p.add_argument("--exposure", type=float, help="fixed exposure multiplier (default: automatic)")
+    p.add_argument(
+        "--exposure", type=_positive_float, help="fixed exposure multiplier (default: automatic)"
+    )
     p.add_argument(
         "--scale", choices=preview.SCALES, default="log", help="polar: radial; slice: values"
     )

@@ -41,11 +41,21 @@ class _Parser(argparse.ArgumentParser):
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="brdflab", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=_version())
+    # Also accepted before the command; SUPPRESS keeps the command's own default.
+    parser.add_argument(
+        "--json", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS
+    )
     sub = parser.add_subparsers(dest="command", parser_class=_Parser, metavar="COMMAND")
     for name in COMMANDS:
         module = importlib.import_module(f"app.cli.cmd_{name}")
         cmd = module.register(sub)
-        cmd.add_argument("--json", action="store_true", help="machine-readable output on stdout")
+        # SUPPRESS on both parsers: a subparser default would undo a --json given before it.
+        cmd.add_argument(
+            "--json",
+            action="store_true",
+            default=argparse.SUPPRESS,
+            help="machine-readable output on stdout",
+        )
     return parser
 
 
@@ -63,19 +73,28 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     if not argv:
         argv = ["gui"]
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as done:  # usage errors, --help, --version: a status, not an exception
+        return int(done.code or 0)
     out = Output(json_mode=getattr(args, "json", False))
     try:
         result = args.func(args, out)
     except BrdflabError as err:
         return out.fail(str(err))
+    except MemoryError:
+        return out.fail("not enough memory for this request (try smaller sizes)")
     except KeyboardInterrupt:
         return out.fail("interrupted", status=130)
     except OSError as err:
         # Files the user named: missing, unreadable, disk full. One line, no traceback.
         where = f"{err.filename}: " if err.filename else ""
         return out.fail(f"{where}{err.strerror or err}")
-    out.finish(result)
+    try:
+        out.finish(result)
+    except BrokenPipeError:
+        # The reader (e.g. `| head`) left; that is not an error of ours.
+        sys.stderr.close()
     return 0
 
 

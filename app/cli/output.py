@@ -10,6 +10,19 @@ from typing import Any
 import numpy as np
 
 
+def _finite(obj: Any) -> Any:
+    """NaN and ±inf become null: JSON has no spelling for them."""
+    if isinstance(obj, float | np.floating):
+        return float(obj) if np.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_finite(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _finite(obj.tolist())
+    return obj
+
+
 def _jsonable(obj: Any) -> Any:
     if isinstance(obj, np.generic):
         return obj.item()
@@ -64,7 +77,10 @@ class Output:
 
     def finish(self, result: dict | None) -> None:
         if self.json_mode:
-            print(json.dumps(result or {}, default=_jsonable, indent=None), file=self.stream)
+            print(
+                json.dumps(_finite(result or {}), default=_jsonable, allow_nan=False),
+                file=self.stream,
+            )
 
     def fail(self, message: str, *, status: int = 2) -> int:
         message = " ".join(str(message).split())  # one line, whatever the cause wrote

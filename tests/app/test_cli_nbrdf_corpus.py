@@ -251,6 +251,5 @@ def test_corpus_errors_are_one_line(capsys, tmp_path, argv, message):
 
 
 def test_corpus_needs_a_subcommand(capsys):
-    with pytest.raises(SystemExit) as exc:
-        main(["corpus"])
-    assert exc.value.code == 2 and "SUBCOMMAND" in capsys.readouterr().err
+    assert main(["corpus"]) == 2
+    assert "SUBCOMMAND" in capsys.readouterr().err
