@@ -6,17 +6,16 @@ Positions are degrees; the :class:`~devices.modbus_map.RegisterMap` converts to 
 
 from __future__ import annotations
 
-import threading
-
+from .axis_base import PolledAxis
 from .clock import RealClock
-from .errors import DeviceAlarmError, DeviceError, DeviceTimeoutError, MoveStoppedError
+from .errors import DeviceAlarmError, DeviceError, MoveStoppedError
 from .modbus_map import RegisterMap, int32_to_registers, registers_to_int32
 from .modbus_transport import ModbusTransport
 from .protocols import AxisStatus, Clock, SoftLimits
 from .settings import Section
 
 
-class ModbusTurntable:
+class ModbusTurntable(PolledAxis):
     """A rotary axis behind a Modbus register map (a :class:`~devices.protocols.RotaryAxis`).
 
     Parameters
@@ -64,19 +63,18 @@ class ModbusTurntable:
         self.transport = transport
         self.map = register_map or RegisterMap()
         self.limits = limits
-        self.clock = clock or RealClock()
+        self._init_axis(
+            clock=clock or RealClock(),
+            poll_s=poll_s,
+            move_timeout_s=move_timeout_s,
+            home_timeout_s=home_timeout_s,
+            name=name,
+        )
         self.speed_deg_s = speed_deg_s
-        self.poll_s = poll_s
-        self.move_timeout_s = move_timeout_s
-        self.home_timeout_s = home_timeout_s
         self.tolerance_deg = tolerance_deg
         self.start_grace_s = start_grace_s
-        self.name = name
         self._commanded_at = 0.0
-        self.target: float | None = None
         self.last_position: float | None = None
-        self._homing = False
-        self._stopped = threading.Event()
         transport.name = name
         transport.on_reconnect = self._after_reconnect
 
@@ -89,13 +87,6 @@ class ModbusTurntable:
     def close(self) -> None:
         """Close the link; the drive keeps doing what it was told."""
         self.transport.close()
-
-    def __enter__(self) -> ModbusTurntable:
-        self.connect()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
     def _after_reconnect(self) -> None:
         # The arm may have moved (or stopped) while the link was down: never go on from a
@@ -146,8 +137,7 @@ class ModbusTurntable:
                 f"{self.name}: speed {self.speed_deg_s} deg/s does not fit the speed register"
             )
         self._raise_if_alarm(self.status())
-        self._stopped.clear()
-        self._homing = False
+        self._begin_move()
         self.transport.write(
             self.map.address("target"), int32_to_registers(counts, self.map.word_order)
         )
@@ -156,45 +146,15 @@ class ModbusTurntable:
         self.target = degrees
         self._commanded_at = self.clock.monotonic()
 
-    def wait(self, *, timeout: float | None = None) -> AxisStatus:
-        """Poll until the move ends; raise on alarm, on stop short of target, or after timeout."""
-        limit = (
-            timeout
-            if timeout is not None
-            else (self.home_timeout_s if self._homing else self.move_timeout_s)
-        )
-        deadline = self.clock.monotonic() + limit
-        while True:
-            st = self.status()
-            self._raise_if_alarm(st)
-            idle = not st.moving and (st.in_position or self._stopped.is_set())
-            if idle and not self._not_started(st):
-                return self._finished(st)
-            if self.clock.monotonic() >= deadline:
-                what = "homing" if self._homing else f"move to {self.target:g} deg"
-                raise DeviceTimeoutError(
-                    f"{self.name}: {what} not finished after {limit:g} s "
-                    f"(at {st.position:g} deg, moving={st.moving})"
-                )
-            self.clock.sleep(self.poll_s)
-
-    def move_to(self, target: float, *, timeout: float | None = None) -> AxisStatus:
-        """Move to ``target`` degrees and wait until in position."""
-        self.start_move(target)
-        return self.wait(timeout=timeout)
-
     def home(self, *, timeout: float | None = None) -> AxisStatus:
         """Send the home command and wait until the drive reports homed."""
         self._raise_if_alarm(self.status())
-        self._stopped.clear()
-        self._homing = True
-        self.target = None
+        self._begin_home()
         self.transport.write(self.map.address("command"), [self.map.commands.home])
         return self.wait(timeout=timeout)
 
-    def stop(self) -> None:
-        """Write the stop command; no limit or alarm check comes first, reconnects if needed."""
-        self._stopped.set()
+    def _send_stop(self) -> None:
+        """Write the stop command."""
         self.transport.write(self.map.address("command"), [self.map.commands.stop])
 
     def reset_alarm(self) -> AxisStatus:
@@ -203,6 +163,14 @@ class ModbusTurntable:
         return self.status()
 
     # -- helpers ------------------------------------------------------------------------------
+    def _idle(self, st: AxisStatus) -> bool:
+        """Not moving and in position (or stopped), unless the drive has not started yet."""
+        idle = not st.moving and (st.in_position or self._stopped.is_set())
+        return idle and not self._not_started(st)
+
+    def _timeout_detail(self, st: AxisStatus) -> str:
+        return f", moving={st.moving}"
+
     def _not_started(self, st: AxisStatus) -> bool:
         """Idle and in position at the old place, just after the command: the drive lags."""
         return (

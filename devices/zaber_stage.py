@@ -12,6 +12,7 @@ import time
 
 import serial
 
+from .axis_base import PolledAxis
 from .clock import RealClock
 from .errors import (
     DeviceAlarmError,
@@ -27,7 +28,7 @@ from .settings import Section
 from .zaber_ascii import NO_REFERENCE, Reply, command_line, is_message, parse_reply
 
 
-class ZaberStage:
+class ZaberStage(PolledAxis):
     """A linear axis on a Zaber ASCII device (satisfies :class:`~devices.protocols.LinearAxis`).
 
     Parameters
@@ -78,19 +79,18 @@ class ZaberStage:
         self.baudrate = baudrate
         self.timeout_s = timeout_s
         self.retries = retries
-        self.clock = clock or RealClock()
-        self.poll_s = poll_s
-        self.move_timeout_s = move_timeout_s
-        self.home_timeout_s = home_timeout_s
+        self._init_axis(
+            clock=clock or RealClock(),
+            poll_s=poll_s,
+            move_timeout_s=move_timeout_s,
+            home_timeout_s=home_timeout_s,
+            name=name,
+        )
         self.tolerance_mm = tolerance_mm
-        self.name = name
-        self.target: float | None = None
         self.sent: list[bytes] = []  # every command line written, for logs and tests
         self.reconnect_count = 0
         self._opened_once = False
         self._port: serial.SerialBase | None = None
-        self._homing = False
-        self._stopped = threading.Event()
         self._lock = threading.RLock()  # one exchange at a time; stop() waits at most one reply
 
     # -- link ---------------------------------------------------------------------------------
@@ -104,13 +104,6 @@ class ZaberStage:
         """Close the port (idempotent); the stage keeps doing what it was told."""
         with self._lock:
             self._drop_port()
-
-    def __enter__(self) -> ZaberStage:
-        self.connect()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
     # -- one exchange -------------------------------------------------------------------------
     def command(self, text: str, *, axis: int | None = None, check: bool = True) -> Reply:
@@ -229,47 +222,18 @@ class ZaberStage:
         mm = self.limits.check(target, axis=self.name, units="mm")
         steps = round(mm * self.microsteps_per_mm)
         self._raise_if_alarm(self.status())
-        self._stopped.clear()
-        self._homing = False
+        self._begin_move()
         self.target = mm
         self.command(f"move abs {steps}", axis=self.axis)
 
-    def wait(self, *, timeout: float | None = None) -> AxisStatus:
-        """Poll until IDLE; raise on a fault flag, on a stop short of target, or after timeout."""
-        limit = (
-            timeout
-            if timeout is not None
-            else (self.home_timeout_s if self._homing else self.move_timeout_s)
-        )
-        deadline = self.clock.monotonic() + limit
-        while True:
-            st = self.status()
-            self._raise_if_alarm(st)
-            if not st.moving:
-                return self._finished(st)
-            if self.clock.monotonic() >= deadline:
-                what = "homing" if self._homing else f"move to {self.target:g} mm"
-                raise DeviceTimeoutError(
-                    f"{self.name}: {what} not finished after {limit:g} s (at {st.position:g} mm)"
-                )
-            self.clock.sleep(self.poll_s)
-
-    def move_to(self, target: float, *, timeout: float | None = None) -> AxisStatus:
-        """Move to ``target`` millimetres and wait until IDLE there."""
-        self.start_move(target)
-        return self.wait(timeout=timeout)
-
     def home(self, *, timeout: float | None = None) -> AxisStatus:
         """Send ``home`` to the device and wait until IDLE and referenced."""
-        self._stopped.clear()
-        self._homing = True
-        self.target = None
+        self._begin_home()
         self.command("home")
         return self.wait(timeout=timeout)
 
-    def stop(self) -> None:
-        """Send ``stop`` to the whole device: no limit or state check, retried, reopens the port."""
-        self._stopped.set()
+    def _send_stop(self) -> None:
+        """Send ``stop`` to the whole device: retried, reopens the port."""
         self.command("stop", check=False)
 
     # -- helpers ------------------------------------------------------------------------------
