@@ -26,6 +26,9 @@ COMMANDS = (
     "corpus",
     "compare",
     "render",
+    "analyze",
+    "plan",
+    "evaluate",
     "sim",
     "device",
 )

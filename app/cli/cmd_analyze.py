@@ -1,0 +1,67 @@
+"""``brdflab analyze --corpus DIR --out DIR``: the CWB analysis and the plans it yields."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from core import corpus as corpora
+from core import cwb_solve, lincomb
+from core.cwb import DOMAINS, analyze
+
+
+def register(sub):
+    p = sub.add_parser(
+        "analyze",
+        help="CWB analysis of a corpus; writes the cwb and lincomb-800 plans",
+        description="Wavelet analysis of a corpus (Matusik et al. 2003, section 5) and the "
+        "sampling plans derived from it: cwb (one bin per CWB coefficient) and lincomb-N "
+        "(N constraints for the linear combination of corpus BRDFs).",
+    )
+    p.add_argument("--corpus", required=True, metavar="DIR", help="corpus folder (corpus build)")
+    p.add_argument("--out", required=True, metavar="DIR", help="plan folder to write into")
+    p.add_argument("--precision", type=float, default=0.03, help="per-BRDF precision (0.03)")
+    p.add_argument("--domain", choices=DOMAINS, default="linear", help="analysis domain")
+    p.add_argument("--lincomb-n", type=int, default=800, help="lincomb constraints (800)")
+    p.add_argument("--seed", type=int, default=0, help="random seed of the lincomb selection")
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args, out) -> dict:
+    c = corpora.load(args.corpus)
+    dest = Path(args.out)
+    dest.mkdir(parents=True, exist_ok=True)
+    started = time.monotonic()
+
+    def progress(done: int, name: str) -> None:
+        out.progress(done, len(c), "CWB analysis", started=started)
+
+    materials = ((name, c.values[i]) for i, name in enumerate(c.names))
+    cwb = analyze(
+        materials, c.grid, precision=args.precision, domain=args.domain, progress=progress
+    )
+    t_analysis = time.monotonic() - started
+    ident = {"corpus": str(c.path), "corpus_identity": c.identity, "materials": len(c)}
+    plan = cwb_solve.build_plan(cwb, name="cwb", meta=ident)
+    cwb_path = plan.save(dest / "cwb.npz")
+    out.say(
+        f"cwb: {plan.meta['cwb_size']:,} coefficients (median {np.median(cwb.counts):,.0f} per "
+        f"BRDF and channel), {plan.bins.size:,} bins to measure -> {cwb_path}"
+    )
+    out.say("  per level: " + ", ".join(f"{k}: {v:,}" for k, v in cwb.level_sizes().items()))
+    result = {
+        "corpus": str(c.path),
+        "materials": len(c),
+        "analysis_seconds": round(t_analysis, 1),
+        "cwb": {**plan.summary(), "file": str(cwb_path)},
+    }
+    if args.lincomb_n > 0:
+        name = f"lincomb-{args.lincomb_n}"
+        lc = lincomb.build_plan(c, args.lincomb_n, rng=np.random.default_rng(args.seed), name=name)
+        lc_path = lc.save(dest / f"{name}.npz")
+        out.say(f"{name}: {lc.n_samples} samples -> {lc_path}")
+        result["lincomb"] = {**lc.summary(), "file": str(lc_path)}
+    return result

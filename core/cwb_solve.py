@@ -1,0 +1,378 @@
+"""CWB sampling points and the sparse solve H C = G (Matusik et al. 2003, section 5).
+
+Choosing the points
+-------------------
+The paper needs "a set of sampling points that produce linearly independent
+equations", as many as CWB coefficients. We build one from the Haar tree, top down.
+Inside a box B of the non-standard decomposition, the mean of child octant o is
+
+    M_o = M_B + s^(-3/2) · Σ_{d ∈ D_B} (−1)^{|d ∧ o|} c_d
+
+(D_B the CWB details of B, s its side). Knowing ``need + |D_B|`` child means whose
+rows ``[1 | ±1 …]`` are independent determines B's details (and M_B if ``need``),
+and every child whose mean is not taken this way gets its mean from B instead. So
+each box picks that many children; a picked child with CWB content below it
+recurses with ``need = 1``, an unpicked one with ``need = 0``, a picked child without
+content costs one sample (a valid bin near its centre), and a picked child wholly
+outside the valid region costs nothing: its mean is known to be 0, since the CWB was
+learned on tables that are 0 there. The equations are square and independent by
+construction — one per CWB coefficient — and local, so the system is well
+conditioned. Measured points number |CWB| minus those free zero rows.
+
+Solving
+-------
+``H`` has one row per point (a bin, or a box mean for the free rows) and one column
+per CWB coefficient; entries are Haar basis values, ~|levels|·7 per row at most.
+``scipy.sparse.linalg.splu`` factors it once for the three channels. Coefficients
+outside the CWB are zero; the inverse transform gives the full table. Optionally the
+coarsest levels (0–2) come from a 16³ collapse of the samples, as the paper does.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from .brdf import TabulatedBrdf
+from .cwb import CwbAnalysis, from_domain, to_domain
+from .errors import ConfigError
+from .grid import Grid
+from .plans import Plan
+from .reconstruct import method
+from .wavelets import haar3, ihaar3, max_levels
+
+_POPCOUNT = np.array([bin(i).count("1") for i in range(8)])
+#: (−1)^{|d ∧ o|}: sign of sub-band d (1..7) on child octant o (0..7), bits (x, y, z) = (4, 2, 1).
+_SIGN = np.where(_POPCOUNT[np.arange(8)[:, None] & np.arange(8)[None, :]] % 2, -1.0, 1.0)
+_OCTANTS = np.array([[(o >> 2) & 1, (o >> 1) & 1, o & 1] for o in range(8)])
+
+
+@dataclass
+class CwbRows:
+    """The equations of a CWB plan: one per CWB coefficient.
+
+    Attributes
+    ----------
+    level : ndarray of int, shape (m,)
+        Resolution of each row's box: ``L`` (= log2 n) for a single bin, less for a box mean.
+    pos : ndarray of int, shape (m, 3)
+        Box position at that resolution (for ``level == L``, the voxel = bin index triple).
+    measured : ndarray of bool, shape (m,)
+        True for rows that are measurements; False for box means known to be 0.
+    """
+
+    level: np.ndarray
+    pos: np.ndarray
+    measured: np.ndarray
+
+
+def _detail_boxes(indices: np.ndarray, n: int) -> dict[tuple[int, int, int, int], int]:
+    """CWB details grouped by box: (level, px, py, pz) → bitmask of sub-bands (bit d = 1..7)."""
+    i, j, k = np.unravel_index(indices[indices > 0], (n, n, n))
+    m = np.maximum(np.maximum(i, j), k)
+    lev = np.floor(np.log2(m)).astype(int)
+    half = 1 << lev
+    bx, by, bz = (i >= half), (j >= half), (k >= half)
+    px, py, pz = i - bx * half, j - by * half, k - bz * half
+    d = bx * 4 + by * 2 + bz
+    boxes: dict[tuple[int, int, int, int], int] = {}
+    for key, sub in zip(zip(lev, px, py, pz, strict=True), d, strict=True):
+        key = tuple(int(v) for v in key)
+        boxes[key] = boxes.get(key, 0) | (1 << int(sub))
+    return boxes
+
+
+def _content(boxes: dict, levels: int) -> list[set[tuple[int, int, int]]]:
+    """Per level, the boxes with CWB details in them or anywhere below them."""
+    content: list[set[tuple[int, int, int]]] = [set() for _ in range(levels + 1)]
+    for lev, px, py, pz in boxes:
+        for up in range(lev + 1):
+            shift = lev - up
+            content[up].add((px >> shift, py >> shift, pz >> shift))
+    return content
+
+
+def _valid_pyramid(grid: Grid, n: int, levels: int) -> list[np.ndarray]:
+    """``pyr[ℓ]``: bool (2^ℓ,)*3, whether the box at level ℓ holds any valid bin."""
+    cube = np.zeros((n, n, n), dtype=bool)
+    cube[: grid.n_th, : grid.n_td, : grid.n_pd] = grid.valid
+    pyr = [cube]
+    for _ in range(levels):
+        c = pyr[-1]
+        h = c.shape[0] // 2
+        pyr.append(c.reshape(h, 2, h, 2, h, 2).any(axis=(1, 3, 5)))
+    return pyr[::-1]
+
+
+def _pick(rows: np.ndarray, order: list[list[int]], r: int) -> list[int]:
+    """Pick ``r`` independent rows, by class in ``order``, largest residual first."""
+    chosen: list[int] = []
+    basis: list[np.ndarray] = []
+    for cls in order:
+        cand = list(cls)
+        while cand and len(chosen) < r:
+            res = []
+            for o in cand:
+                v = rows[o].copy()
+                for q in basis:
+                    v -= (v @ q) * q
+                res.append(v)
+            norms = [float(np.linalg.norm(v)) for v in res]
+            best = int(np.argmax(norms))
+            if norms[best] < 1e-9:
+                break
+            chosen.append(cand.pop(best))
+            basis.append(res[best] / norms[best])
+        if len(chosen) == r:
+            break
+    if len(chosen) != r:
+        raise AssertionError("Haar rows of a box are always independent")  # pragma: no cover
+    return chosen
+
+
+def _centre_sample(valid: np.ndarray, lev: int, pos: tuple[int, int, int], n: int) -> tuple:
+    """A valid bin inside box ``pos`` of level ``lev``, nearest its centre."""
+    side = n >> lev
+    lo = np.array(pos) * side
+    sub = valid[lo[0] : lo[0] + side, lo[1] : lo[1] + side, lo[2] : lo[2] + side]
+    centre = (side - 1) / 2.0
+    idx = np.argwhere(sub)
+    best = idx[np.argmin(np.sum((idx - centre) ** 2, axis=1))]
+    return tuple(int(v) for v in lo + best)
+
+
+def select_rows(cwb: CwbAnalysis, *, progress: Callable[[int], None] | None = None) -> CwbRows:
+    """Choose one independent equation per CWB coefficient (module notes).
+
+    Parameters
+    ----------
+    cwb : CwbAnalysis
+        A Haar analysis; its ``indices`` must include the scaling coefficient (index 0).
+    progress : callable(boxes_done), keyword-only
+
+    Returns
+    -------
+    CwbRows
+    """
+    if cwb.wavelet != "haar":
+        raise ConfigError(f"the CWB solve needs Haar wavelets, this analysis used {cwb.wavelet!r}")
+    n = cwb.n
+    levels = max_levels(n)
+    indices = np.asarray(cwb.indices)
+    if indices.size == 0 or indices[0] != 0:
+        indices = np.union1d([0], indices)  # the mean is always solved for
+    boxes = _detail_boxes(indices, n)
+    content = _content(boxes, levels)
+    valid = _valid_pyramid(cwb.grid, n, levels)
+    rows_level: list[int] = []
+    rows_pos: list[tuple[int, int, int]] = []
+    rows_measured: list[bool] = []
+    stack: list[tuple[int, tuple[int, int, int], int]] = [(0, (0, 0, 0), 1)]
+    done = 0
+    while stack:
+        lev, pos, need = stack.pop()
+        mask = boxes.get((lev, *pos), 0)
+        subs = [d for d in range(1, 8) if mask >> d & 1]
+        r = need + len(subs)
+        child_lev = lev + 1
+        children = [
+            tuple(int(2 * p + b) for p, b in zip(pos, _OCTANTS[o], strict=True)) for o in range(8)
+        ]
+        has_content = [child_lev < levels and c in content[child_lev] for c in children]
+        is_free = [not valid[child_lev][c] for c in children]
+        picked: set[int] = set()
+        if r:
+            rows = np.column_stack(([np.ones(8)] if need else []) + [_SIGN[d] for d in subs])
+            free = [o for o in range(8) if is_free[o]]
+            rest = [o for o in range(8) if not is_free[o]]
+            picked = set(_pick(rows, [free, rest], r))
+        for o, child in enumerate(children):
+            if has_content[o]:
+                stack.append((child_lev, child, int(o in picked)))
+            elif o in picked:
+                if is_free[o]:
+                    rows_level.append(child_lev)
+                    rows_pos.append(child)
+                    rows_measured.append(False)
+                else:
+                    voxel = (
+                        child
+                        if child_lev == levels
+                        else _centre_sample(valid[levels], child_lev, child, n)
+                    )
+                    rows_level.append(levels)
+                    rows_pos.append(voxel)
+                    rows_measured.append(True)
+        done += 1
+        if progress is not None and done % 1000 == 0:
+            progress(done)
+    return CwbRows(
+        level=np.asarray(rows_level, dtype=np.int64),
+        pos=np.asarray(rows_pos, dtype=np.int64).reshape(-1, 3),
+        measured=np.asarray(rows_measured, dtype=bool),
+    )
+
+
+def design_matrix(rows: CwbRows, indices: np.ndarray, n: int) -> sp.csr_matrix:
+    """H: rows × CWB coefficients; entry = mean of the basis function over the row's box.
+
+    Parameters
+    ----------
+    rows : CwbRows
+    indices : ndarray of int64, sorted flat Mallat indices (the CWB, including 0)
+    n : int, cube side
+
+    Returns
+    -------
+    scipy.sparse.csr_matrix, shape (len(rows.level), len(indices))
+    """
+    levels = max_levels(n)
+    m = rows.level.size
+    # Every row sees the scaling function, column 0 (indices are sorted and hold 0).
+    r_idx, c_idx, vals = [np.arange(m)], [np.zeros(m, np.int64)], [np.full(m, n**-1.5)]
+    for lev in range(levels):
+        sel = np.flatnonzero(rows.level > lev)
+        if sel.size == 0:
+            continue
+        shift = rows.level[sel] - lev
+        box = rows.pos[sel] >> shift[:, None]
+        octant = (rows.pos[sel] >> (shift - 1)[:, None]) & 1
+        o = octant[:, 0] * 4 + octant[:, 1] * 2 + octant[:, 2]
+        half = 1 << lev
+        value = float(n >> lev) ** -1.5
+        for d in range(1, 8):
+            b = _OCTANTS[d]
+            flat = np.ravel_multi_index(tuple((box + b * half).T), (n, n, n))
+            col = np.searchsorted(indices, flat)
+            col = np.minimum(col, indices.size - 1)
+            hit = indices[col] == flat
+            r_idx.append(sel[hit])
+            c_idx.append(col[hit])
+            vals.append(value * _SIGN[d][o[hit]])
+    H = sp.csr_matrix(
+        (np.concatenate(vals), (np.concatenate(r_idx), np.concatenate(c_idx))),
+        shape=(m, indices.size),
+    )
+    return H
+
+
+def build_plan(cwb: CwbAnalysis, *, name: str = "cwb", meta: dict | None = None) -> Plan:
+    """A CWB plan: the measured rows' bins, plus what the solve needs in ``plan.data``."""
+    rows = select_rows(cwb)
+    n = cwb.n
+    indices = np.union1d([0], cwb.indices)
+    meas = rows.pos[rows.measured]
+    bins = cwb.grid.flat_index(meas[:, 0], meas[:, 1], meas[:, 2])
+    data = {
+        "cwb_indices": indices,
+        "cube_side": np.asarray([n]),
+        "row_level": rows.level,
+        "row_pos": rows.pos,
+        "row_measured": rows.measured,
+    }
+    info = {
+        "cwb_size": int(indices.size),
+        "free_rows": int((~rows.measured).sum()),
+        "domain": cwb.domain,
+        "wavelet": cwb.wavelet,
+        "precision": cwb.precision,
+        "level_sizes": {str(k): v for k, v in cwb.level_sizes().items()},
+        **(meta or {}),
+    }
+    return Plan(name, "cwb", cwb.grid, bins, data=data, meta=info)
+
+
+def _plan_parts(plan: Plan) -> tuple[CwbRows, np.ndarray, int, str]:
+    try:
+        rows = CwbRows(plan.data["row_level"], plan.data["row_pos"], plan.data["row_measured"])
+        return rows, plan.data["cwb_indices"], int(plan.data["cube_side"][0]), plan.meta["domain"]
+    except KeyError as err:
+        raise ConfigError(f"plan {plan.name} is not a CWB plan (no {err.args[0]})") from None
+
+
+def collapse_low_levels(
+    mapped: np.ndarray, rows: CwbRows, n: int, grid: Grid, *, side: int = 16
+) -> np.ndarray:
+    """Coarse coefficients (indices < ``side/2`` per axis) from a ``side``³ collapse.
+
+    Each cell of the collapsed grid gets the mean of the samples in it, times the
+    fraction of its bins that are valid (the rest are 0 in the analysis domain).
+    Empty cells take the mean of all samples. Returns the (side/2)³ corner of the
+    full cube's coefficients (levels 0–2 for side 16).
+    """
+    levels = max_levels(n)
+    cell = n // side
+    meas = rows.pos[rows.measured & (rows.level == levels)]
+    c = meas // cell
+    flat = np.ravel_multi_index(tuple(c.T), (side,) * 3)
+    sums = np.bincount(flat, weights=mapped, minlength=side**3)
+    counts = np.bincount(flat, minlength=side**3)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        means = np.where(counts > 0, sums / counts, mapped.mean() if mapped.size else 0.0)
+    cube = np.zeros((n, n, n), dtype=bool)
+    cube[: grid.n_th, : grid.n_td, : grid.n_pd] = grid.valid
+    frac = cube.reshape(side, cell, side, cell, side, cell).mean(axis=(1, 3, 5))
+    coarse = haar3((means.reshape((side,) * 3) * frac).astype(np.float32))
+    h = side // 2
+    return coarse[:h, :h, :h] * float(cell) ** 1.5
+
+
+@method("cwb")
+def cwb_method(
+    measured: TabulatedBrdf,
+    *,
+    plan: Plan | None = None,
+    low_levels: str = "solve",
+    **_: Any,
+) -> TabulatedBrdf:
+    """Reconstruct from a CWB plan's measured bins by the sparse solve (module notes).
+
+    Parameters
+    ----------
+    measured : TabulatedBrdf
+        Values at the plan's bins (all channels); NaN elsewhere.
+    plan : Plan, keyword-only
+        A plan from :func:`build_plan`.
+    low_levels : {"solve", "collapse"}, keyword-only
+        Take levels 0–2 from the solve, or from a 16³ collapse of the samples (the paper).
+    """
+    if plan is None:
+        raise ConfigError("the cwb method needs its plan (--plan)")
+    if low_levels not in ("solve", "collapse"):
+        raise ConfigError(f"low_levels must be solve or collapse, got {low_levels!r}")
+    rows, indices, n, domain = _plan_parts(plan)
+    grid = measured.grid
+    if grid != plan.grid:
+        raise ConfigError(f"plan {plan.name} is on a {plan.grid} grid, the data on {grid}")
+    meas = rows.pos[rows.measured]
+    mapped = to_domain(measured.values, grid, domain)[:, meas[:, 0], meas[:, 1], meas[:, 2]]
+    finite = np.all(np.isfinite(measured.values[:, meas[:, 0], meas[:, 1], meas[:, 2]]))
+    if not finite:
+        missing = int(np.sum(~np.isfinite(measured.values[:, meas[:, 0], meas[:, 1], meas[:, 2]])))
+        raise ConfigError(f"the cwb solve needs every plan bin measured; {missing} values missing")
+    H = design_matrix(rows, indices, n).tocsc()
+    lu = spla.splu(H)
+    out = np.empty((3, *grid.shape))
+    rhs = np.zeros(rows.level.size)
+    low = np.flatnonzero(np.max(np.unravel_index(indices, (n, n, n)), axis=0) < 8)
+    for c in range(3):
+        rhs[:] = 0.0
+        rhs[rows.measured] = mapped[c]
+        coeffs = lu.solve(rhs)
+        if low_levels == "collapse":
+            coarse = collapse_low_levels(mapped[c], rows, n, grid)
+            li, lj, lk = np.unravel_index(indices[low], (n, n, n))
+            coeffs[low] = coarse[li, lj, lk]
+        cube = np.zeros(n**3, dtype=np.float32)
+        cube[indices] = coeffs
+        full = ihaar3(cube.reshape((n,) * 3))
+        out[c] = full[: grid.n_th, : grid.n_td, : grid.n_pd]
+    values = from_domain(out, grid, domain)
+    if domain == "linear":
+        values = np.maximum(values, 0.0)  # ringing below zero is not a reflectance
+    return TabulatedBrdf(values, name=measured.name, meta={"low_levels": low_levels})

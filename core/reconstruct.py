@@ -1,0 +1,104 @@
+"""Reconstruction methods: from the measured bins of a session to a full table.
+
+Every method has the same signature, ``fn(measured, *, plan, corpus, **options)``:
+``measured`` is a :class:`TabulatedBrdf` holding values where they were measured and
+NaN elsewhere (per channel), and the result is a full table on the same grid, NaN
+only at physically invalid bins. Methods register themselves in :data:`METHODS`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from .brdf import TabulatedBrdf
+from .errors import ConfigError
+from .plans import Plan
+from .pullpush import pull_push
+
+Method = Callable[..., TabulatedBrdf]
+METHODS: dict[str, Method] = {}
+
+
+def method(name: str) -> Callable[[Method], Method]:
+    """Register a reconstruction method under ``name``."""
+
+    def register(fn: Method) -> Method:
+        METHODS[name] = fn
+        return fn
+
+    return register
+
+
+def reconstruct(
+    name: str,
+    measured: TabulatedBrdf,
+    *,
+    plan: Plan | None = None,
+    corpus: Any = None,
+    **options: Any,
+) -> TabulatedBrdf:
+    """Run the reconstruction method ``name`` (see :data:`METHODS`).
+
+    Raises
+    ------
+    ConfigError
+        Unknown method, or a method missing what it needs (a plan, a corpus).
+    """
+    load_methods()
+    if name not in METHODS:
+        raise ConfigError(f"unknown method {name!r}; choose from {', '.join(sorted(METHODS))}")
+    out = METHODS[name](measured, plan=plan, corpus=corpus, **options)
+    values = np.where(measured.grid.valid, out.values, np.nan)
+    return TabulatedBrdf(values, name=measured.name, meta={**out.meta, "method": name})
+
+
+def load_methods() -> None:
+    # Methods living in other modules register on import; importing here avoids cycles.
+    from . import cwb_solve, lincomb  # noqa: F401
+
+
+def sample(
+    truth: TabulatedBrdf,
+    plan: Plan,
+    *,
+    noise: float = 0.0,
+    rng: np.random.Generator | None = None,
+) -> TabulatedBrdf:
+    """What a scan at ``plan`` would measure of ``truth``: its values there, NaN elsewhere.
+
+    Parameters
+    ----------
+    truth : TabulatedBrdf
+    plan : Plan
+        Must be on the same grid.
+    noise : float, keyword-only
+        Relative standard deviation of multiplicative Gaussian noise, e.g. 0.02 for 2 %.
+    rng : numpy Generator, keyword-only
+        Needed when ``noise > 0``.
+    """
+    if plan.grid != truth.grid:
+        raise ConfigError(f"plan {plan.name} is on a {plan.grid} grid, the BRDF on {truth.grid}")
+    mask = plan.channel_mask()
+    values = np.where(mask, truth.values, np.nan)
+    if noise > 0:
+        if rng is None:
+            raise ValueError("noise needs an rng")
+        values = values * (1.0 + noise * rng.standard_normal(values.shape))
+    return TabulatedBrdf(values, name=truth.name, meta={"plan": plan.name, "noise": noise})
+
+
+@method("pullpush")
+def pullpush_method(measured: TabulatedBrdf, **_: Any) -> TabulatedBrdf:
+    """Pull-push (Gortler et al. 1996) per channel from the measured bins, in the linear domain.
+
+    Bins that are physically invalid carry no information and get weight 0; φd wraps.
+    """
+    v = measured.values
+    w = np.isfinite(v) & measured.grid.valid
+    out = np.empty_like(v)
+    for c in range(3):
+        out[c] = pull_push(np.where(w[c], v[c], 0.0), w[c].astype(float))
+    return TabulatedBrdf(out, name=measured.name)

@@ -1,0 +1,69 @@
+"""analyze → plan list/show → evaluate, end to end on a small synthetic corpus."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from app.cli.main import main
+
+
+@pytest.fixture
+def small_corpus(tmp_path_factory):
+    d = tmp_path_factory.mktemp("corpus")
+    assert (
+        main(["corpus", "build", "--source", "synthetic:8", "--grid", "16x16x32", "--out", str(d)])
+        == 0
+    )
+    return d
+
+
+def run_json(capsys, args):
+    capsys.readouterr()
+    code = main([*args, "--json"])
+    captured = capsys.readouterr()
+    return code, (json.loads(captured.out) if captured.out.strip() else None), captured.err
+
+
+def test_analyze_writes_a_cwb_plan_that_evaluate_uses(small_corpus, tmp_path, capsys, monkeypatch):
+    plans_dir = tmp_path / "plans"
+    monkeypatch.setenv("BRDFLAB_PLANS", str(plans_dir))
+    code, res, _ = run_json(
+        capsys,
+        ["analyze", "--corpus", str(small_corpus), "--out", str(plans_dir), "--lincomb-n", "0"],
+    )
+    assert code == 0
+    assert res["cwb"]["method"] == "cwb" and res["cwb"]["bins"] > 0
+    code, listing, _ = run_json(capsys, ["plan", "list"])
+    assert code == 0 and [p["name"] for p in listing["plans"]] == ["cwb"]
+    code, shown, _ = run_json(capsys, ["plan", "show", "cwb"])
+    assert code == 0 and sum(shown["bins_per_theta_h"]) == shown["bins"]
+
+    truth = tmp_path / "truth.binary"
+    assert (
+        main(
+            ["synth", "ggx", "--param", "roughness=0.3", "--grid", "16x16x32", "--out", str(truth)]
+        )
+        == 0
+    )
+    out = tmp_path / "rec.binary"
+    for m in ("cwb", "pullpush"):
+        code, res, _ = run_json(
+            capsys,
+            ["evaluate", "--truth", str(truth), "--plan", "cwb", "--method", m, "--out", str(out)],
+        )
+        assert code == 0, m
+        assert 0 <= res["relative_rms"] < 0.5 and res["samples"] == 3 * shown["bins"]
+    assert out.stat().st_size == 12 + 3 * 8 * 16 * 16 * 32
+
+
+def test_evaluate_errors_are_one_line(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("BRDFLAB_PLANS", str(tmp_path))
+    truth = tmp_path / "t.binary"
+    assert main(["synth", "lambert", "--grid", "16x16x32", "--out", str(truth)]) == 0
+    code, res, err = run_json(
+        capsys, ["evaluate", "--truth", str(truth), "--plan", "nope", "--method", "cwb"]
+    )
+    assert code == 2 and "no plan named 'nope'" in err and err.count("\n") == 1
+    assert res == {"error": err.split("error: ", 1)[1].strip()}
