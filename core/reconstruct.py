@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from .brdf import TabulatedBrdf
+from .cwb import from_domain, to_domain
 from .errors import ConfigError
 from .plans import Plan
 from .pullpush import pull_push
@@ -91,14 +92,21 @@ def sample(
 
 
 @method("pullpush")
-def pullpush_method(measured: TabulatedBrdf, **_: Any) -> TabulatedBrdf:
-    """Pull-push (Gortler et al. 1996) per channel from the measured bins, in the linear domain.
+def pullpush_method(measured: TabulatedBrdf, *, domain: str = "linear", **_: Any) -> TabulatedBrdf:
+    """Pull-push (Gortler et al. 1996) per channel from the measured bins.
+
+    Parameters
+    ----------
+    measured : TabulatedBrdf
+    domain : {"linear", "cosine", "log"}, keyword-only
+        Where to interpolate (``core.cwb.to_domain``); the result is mapped back.
 
     Bins that are physically invalid carry no information and get weight 0; φd wraps.
     """
-    v = measured.values
-    w = np.isfinite(v) & measured.grid.valid
-    out = np.empty_like(v)
+    grid = measured.grid
+    w = np.isfinite(measured.values) & grid.valid
+    mapped = to_domain(measured.values, grid, domain)
+    out = np.empty(mapped.shape)
     for c in range(3):
-        out[c] = pull_push(np.where(w[c], v[c], 0.0), w[c].astype(float))
-    return TabulatedBrdf(out, name=measured.name)
+        out[c] = pull_push(np.where(w[c], mapped[c], 0.0), w[c].astype(float))
+    return TabulatedBrdf(from_domain(out, grid, domain), name=measured.name)

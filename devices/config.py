@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from core.errors import ConfigError, FormatError
+from core.rig import Bench, nominal_bench
 
 from . import registry
 from .protocols import Clock, SoftLimits
@@ -55,13 +56,23 @@ class Geometry:
     light_arm_radius_mm
         Light to the arm's rotation axis (the sphere centre).
     light_arm_axis
-        Unit vector of the arm's rotation axis in the camera frame.
+        Unit vector of the arm's rotation axis in the camera frame (OpenCV: x right, y down,
+        z forward).
     exposure_ladder_s
         Exposure times of one HDR bracket, increasing.
     camera
         Nominal intrinsics.
     limits
         Soft limits of each axis role, in its units (degrees, millimetres).
+    light_arm_zero
+        Unit vector from the sphere centre towards the light at arm angle 0, in the camera
+        frame, perpendicular to the axis. Default: towards the camera, so that the arm angle
+        is the angle between light and camera seen from the sphere.
+    reference_albedo
+        Albedo of the white reference sphere (Lambertian), for the radiometric scale.
+    stage_sample_mm, stage_reference_mm
+        Stage positions that put the sample or the white reference sphere in view (None
+        without a stage).
     """
 
     sphere_diameter_mm: float
@@ -71,6 +82,27 @@ class Geometry:
     exposure_ladder_s: tuple[float, ...]
     camera: Intrinsics
     limits: Mapping[str, SoftLimits] = field(default_factory=dict)
+    light_arm_zero: tuple[float, float, float] = (0.0, 0.0, -1.0)
+    reference_albedo: float = 0.99
+    stage_sample_mm: float | None = None
+    stage_reference_mm: float | None = None
+
+    def bench(self) -> Bench:
+        """The nominal bench (:mod:`core.rig`): world frame = camera frame, sphere on axis."""
+        cam = self.camera
+        return nominal_bench(
+            sphere_diameter_mm=self.sphere_diameter_mm,
+            camera_distance_mm=self.camera_distance_mm,
+            light_arm_radius_mm=self.light_arm_radius_mm,
+            light_arm_axis=self.light_arm_axis,
+            light_arm_zero=self.light_arm_zero,
+            fx=cam.fx,
+            fy=cam.fy,
+            cx=cam.cx,
+            cy=cam.cy,
+            width=cam.width,
+            height=cam.height,
+        )
 
 
 @dataclass(frozen=True)
@@ -102,6 +134,8 @@ class RigConfig:
         kwargs: dict[str, Any] = {"clock": clock, "name": role}
         if role in AXIS_ROLES:
             kwargs["limits"] = self.geometry.limits[role]
+        else:  # a camera: the simulated one renders the bench this geometry describes
+            kwargs["geometry"] = self.geometry
         return factory(sec, **kwargs)
 
     def with_settings(self, role: str, **changes: Any) -> RigConfig:
@@ -188,10 +222,12 @@ def parse_rig(data: Mapping[str, Any], *, file: str = "rig.toml") -> RigConfig:
 
 
 def _geometry(sec: Section, roles: Mapping[str, RoleConfig]) -> Geometry:
-    axis = sec.floats("light_arm_axis", length=3)
-    norm = math.sqrt(sum(a * a for a in axis))
-    if norm == 0:
-        raise sec.error("light_arm_axis", "expected a non-zero vector, got [0, 0, 0]")
+    axis = _unit_vector(sec, "light_arm_axis")
+    zero = _unit_vector(sec, "light_arm_zero", (0.0, 0.0, -1.0))
+    if abs(sum(a * z for a, z in zip(axis, zero, strict=True))) > 1e-6:
+        raise sec.error(
+            "light_arm_zero", f"expected a direction perpendicular to light_arm_axis, got {zero}"
+        )
     cam = sec.table("camera", required=True)
     width = cam.int("width", min=1)
     height = cam.int("height", min=1)
@@ -221,14 +257,38 @@ def _geometry(sec: Section, roles: Mapping[str, RoleConfig]) -> Geometry:
         elif role in lim:
             raise lim.error(role, f"limits for a role this rig does not have ([{role}] missing)")
     lim.finish()
+    diameter = sec.float("sphere_diameter_mm", positive=True)
+    for key in ("camera_distance_mm", "light_arm_radius_mm"):
+        if sec.float(key, positive=True) <= diameter / 2:
+            raise sec.error(key, f"expected more than the sphere's radius ({diameter / 2:g} mm)")
+    stage_at: dict[str, float | None] = {}
+    for key in ("stage_sample_mm", "stage_reference_mm"):
+        if key in sec and "stage" not in roles:
+            raise sec.error(key, "a stage position for a rig without a [stage]")
+        value = sec.float(key, None) if key in sec else None
+        if value is not None and value not in limits["stage"]:
+            raise sec.error(key, f"{value:g} mm is outside the stage's soft limits")
+        stage_at[key] = value
     geometry = Geometry(
-        sphere_diameter_mm=sec.float("sphere_diameter_mm", positive=True),
+        sphere_diameter_mm=diameter,
         camera_distance_mm=sec.float("camera_distance_mm", positive=True),
         light_arm_radius_mm=sec.float("light_arm_radius_mm", positive=True),
-        light_arm_axis=(axis[0] / norm, axis[1] / norm, axis[2] / norm),
+        light_arm_axis=axis,
         exposure_ladder_s=sec.floats("exposure_ladder_s", positive=True, increasing=True),
         camera=intrinsics,
         limits=limits,
+        light_arm_zero=zero,
+        reference_albedo=sec.float("reference_albedo", 0.99, min=0.0, max=1.0),
+        **stage_at,
     )
     sec.finish()
     return geometry
+
+
+def _unit_vector(sec: Section, key: str, default: Any = None) -> tuple[float, float, float]:
+    """Three numbers read as a direction, normalised; the zero vector is an error."""
+    vec = sec.floats(key, length=3) if default is None else sec.floats(key, default, length=3)
+    norm = math.sqrt(sum(a * a for a in vec))
+    if norm == 0:
+        raise sec.error(key, "expected a non-zero vector, got [0, 0, 0]")
+    return (vec[0] / norm, vec[1] / norm, vec[2] / norm)

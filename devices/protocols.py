@@ -150,7 +150,7 @@ class LinearAxis(Axis, Protocol):
 
 @dataclass(frozen=True)
 class RawFrame:
-    """One raw exposure on disk, as a camera wrote it (sketch for the camera drivers).
+    """One raw exposure on disk, as a camera wrote it.
 
     Attributes
     ----------
@@ -169,7 +169,13 @@ class RawFrame:
 
 @runtime_checkable
 class Camera(Protocol):
-    """A camera that captures raw brackets to files (sketch; drivers come with issue 4b)."""
+    """A camera that captures raw brackets to files (drivers in :mod:`devices.cameras`).
+
+    ``capture_bracket`` raises :class:`~devices.errors.DeviceError` when it cannot capture
+    and :class:`~devices.errors.DeviceTimeoutError` when frames do not arrive in time. The
+    frames' ``exposure_s`` is the time the camera actually used (read back from the raw
+    where possible), which the HDR merge relies on.
+    """
 
     name: str
 

@@ -3,7 +3,9 @@
 A driver is a factory ``factory(settings, *, limits, clock, name) -> device`` where
 ``settings`` is a :class:`~devices.settings.Section` over the role's table (the factory reads
 its keys and calls ``settings.finish()`` so unknown keys are errors) and ``limits`` are the
-role's :class:`~devices.protocols.SoftLimits` from ``[geometry.limits]``. Factories do no I/O;
+role's :class:`~devices.protocols.SoftLimits` from ``[geometry.limits]``; camera factories
+get ``geometry`` (the rig's :class:`~devices.config.Geometry`) instead of ``limits``,
+``factory(settings, *, geometry, clock, name)``. Factories do no I/O;
 ``connect()`` does. A lab publishes its own driver from its package's ``pyproject.toml``::
 
     [project.entry-points."brdflab.devices"]
@@ -28,7 +30,9 @@ BUILTIN: dict[str, str] = {
     "modbus-tcp": "devices.modbus_turntable:from_tcp_settings",
     "modbus-rtu": "devices.modbus_turntable:from_rtu_settings",
     "zaber": "devices.zaber_stage:from_settings",
-    "sim": "devices.placeholder_camera:from_settings",
+    "sim": "devices.cameras.sim_camera:from_settings",
+    "tethered": "devices.cameras.tethered:from_settings",
+    "gphoto2": "devices.cameras.gphoto2_camera:from_settings",
 }
 
 

@@ -10,9 +10,9 @@ import pytest
 
 from core.errors import ConfigError, FormatError
 from devices import registry
+from devices.cameras.sim_camera import SimCamera
 from devices.config import builtin_rig, load_rig, parse_rig
 from devices.modbus_turntable import ModbusTurntable
-from devices.placeholder_camera import PlaceholderCamera
 from devices.protocols import SoftLimits
 from devices.zaber_stage import ZaberStage
 
@@ -39,7 +39,7 @@ def test_sim_rig_loads_and_builds_devices():
     assert isinstance(rig.build("turntable"), ModbusTurntable)
     stage = rig.build("stage")
     assert isinstance(stage, ZaberStage) and stage.url == "socket://127.0.0.1:5021"
-    assert isinstance(rig.build("camera"), PlaceholderCamera)
+    assert isinstance(rig.build("camera"), SimCamera)
     assert rig.snapshot()["geometry"]["limits"]["stage"] == [0.0, 90.0]
 
 
@@ -127,6 +127,9 @@ def test_optional_stage_and_its_limits(tmp_path):
     with pytest.raises(ConfigError, match=r"geometry\.limits\.stage: limits for a role"):
         parse_rig(data, file="r.toml")
     data["geometry"]["limits"].pop("stage")
+    with pytest.raises(ConfigError, match=r"geometry\.stage_sample_mm: a stage position for a rig"):
+        parse_rig(data, file="r.toml")
+    del data["geometry"]["stage_sample_mm"], data["geometry"]["stage_reference_mm"]
     assert "stage" not in parse_rig(data, file="r.toml").roles
 
 
