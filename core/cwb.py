@@ -116,15 +116,23 @@ def keep_largest(coeffs: np.ndarray, *, precision: float) -> np.ndarray:
     -------
     ndarray of int64, sorted flat indices.
     """
+    return keep_largest_many(coeffs, precisions=(precision,))[0]
+
+
+def keep_largest_many(coeffs: np.ndarray, *, precisions: tuple[float, ...]) -> list[np.ndarray]:
+    """:func:`keep_largest` for several precisions from one sort (sorted indices each)."""
     flat = coeffs.ravel()
     nz = np.flatnonzero(flat)
     if nz.size == 0:
-        return nz.astype(np.int64)
+        return [nz.astype(np.int64) for _ in precisions]
     energy = flat[nz].astype(np.float64) ** 2
     order = np.argsort(energy, kind="stable")
     dropped = np.cumsum(energy[order])
-    n_drop = int(np.searchsorted(dropped, precision**2 * dropped[-1], side="right"))
-    return np.sort(nz[order[n_drop:]]).astype(np.int64)
+    out = []
+    for p in precisions:
+        n_drop = int(np.searchsorted(dropped, p**2 * dropped[-1], side="right"))
+        out.append(np.sort(nz[order[n_drop:]]).astype(np.int64))
+    return out
 
 
 @dataclass
@@ -193,31 +201,52 @@ def analyze(
     -------
     CwbAnalysis
     """
+    return analyze_many(
+        brdfs, grid, precisions=(precision,), domain=domain, wavelet=wavelet, progress=progress
+    )[0]
+
+
+def analyze_many(
+    brdfs: Iterable[tuple[str, np.ndarray]],
+    grid: Grid,
+    *,
+    precisions: tuple[float, ...],
+    domain: str = "linear",
+    wavelet: str = "haar",
+    progress: Callable[[int, str], None] | None = None,
+) -> list[CwbAnalysis]:
+    """:func:`analyze` at several precisions from one pass (one transform per BRDF)."""
     n = cube_side(grid)
     transform = Transform(n, wavelet)
-    union = np.zeros(n**3, dtype=bool)
-    counts, names = [], []
+    unions = [np.zeros(n**3, dtype=bool) for _ in precisions]
+    counts: list[list[list[int]]] = [[] for _ in precisions]
+    names = []
     for done, (name, values) in enumerate(brdfs, start=1):
         mapped = to_domain(values, grid, domain)
-        row = []
+        rows: list[list[int]] = [[] for _ in precisions]
         for channel in mapped:
-            kept = keep_largest(transform.forward(embed(channel, n)), precision=precision)
-            union[kept] = True
-            row.append(kept.size)
-        counts.append(row)
+            coeffs = transform.forward(embed(channel, n))
+            for k, kept in enumerate(keep_largest_many(coeffs, precisions=precisions)):
+                unions[k][kept] = True
+                rows[k].append(kept.size)
+        for k in range(len(precisions)):
+            counts[k].append(rows[k])
         names.append(name)
         if progress is not None:
             progress(done, name)
-    return CwbAnalysis(
-        indices=np.flatnonzero(union).astype(np.int64),
-        n=n,
-        grid=grid,
-        counts=np.asarray(counts, dtype=np.int64).reshape(-1, 3),
-        names=names,
-        precision=precision,
-        domain=domain,
-        wavelet=wavelet,
-    )
+    return [
+        CwbAnalysis(
+            indices=np.flatnonzero(unions[k]).astype(np.int64),
+            n=n,
+            grid=grid,
+            counts=np.asarray(counts[k], dtype=np.int64).reshape(-1, 3),
+            names=list(names),
+            precision=p,
+            domain=domain,
+            wavelet=wavelet,
+        )
+        for k, p in enumerate(precisions)
+    ]
 
 
 def project(values: np.ndarray, cwb: CwbAnalysis) -> np.ndarray:

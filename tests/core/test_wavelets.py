@@ -86,3 +86,15 @@ def test_smooth_wavelet_transform_round_trips(rng):
     np.testing.assert_allclose(t.inverse(t.forward(x)), x, atol=1e-4)
     with pytest.raises(ValueError, match="unknown wavelet"):
         Transform(16, "nope")
+
+
+def test_many_precisions_in_one_pass_match_single_runs(small_grid, rng):
+    from core.cwb import analyze_many
+
+    corpus = list(_smooth_materials(small_grid, 4, rng))
+    many = analyze_many(corpus, small_grid, precisions=(0.01, 0.03, 0.1))
+    for a in many:
+        single = analyze(corpus, small_grid, precision=a.precision)
+        np.testing.assert_array_equal(a.indices, single.indices)
+    sizes = [a.indices.size for a in many]
+    assert sizes[0] > sizes[1] > sizes[2]  # looser precision, fewer coefficients
