@@ -1,8 +1,6 @@
-"""``brdflab gui``: the operator's window."""
+"""``brdflab gui``: the operator's window (also what plain ``brdflab`` opens)."""
 
 from __future__ import annotations
-
-from core.errors import BrdflabError
 
 
 def register(sub):
@@ -14,4 +12,18 @@ def register(sub):
 
 
 def run(args, out) -> dict:
-    raise BrdflabError("the GUI is not part of this build yet; use the command-line tools")
+    from app.gui.app import run as run_gui
+    from core.errors import ConfigError
+
+    if args.rig != "sim":
+        from pathlib import Path
+
+        if not Path(args.rig).is_file():
+            raise ConfigError(f"{args.rig}: rig file not found")
+    if args.session is not None:
+        from pathlib import Path
+
+        if not Path(args.session).is_dir():
+            raise ConfigError(f"{args.session}: no such session folder")
+    status = run_gui(rig=args.rig, session=args.session)
+    return {"status": status}

@@ -1,0 +1,131 @@
+"""Preview images for the pages: numpy renders (worker-safe) and the widgets that show them.
+
+The ``*_rgb8`` functions are plain numpy over :mod:`core.preview` and run in workers; the
+``*Pane`` widgets only hand a finished uint8 array to pyqtgraph, which is cheap on the GUI
+thread.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pyqtgraph as pg
+from PySide6.QtWidgets import QLabel, QVBoxLayout, QWidget
+
+from core import preview
+from core.brdf import TabulatedBrdf
+
+#: Colour of bins not measured (yet): mid grey, so "no data" differs from "black material".
+UNMEASURED = np.array([70, 70, 78], dtype=np.uint8)
+#: θh ticks (degrees) of slice and plan plots; the axis is the table's √ index space.
+THETA_H_TICKS = (0.5, 2, 5, 10, 20, 30, 45, 60, 90)
+
+
+def slice_rgb8(values: np.ndarray, *, phi_d: float = np.pi / 2) -> np.ndarray:
+    """The θh × θd table at ``phi_d``, log-compressed, sRGB uint8 (n_th, n_td, 3).
+
+    A specular slice spans decades, so :func:`core.preview.log_compress` comes first; one
+    exposure for all channels keeps the colour. Unmeasured bins show :data:`UNMEASURED`.
+    """
+    img = preview.slice_image(values, phi_d=phi_d).astype(np.float64)
+    missing = ~np.all(np.isfinite(img), axis=-1)
+    if np.all(missing):
+        out = np.empty((*img.shape[:2], 3), dtype=np.uint8)
+        out[:] = UNMEASURED
+        return out
+    comp = preview.log_compress(img)
+    top = float(np.nanmax(comp)) or 1.0
+    # The log already spreads the decades evenly; an sRGB curve on top would wash them out.
+    out = np.round(np.clip(np.nan_to_num(comp / top, nan=0.0), 0.0, 1.0) * 255).astype(np.uint8)
+    out[missing] = UNMEASURED
+    return out
+
+
+def sphere_rgb8(brdf: TabulatedBrdf, *, size: int = 192, partial: bool = False) -> np.ndarray:
+    """A lit sphere, tone-mapped, uint8 (size, size, 3).
+
+    ``partial`` (a table still filling) looks up the nearest bin: trilinear lookups would
+    spread each hole over its eight neighbours and black out most of the sphere.
+    """
+    interpolation = "nearest" if partial else "trilinear"
+    return preview.to_srgb8(preview.sphere(brdf, size=size, interpolation=interpolation))
+
+
+def polar_rgb8(brdf: TabulatedBrdf, *, theta_i_deg: float = 45.0, size: int = 480) -> np.ndarray:
+    """The incidence-plane polar plot (log scale) as drawn by :func:`core.preview.polar`."""
+    return preview.polar(brdf, theta_i=np.radians(theta_i_deg), size=size).image
+
+
+def theta_h_ticks(n_th: int) -> list[tuple[float, str]]:
+    """Ticks in the θh √-index space labelled in degrees (θh = 90°·(i/n)²)."""
+    return [(np.sqrt(d / 90.0) * n_th, f"{d:g}°") for d in THETA_H_TICKS]
+
+
+class ImagePane(QWidget):
+    """A titled image that keeps its aspect, for spheres and polar plots (no axes)."""
+
+    def __init__(self, title: str, parent: QWidget | None = None) -> None:
+        super().__init__(parent)
+        self.title = QLabel(f"<b>{title}</b>")
+        self.view = pg.GraphicsLayoutWidget()
+        self.view.setBackground("#202024")
+        self.box = self.view.addViewBox(lockAspect=True, enableMouse=False)
+        self.box.invertY(True)  # image row 0 is the top
+        self.item = pg.ImageItem(axisOrder="row-major")
+        self.box.addItem(self.item)
+        self.placeholder = QLabel("nothing to show yet")
+        self.placeholder.setStyleSheet("color: gray")
+        lay = QVBoxLayout(self)
+        lay.setContentsMargins(0, 0, 0, 0)
+        lay.addWidget(self.title)
+        lay.addWidget(self.view, 1)
+        lay.addWidget(self.placeholder)
+        self.setMinimumSize(180, 180)
+
+    def set_image(self, rgb8: np.ndarray | None) -> None:
+        if rgb8 is None:
+            self.item.clear()
+            self.placeholder.show()
+            return
+        self.item.setImage(np.ascontiguousarray(rgb8), autoLevels=False, levels=(0, 255))
+        self.box.autoRange(padding=0.02)
+        self.placeholder.hide()
+
+    @property
+    def has_image(self) -> bool:
+        return self.item.image is not None
+
+
+class SlicePane(QWidget):
+    """The θh × θd slice with axes: θd across in degrees, θh up in its √ index space."""
+
+    def __init__(self, title: str = "θh × θd slice (φd = 90°, log scale)", parent=None) -> None:
+        super().__init__(parent)
+        self.title = QLabel(f"<b>{title}</b>")
+        self.plot = pg.PlotWidget()
+        self.plot.setBackground("#202024")
+        self.plot.setLabel("bottom", "θd (degrees)")
+        self.plot.setLabel("left", "θh")
+        self.plot.setMouseEnabled(False, False)
+        self.plot.hideButtons()
+        self.item = pg.ImageItem(axisOrder="row-major")
+        self.plot.addItem(self.item)
+        lay = QVBoxLayout(self)
+        lay.setContentsMargins(0, 0, 0, 0)
+        lay.addWidget(self.title)
+        lay.addWidget(self.plot, 1)
+        self.setMinimumSize(220, 180)
+
+    def set_image(self, rgb8: np.ndarray | None) -> None:
+        if rgb8 is None:
+            self.item.clear()
+            return
+        n_th = rgb8.shape[0]
+        self.item.setImage(np.ascontiguousarray(rgb8), autoLevels=False, levels=(0, 255))
+        # Columns span θd 0..90° linearly; rows stay in index space, labelled in degrees.
+        self.item.setRect(0.0, 0.0, 90.0, float(n_th))
+        self.plot.getAxis("left").setTicks([theta_h_ticks(n_th)])
+        self.plot.setRange(xRange=(0, 90), yRange=(0, n_th), padding=0)
+
+    @property
+    def has_image(self) -> bool:
+        return self.item.image is not None

@@ -1,0 +1,316 @@
+"""The main window: the step list, the pages, the emergency stop, menus and remembered state."""
+
+from __future__ import annotations
+
+import json
+import time
+from importlib import resources
+from pathlib import Path
+
+from PySide6.QtCore import QSettings, QSize, Qt, Signal, Slot
+from PySide6.QtGui import QAction, QCloseEvent, QIcon, QKeySequence
+from PySide6.QtWidgets import (
+    QFileDialog,
+    QHBoxLayout,
+    QLabel,
+    QListWidget,
+    QListWidgetItem,
+    QMainWindow,
+    QMessageBox,
+    QPushButton,
+    QSizePolicy,
+    QStackedWidget,
+    QToolBar,
+    QWidget,
+)
+
+from .pages.base import Page
+from .pages.calibrate import CalibratePage
+from .pages.export import ExportPage
+from .pages.plan import PlanPage
+from .pages.reconstruct import ReconstructPage
+from .pages.rig import RigPage
+from .pages.scan import ScanPage
+from .state import AppState
+from .workers import WorkerPool
+
+ORGANISATION = "brdflab"
+APPLICATION = "brdflab"
+MAX_RECENT = 8
+#: How long close waits for each worker after aborting it (seconds).
+JOIN_TIMEOUT_S = 10.0
+_STEP_MARK = {"todo": "", "busy": "  …", "done": "  ✓", "error": "  ✗"}
+
+ABOUT = """<h3>brdflab</h3>
+<p>Measuring isotropic BRDFs in the lab with few samples, after Matusik, Pfister, Brand and
+McMillan, <i>Efficient Isotropic BRDF Measurement</i> (EGSR 2003).</p>
+<p><b>Data.</b> The MERL BRDF database (Matusik et al. 2003) is © Mitsubishi Electric Research
+Laboratories, licensed under CC BY-SA 4.0. The Neural-BRDF fits of the MERL materials
+(Sztrajman, Rainer, Ritschel and Weyrich, <i>Neural BRDF Representation and Importance
+Sampling</i>, 2021) are distributed under the MIT licence.</p>
+<p>Built with PySide6 (Qt for Python, LGPL) and pyqtgraph (MIT).</p>"""
+
+
+def icon() -> QIcon:
+    path = resources.files("resources").joinpath("icons", "brdflab.svg")
+    return QIcon(str(path))
+
+
+class MainWindow(QMainWindow):
+    """The operator's window.
+
+    Parameters
+    ----------
+    rig
+        ``"sim"`` or a rig file, preselected on the Rig page.
+    session
+        A session folder to open at start.
+    settings
+        Where window state and recent sessions live (tests pass their own).
+    plan_folder
+        Plan folder override (else ``$BRDFLAB_PLANS`` or the user data folder).
+    """
+
+    estop_done = Signal(list)  # from the emergency-stop thread: errors of failed stops
+
+    def __init__(
+        self,
+        *,
+        rig: str = "sim",
+        session: str | Path | None = None,
+        settings: QSettings | None = None,
+        plan_folder: str | None = None,
+    ) -> None:
+        super().__init__()
+        self.setWindowTitle("brdflab — BRDF measurement")
+        self.setWindowIcon(icon())
+        self.settings = settings or QSettings(ORGANISATION, APPLICATION)
+        self.state = AppState(rig_source=rig, plan_folder=plan_folder)
+        self.pool = WorkerPool(self)
+        self._closed = False
+
+        self.pages: dict[str, Page] = {
+            "rig": RigPage(self.state, self.pool),
+            "calibrate": CalibratePage(self.state, self.pool),
+            "plan": PlanPage(self.state, self.pool),
+            "scan": ScanPage(self.state, self.pool),
+            "reconstruct": ReconstructPage(self.state, self.pool),
+            "export": ExportPage(self.state, self.pool),
+        }
+        self.steps = QListWidget()
+        self.steps.setFixedWidth(180)
+        self.steps.setStyleSheet(
+            "QListWidget { font-size: 14px } QListWidget::item { padding: 9px 6px }"
+        )
+        self.steps.setIconSize(QSize(20, 20))
+        self.stack = QStackedWidget()
+        for key, page in self.pages.items():
+            item = QListWidgetItem(page.title)
+            item.setData(Qt.ItemDataRole.UserRole, key)
+            self.steps.addItem(item)
+            self.stack.addWidget(page)
+            page.header_changed.connect(lambda st, k=key: self._mark_step(k, st))
+        self.steps.currentRowChanged.connect(self._show_row)
+        central = QWidget()
+        lay = QHBoxLayout(central)
+        lay.addWidget(self.steps)
+        lay.addWidget(self.stack, 1)
+        self.setCentralWidget(central)
+
+        self._build_toolbar()
+        self._build_menus()
+        self.status = QLabel("Ready")
+        self.statusBar().addWidget(self.status, 1)
+        self.estop_state = QLabel("")
+        self.statusBar().addPermanentWidget(self.estop_state)
+        self.rig_status = QLabel("rig: not connected")
+        self.statusBar().addPermanentWidget(self.rig_status)
+        self.state.message.connect(self._on_message)
+        self.state.rig_changed.connect(self._on_rig)
+        self.estop_done.connect(self._estop_done)
+
+        self.steps.setCurrentRow(0)
+        self._restore()
+        if session is not None:
+            self.open_session(Path(session))
+
+    # -- layout ---------------------------------------------------------------------------
+    def _build_toolbar(self) -> None:
+        bar = QToolBar("Safety")
+        bar.setObjectName("safety")
+        bar.setMovable(False)
+        bar.setFloatable(False)
+        self.estop = QPushButton("EMERGENCY STOP")
+        self.estop.setObjectName("estop")
+        self.estop.setToolTip("Stop every axis now (Esc)")
+        self.estop.setShortcut(QKeySequence(Qt.Key.Key_Escape))
+        self.estop.setMinimumHeight(40)
+        self.estop.setSizePolicy(QSizePolicy.Policy.Minimum, QSizePolicy.Policy.Fixed)
+        self.estop.setStyleSheet(
+            "QPushButton#estop { background: #d01010; color: white; font-weight: bold;"
+            " font-size: 15px; padding: 6px 18px; border: 2px solid #700; border-radius: 6px }"
+            "QPushButton#estop:pressed { background: #900 }"
+        )
+        self.estop.clicked.connect(self.emergency_stop)
+        bar.addWidget(self.estop)
+        self.addToolBar(Qt.ToolBarArea.TopToolBarArea, bar)
+
+    def _build_menus(self) -> None:
+        file = self.menuBar().addMenu("&File")
+        open_action = QAction("&Open Session…", self)
+        open_action.setShortcut(QKeySequence.StandardKey.Open)
+        open_action.triggered.connect(self._ask_session)
+        file.addAction(open_action)
+        self.recent_menu = file.addMenu("&Recent Sessions")
+        file.addSeparator()
+        quit_action = QAction("&Quit", self)
+        quit_action.setShortcut(QKeySequence.StandardKey.Quit)
+        quit_action.triggered.connect(self.close)
+        file.addAction(quit_action)
+        help_menu = self.menuBar().addMenu("&Help")
+        about = QAction("&About brdflab", self)
+        about.triggered.connect(self.show_about)
+        help_menu.addAction(about)
+        self._fill_recent()
+
+    def _show_row(self, row: int) -> None:
+        if row < 0:
+            return
+        self.stack.setCurrentIndex(row)
+        page = self.stack.widget(row)
+        if isinstance(page, Page):
+            page.on_shown()
+
+    def show_page(self, key: str) -> Page:
+        self.steps.setCurrentRow(list(self.pages).index(key))
+        return self.pages[key]
+
+    def _mark_step(self, key: str, state: str) -> None:
+        row = list(self.pages).index(key)
+        self.steps.item(row).setText(self.pages[key].title + _STEP_MARK.get(state, ""))
+
+    @Slot(str, str)
+    def _on_message(self, level: str, text: str) -> None:
+        self.status.setText(text)
+        self.status.setStyleSheet("color: #f55" if level == "error" else "")
+
+    def _on_rig(self) -> None:
+        rig = self.state.rig
+        name = rig.config.name if rig and rig.config else None
+        self.rig_status.setText(f"rig: {name} connected" if name else "rig: not connected")
+
+    # -- safety ---------------------------------------------------------------------------
+    def emergency_stop(self) -> None:
+        """Stop every connected axis now, whatever else runs.
+
+        The stops run on a fresh thread, never in the worker queue (a busy move or scan
+        worker cannot delay them) and never on the GUI thread (a silent device may take a
+        reply timeout). Workers that move devices are flagged so they do not go on.
+        """
+        self.pool.abort_motion()
+        rig = self.state.rig
+        if rig is None:
+            self.state.say("EMERGENCY STOP: no rig connected", "warning")
+            return
+        self.state.say("EMERGENCY STOP: stopping every axis…", "error")
+        self.pool.start_thread(lambda: self.estop_done.emit(rig.stop_all()), "estop")
+
+    @Slot(list)
+    def _estop_done(self, errors: list) -> None:
+        # Kept in a permanent label: later messages must not hide that a stop happened.
+        stamp = time.strftime("%H:%M:%S")
+        if errors:
+            text = f"EMERGENCY STOP {stamp}: some stops FAILED: " + "; ".join(errors)
+        else:
+            text = f"EMERGENCY STOP {stamp}: every axis was told to stop"
+        self.estop_state.setText(text)
+        self.estop_state.setStyleSheet("color: #e22; font-weight: bold")
+        self.state.say(text, "error")
+
+    # -- sessions -------------------------------------------------------------------------
+    def _ask_session(self) -> None:
+        start = str(self.state.session or Path.home())
+        path = QFileDialog.getExistingDirectory(self, "Open session folder", start)
+        if path:
+            self.open_session(Path(path))
+
+    def open_session(self, path: Path) -> bool:
+        """Make ``path`` the current session (it must be a folder); remember it as recent.
+
+        Reading the session's tables is core.session's job; until it exists this reads only
+        the plain JSON of ``session.json`` (never code) to say what the session holds.
+        """
+        path = Path(path)
+        if not path.is_dir():
+            self.state.say(f"{path}: no such session folder", "error")
+            return False
+        info: dict = {}
+        meta = path / "session.json"
+        if meta.is_file():
+            try:
+                info = json.loads(meta.read_text(encoding="utf-8"))
+            except (OSError, ValueError) as err:
+                self.state.say(f"{meta}: unreadable ({err})", "error")
+        self.state.set_session(path, info if isinstance(info, dict) else {})
+        recent = [p for p in self._recent() if p != str(path)]
+        self.settings.setValue("recentSessions", [str(path), *recent][:MAX_RECENT])
+        self.settings.setValue("lastSession", str(path))
+        self._fill_recent()
+        self.setWindowTitle(f"brdflab — {path.name}")
+        state = info.get("state", "new") if isinstance(info, dict) else "unknown"
+        self.state.say(f"session {path} ({state})")
+        return True
+
+    def _recent(self) -> list[str]:
+        value = self.settings.value("recentSessions", [])
+        if isinstance(value, str):  # QSettings hands back a lone string for a 1-item list
+            value = [value]
+        return [str(v) for v in (value or [])]
+
+    def _fill_recent(self) -> None:
+        self.recent_menu.clear()
+        recent = self._recent()
+        for p in recent:
+            act = self.recent_menu.addAction(p)
+            act.triggered.connect(lambda _=False, p=p: self.open_session(Path(p)))
+        self.recent_menu.setEnabled(bool(recent))
+
+    # -- about ----------------------------------------------------------------------------
+    def show_about(self) -> QMessageBox:
+        box = QMessageBox(self)
+        box.setWindowTitle("About brdflab")
+        box.setIconPixmap(self.windowIcon().pixmap(64, 64))
+        box.setTextFormat(Qt.TextFormat.RichText)
+        box.setText(ABOUT)
+        box.open()  # not exec(): the window (and the scan) keep running behind it
+        return box
+
+    # -- state across runs ----------------------------------------------------------------
+    def _restore(self) -> None:
+        geometry = self.settings.value("geometry")
+        if geometry is not None:
+            self.restoreGeometry(geometry)
+        else:
+            self.resize(1280, 820)
+        state = self.settings.value("windowState")
+        if state is not None:
+            self.restoreState(state)
+
+    def closeEvent(self, event: QCloseEvent) -> None:
+        """Save state, then stop timers, abort and join every worker, close the rig."""
+        if not self._closed:
+            self._closed = True
+            self.settings.setValue("geometry", self.saveGeometry())
+            self.settings.setValue("windowState", self.saveState())
+            self.settings.sync()
+            for page in self.pages.values():
+                page.shutdown()
+            stuck = self.pool.join_all(JOIN_TIMEOUT_S)
+            rig = self.state.rig
+            if rig is not None:
+                self.state.rig = None
+                rig.close()  # stops the axes and the in-process simulators
+            stuck += self.pool.join_all(JOIN_TIMEOUT_S)
+            if stuck:
+                print(f"brdflab: workers still running at exit: {', '.join(stuck)}")
+        super().closeEvent(event)

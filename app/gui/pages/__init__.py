@@ -1,0 +1,1 @@
+"""The six steps of a measurement, one page each (see :mod:`app.gui.main_window`)."""

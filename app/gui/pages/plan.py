@@ -1,0 +1,207 @@
+"""Plan: pick what the scan measures — dense, CWB, 800-point, or our few-sample method."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyqtgraph as pg
+from PySide6.QtCore import Qt
+from PySide6.QtWidgets import (
+    QHBoxLayout,
+    QLabel,
+    QListWidget,
+    QListWidgetItem,
+    QPushButton,
+    QSplitter,
+    QVBoxLayout,
+    QWidget,
+)
+
+from core import plans
+from core.grid import Grid
+from core.plans import Plan
+
+from ..images import SlicePane, theta_h_ticks
+from ..state import AppState
+from ..workers import WorkerPool
+from .base import Page
+
+MERL_GRID = Grid(90, 90, 180)
+#: How the list names each plan method; anything else is a method of ours.
+KNOWN_METHODS = {
+    "dense": "Dense: every valid bin",
+    "cwb": "CWB (Common Wavelet Basis)",
+    "lincomb": "Linear combination, 800 samples",
+}
+DENSE = "<dense>"
+
+
+def method_label(method: str) -> str:
+    return KNOWN_METHODS.get(method, f"Our few-sample method ({method})")
+
+
+def plan_stats(plan: Plan) -> dict[str, Any]:
+    """What the page shows of a plan (numpy, worker-safe): summary, bins per θh, coverage."""
+    i_th, i_td, _ = plan.grid.unravel(np.unique(plan.bins))
+    per_th = np.bincount(i_th, minlength=plan.grid.n_th)
+    cover = np.zeros((plan.grid.n_th, plan.grid.n_td))
+    np.add.at(cover, (i_th, i_td), 1.0)
+    cover /= plan.grid.n_pd
+    return {"summary": plan.summary(), "per_theta_h": per_th, "coverage": cover}
+
+
+def load_entry(key: str, grid: Grid = MERL_GRID) -> tuple[Plan, dict[str, Any]]:
+    plan = plans.dense(grid) if key == DENSE else plans.load(key)
+    return plan, plan_stats(plan)
+
+
+def coverage_rgb8(cover: np.ndarray) -> np.ndarray:
+    """Coverage in [0, 1] as a colour-mapped image (viridis), rows θh, columns θd."""
+    lut = pg.colormap.get("viridis").getLookupTable(0.0, 1.0, 256)
+    idx = np.clip(np.round(cover * 255), 0, 255).astype(np.intp)
+    return lut[idx][..., :3].astype(np.uint8)
+
+
+class PlanPage(Page):
+    title = "3 · Plan"
+
+    def __init__(self, state: AppState, pool: WorkerPool, parent: QWidget | None = None) -> None:
+        super().__init__(state, pool, parent)
+        self.list = QListWidget()
+        self.list.setWordWrap(True)
+        self.list.currentItemChanged.connect(self._selected)
+        refresh = QPushButton("Refresh")
+        refresh.clicked.connect(self.refresh)
+        self.folder = QLabel()
+        self.folder.setWordWrap(True)
+        left = QVBoxLayout()
+        left.addWidget(QLabel("<b>Plans</b>"))
+        left.addWidget(self.list, 1)
+        left.addWidget(self.folder)
+        left.addWidget(refresh)
+        left_w = QWidget()
+        left_w.setLayout(left)
+
+        self.summary = QLabel("Select a plan.")
+        self.summary.setWordWrap(True)
+        self.summary.setTextFormat(Qt.TextFormat.RichText)
+        self.summary.setAlignment(Qt.AlignmentFlag.AlignTop)
+        self.bars = pg.PlotWidget()
+        self.bars.setBackground("#202024")
+        self.bars.setLabel("bottom", "θh")
+        self.bars.setLabel("left", "bins")
+        self.bars.setTitle("bins per θh bin")
+        self.bars.setMouseEnabled(False, False)
+        self.bars.hideButtons()
+        self.bar_item: pg.BarGraphItem | None = None
+        self.coverage = SlicePane("coverage: share of φd bins measured per (θh, θd)")
+        plots = QHBoxLayout()
+        plots.addWidget(self.bars, 3)
+        plots.addWidget(self.coverage, 2)
+        right = QVBoxLayout()
+        right.addWidget(self.summary)
+        right.addLayout(plots, 1)
+        right.addWidget(
+            QLabel(
+                "Arm angles and scan time come from the scan planner with the calibrated "
+                "geometry, when the scan starts."
+            )
+        )
+        right_w = QWidget()
+        right_w.setLayout(right)
+        split = QSplitter()
+        split.addWidget(left_w)
+        split.addWidget(right_w)
+        split.setSizes([260, 900])
+        self.body.addWidget(split, 1)
+        self.stats: dict[str, Any] | None = None
+        self.refresh()
+
+    def refresh(self) -> None:
+        """List the plan folder's plans, dense first."""
+        folder = plans.plan_folder(self.state.plan_folder)
+        self.folder.setText(f"Plan folder: {folder}")
+        self.list.clear()
+        self._add(DENSE, "dense — every valid bin (built now)")
+        found = []
+        for path in plans.list_plans(folder):
+            try:
+                p = plans.load(path)
+            except Exception as err:  # one bad file must not hide the others
+                self.error(err, "plan folder")
+                continue
+            found.append((path, p))
+        ours = [(path, p) for path, p in found if p.method not in KNOWN_METHODS]
+        for path, p in found:
+            self._add(str(path), f"{p.name} — {method_label(p.method)}, {p.n_samples:,} samples")
+        if ours:
+            self.set_header(
+                "Pick a plan. <b>Our few-sample method</b> is listed: "
+                + ", ".join(p.name for _, p in ours),
+            )
+        elif not found:
+            self.set_header(
+                "Pick a plan. Only <b>dense</b> is available: no plan files in the plan folder "
+                "(make CWB and 800-point plans with <tt>brdflab analyze</tt>)."
+            )
+        else:
+            self.set_header("Pick a plan to see what it measures.")
+
+    def _add(self, key: str, text: str) -> None:
+        item = QListWidgetItem(text)
+        item.setData(Qt.ItemDataRole.UserRole, key)
+        self.list.addItem(item)
+
+    def keys(self) -> list[str]:
+        return [self.list.item(i).data(Qt.ItemDataRole.UserRole) for i in range(self.list.count())]
+
+    def select(self, key: str) -> None:
+        self.list.setCurrentRow(self.keys().index(key))
+
+    def _selected(self, item: QListWidgetItem | None, _previous: Any = None) -> None:
+        if item is None:
+            return
+        key = item.data(Qt.ItemDataRole.UserRole)
+        self.set_header(f"Loading plan {Path(key).stem if key != DENSE else 'dense'}…", "busy")
+        self.pool.start(
+            load_entry,
+            key,
+            name="plan-load",
+            on_returned=self._loaded,
+            on_errored=lambda err: (self.set_header(f"Cannot use this plan: {err}", "error"),),
+        )
+
+    def show_plan(self, plan: Plan, stats: dict[str, Any] | None = None) -> None:
+        """Use ``plan`` (also for plans made elsewhere, e.g. a session's)."""
+        self._loaded((plan, stats or plan_stats(plan)))
+
+    def _loaded(self, result: tuple[Plan, dict[str, Any]]) -> None:
+        plan, stats = result
+        self.stats = stats
+        self.state.set_plan(plan)
+        s = stats["summary"]
+        rows = "".join(
+            f"<tr><td>{k}&nbsp;&nbsp;</td><td>{f'{v:,}' if isinstance(v, int) else v}</td></tr>"
+            for k, v in s.items()
+            if not isinstance(v, list | dict) or k == "grid"
+        )
+        self.summary.setText(
+            f"<b>{plan.name}</b> — {method_label(plan.method)}<table>{rows}</table>"
+        )
+        per = stats["per_theta_h"]
+        if self.bar_item is not None:
+            self.bars.removeItem(self.bar_item)
+        self.bar_item = pg.BarGraphItem(
+            x=np.arange(per.size) + 0.5, height=per, width=0.9, brush="#6f9be0"
+        )
+        self.bars.addItem(self.bar_item)
+        self.bars.getAxis("bottom").setTicks([theta_h_ticks(per.size)])
+        self.bars.setXRange(0, per.size, padding=0)
+        self.coverage.set_image(coverage_rgb8(stats["coverage"]))
+        self.set_header(
+            f"Plan <b>{plan.name}</b> chosen: {s['bins']:,} bins, {s['samples']:,} samples. "
+            "Go on to <b>Scan</b>.",
+            "done",
+        )

@@ -1,0 +1,294 @@
+"""Scan: start / pause / resume / abort; progress and ETA; a log; the table filling live."""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+from PySide6.QtCore import QTimer
+from PySide6.QtWidgets import (
+    QDoubleSpinBox,
+    QFormLayout,
+    QHBoxLayout,
+    QLabel,
+    QLineEdit,
+    QPlainTextEdit,
+    QProgressBar,
+    QPushButton,
+    QSplitter,
+    QVBoxLayout,
+    QWidget,
+)
+
+from core.brdf import TabulatedBrdf
+
+from ..images import ImagePane, SlicePane, slice_rgb8, sphere_rgb8
+from ..scan_source import DEFAULT_MATERIAL, ScanEvent, ScanSource, make_source
+from ..state import AppState
+from ..workers import Worker, WorkerPool
+from .base import Page
+
+#: Shortest gap between two preview renders (ms): the bins fill faster than that is useful.
+PREVIEW_MS = 400
+
+
+def render_preview(values: np.ndarray, size: int = 192) -> tuple[np.ndarray, np.ndarray]:
+    """Slice and lit sphere of a table still filling (worker-safe)."""
+    table = TabulatedBrdf(values)
+    return slice_rgb8(values), sphere_rgb8(table, size=size, partial=True)
+
+
+def format_eta(seconds: float | None) -> str:
+    if seconds is None or not np.isfinite(seconds):
+        return "ETA —"
+    m, s = divmod(round(seconds), 60)
+    return f"ETA {m:d}:{s:02d}"
+
+
+class ScanPage(Page):
+    title = "4 · Scan"
+
+    def __init__(self, state: AppState, pool: WorkerPool, parent: QWidget | None = None) -> None:
+        super().__init__(state, pool, parent)
+        self.source_label = QLabel()
+        self.source_label.setWordWrap(True)
+        self.material = QLineEdit(DEFAULT_MATERIAL)
+        self.material.setToolTip("the demo's material: a core.models spec")
+        self.noise = QDoubleSpinBox(decimals=3, minimum=0.0, maximum=0.5, value=0.01)
+        self.pace = QDoubleSpinBox(decimals=2, minimum=0.0, maximum=5.0, value=0.15, suffix=" s")
+        self.pace.setToolTip("demo: wall time per simulated arm angle")
+        form = QFormLayout()
+        form.addRow("Source:", self.source_label)
+        form.addRow("Material (demo):", self.material)
+        form.addRow("Noise (relative):", self.noise)
+        form.addRow("Time per angle (demo):", self.pace)
+        self.body.addLayout(form)
+
+        self.start_button = QPushButton("Start")
+        self.pause_button = QPushButton("Pause")
+        self.resume_button = QPushButton("Resume")
+        self.abort_button = QPushButton("Abort")
+        self.start_button.clicked.connect(self.start)
+        self.pause_button.clicked.connect(self.pause)
+        self.resume_button.clicked.connect(self.resume)
+        self.abort_button.clicked.connect(self.abort)
+        self.progress = QProgressBar()
+        self.progress.setFormat("%v / %m arm angles")
+        self.eta = QLabel(format_eta(None))
+        row = QHBoxLayout()
+        for b in (self.start_button, self.pause_button, self.resume_button, self.abort_button):
+            row.addWidget(b)
+        row.addWidget(self.progress, 1)
+        row.addWidget(self.eta)
+        self.body.addLayout(row)
+
+        self.log = QPlainTextEdit()
+        self.log.setReadOnly(True)
+        self.log.setMaximumBlockCount(2000)
+        self.slice = SlicePane()
+        self.sphere = ImagePane("lit sphere of the bins so far")
+        log_box = QWidget()
+        lay = QVBoxLayout(log_box)
+        lay.setContentsMargins(0, 0, 0, 0)
+        lay.addWidget(QLabel("<b>Log</b>"))
+        lay.addWidget(self.log)
+        split = QSplitter()
+        split.addWidget(log_box)
+        split.addWidget(self.slice)
+        split.addWidget(self.sphere)
+        split.setSizes([360, 420, 300])
+        self.body.addWidget(split, 1)
+
+        self.worker: Worker | None = None
+        self.scan_source: ScanSource | None = None
+        self.values: np.ndarray | None = None
+        self.filled = 0
+        self._dirty = False
+        self._started = 0.0
+        self._paused_at: float | None = None
+        self._paused_total = 0.0
+        self.previews = 0  # renders shown, for tests and the curious
+        self.preview_timer = QTimer(self)
+        self.preview_timer.setInterval(PREVIEW_MS)
+        self.preview_timer.timeout.connect(self._maybe_render)
+        state.plan_changed.connect(self.on_shown)
+        self._buttons("idle")
+        self.on_shown()
+
+    # -- state ----------------------------------------------------------------------------
+    def on_shown(self) -> None:
+        if self.running:
+            return
+        plan = self.state.plan
+        if plan is None:
+            self.source_label.setText("—")
+            self.set_header("Choose a plan on the <b>Plan</b> page first.")
+            self.start_button.setEnabled(False)
+            return
+        src = make_source(plan, rig=self.state.rig, material=self.material.text())
+        if src.demo:
+            self.source_label.setText(
+                "<span style='color:#fb3'><b>DEMO</b></span> — the scan procedure (core.scan) "
+                "is not in this build: bins are filled from the material model via "
+                "core.reconstruct.sample, no camera or motion."
+            )
+        else:
+            self.source_label.setText(src.label)
+        self.start_button.setEnabled(True)
+        if self.values is None:
+            self.set_header(f"Plan <b>{plan.name}</b>: press <b>Start</b> to scan.")
+
+    @property
+    def running(self) -> bool:
+        return self.worker is not None and not self.worker.done
+
+    def _buttons(self, mode: str) -> None:
+        self.start_button.setEnabled(mode == "idle" and self.state.plan is not None)
+        self.pause_button.setEnabled(mode == "running")
+        self.resume_button.setEnabled(mode == "paused")
+        self.abort_button.setEnabled(mode in ("running", "paused"))
+
+    # -- commands -------------------------------------------------------------------------
+    def start(self) -> None:
+        plan = self.state.plan
+        if plan is None or self.running:
+            return
+        src = make_source(
+            plan,
+            rig=self.state.rig,
+            material=self.material.text().strip() or DEFAULT_MATERIAL,
+            noise=self.noise.value(),
+            pace_s=self.pace.value(),
+        )
+        self.start_source(src)
+
+    def start_source(self, src: ScanSource) -> Worker:
+        """Run ``src`` (the page's own or a test's); the table starts empty."""
+        self.scan_source = src
+        self.values = np.full((3, *src.plan.grid.shape), np.nan)
+        self.filled = 0
+        self._dirty = True
+        self._started = time.monotonic()
+        self._paused_total, self._paused_at = 0.0, None
+        self.progress.setRange(0, 0)
+        self.log.clear()
+        self._log(src.label)
+        stops = [self.state.rig.stop_all] if self.state.rig is not None else []
+        self.worker = self.pool.start(
+            src.events,
+            name="scan",
+            motion=True,
+            on_abort=stops,
+            on_yielded=self._event,
+            on_errored=self._failed,
+            on_finished=self._finished,
+        )
+        self.preview_timer.start()
+        self._buttons("running")
+        self.set_header(f"Scanning plan <b>{src.plan.name}</b>…", "busy")
+        return self.worker
+
+    def pause(self) -> None:
+        if self.running and not self.worker.paused:
+            self.worker.pause()
+            self._paused_at = time.monotonic()
+            self._buttons("paused")
+            self._log("paused (after the current step)")
+            self.set_header("Paused. <b>Resume</b> goes on from the next arm angle.", "busy")
+
+    def resume(self) -> None:
+        if self.running and self.worker.paused:
+            if self._paused_at is not None:
+                self._paused_total += time.monotonic() - self._paused_at
+                self._paused_at = None
+            self.worker.resume()
+            self._buttons("running")
+            self._log("resumed")
+            self.set_header("Scanning…", "busy")
+
+    def abort(self) -> None:
+        if self.running:
+            self._log("abort requested")
+            self.worker.abort()
+
+    # -- events (GUI thread) --------------------------------------------------------------
+    def _log(self, text: str) -> None:
+        self.log.appendPlainText(f"{time.strftime('%H:%M:%S')}  {text}")
+
+    def _event(self, ev: ScanEvent) -> None:
+        if ev.message and ev.kind != "binned":
+            self._log(ev.message)
+        if ev.total:
+            self.progress.setRange(0, ev.total)
+            self.progress.setValue(ev.done)
+            self.eta.setText(format_eta(self._eta(ev.done, ev.total)))
+        if ev.kind == "binned" and ev.bins is not None and self.values is not None:
+            flat = self.values.reshape(3, -1)  # a view: writes land in self.values
+            flat[:, ev.bins] = ev.values
+            self.filled += int(ev.bins.size)
+            self._dirty = True
+            self._log(f"{ev.message}  ({self.filled:,} bins filled)")
+
+    def _eta(self, done: int, total: int) -> float | None:
+        if done <= 0:
+            return None
+        active = time.monotonic() - self._started - self._paused_total
+        return active / done * (total - done)
+
+    def _failed(self, err: BaseException) -> None:
+        self._log(f"ERROR: {err}")
+        self.error(err, "scan")
+        self.set_header(f"The scan stopped on an error: {err}", "error")
+
+    def _finished(self) -> None:
+        worker = self.worker
+        self.preview_timer.stop()
+        self._buttons("idle")
+        self._dirty = True
+        self._maybe_render()
+        aborted = worker is not None and worker.aborted
+        if self.values is not None and self.filled:
+            name = self.material.text() if self.scan_source and self.scan_source.demo else "scan"
+            self.state.set_measured(TabulatedBrdf(self.values.copy(), name=name))
+        if aborted:
+            self._log("scan aborted")
+            self.set_header(
+                f"Scan aborted with {self.filled:,} bins filled. Start again, or reconstruct "
+                "from what was measured.",
+                "error",
+            )
+        elif self.header_state != "error":
+            self.progress.setValue(self.progress.maximum())
+            self.eta.setText("done")
+            self.set_header(
+                f"Scan finished: {self.filled:,} bins measured. Go on to <b>Reconstruct</b>.",
+                "done",
+            )
+
+    # -- preview --------------------------------------------------------------------------
+    def _maybe_render(self) -> None:
+        if not self._dirty or self.values is None or self.pool.busy("scan-preview"):
+            return
+        self._dirty = False
+        self.pool.start(
+            render_preview,
+            self.values.copy(),  # the worker gets a snapshot; the scan keeps filling ours
+            name="scan-preview",
+            on_returned=self._show_preview,
+            on_errored=lambda err: self.error(err, "preview"),
+        )
+
+    def _show_preview(self, images: tuple[np.ndarray, np.ndarray]) -> None:
+        slice_img, sphere_img = images
+        self.slice.set_image(slice_img)
+        self.sphere.set_image(sphere_img)
+        self.previews += 1
+        if self._dirty and not self.preview_timer.isActive():
+            self._maybe_render()  # the last bins arrived while this one rendered
+
+    def shutdown(self) -> None:
+        self.preview_timer.stop()
+
+    def status(self) -> dict[str, Any]:
+        return {"running": self.running, "filled": self.filled, "previews": self.previews}

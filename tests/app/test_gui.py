@@ -1,0 +1,241 @@
+"""The operator's window, offscreen: pages, rig, emergency stop, workers, scan, reconstruct."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+from PySide6.QtCore import QSettings, QTimer
+
+from app.gui.main_window import MainWindow
+from app.gui.pages.plan import DENSE, method_label
+from app.gui.scan_source import DemoScan
+from core import merl, plans
+from core.grid import Grid
+from core.models.registry import parse_spec
+from core.reconstruct import sample
+from core.tabulate import tabulate
+
+SMALL = Grid(16, 16, 32)
+WAIT_MS = 15000  # generous for slow CI; waits end as soon as the condition holds
+
+
+@pytest.fixture
+def window(qtbot, tmp_path):
+    settings = QSettings(str(tmp_path / "gui.ini"), QSettings.Format.IniFormat)
+    w = MainWindow(settings=settings, plan_folder=str(tmp_path / "plans"))
+    qtbot.addWidget(w)
+    w.show()
+    qtbot.waitExposed(w)
+    yield w
+    w.close()
+
+
+@pytest.fixture(scope="module")
+def gold():
+    """A small specular table: enough structure for slices, fast to make."""
+    return tabulate(parse_spec("ggx(roughness=0.2,fresnel=gold)").eval, SMALL, name="gold")
+
+
+def connect(qtbot, w: MainWindow) -> None:
+    rig = w.pages["rig"]
+    rig.connect_button.click()
+    qtbot.waitUntil(lambda: w.state.rig is not None, timeout=WAIT_MS)
+    panel = rig.panels["turntable"]
+    qtbot.waitUntil(lambda: "turntable: 0.00 deg" in panel.status.text(), timeout=WAIT_MS)
+
+
+def test_every_page_constructs_and_shows(window, qtbot):
+    for key, page in window.pages.items():
+        window.show_page(key)
+        qtbot.waitUntil(page.isVisible, timeout=WAIT_MS)
+        assert page.header.text(), f"{key} page says nothing"
+    assert window.estop.isVisible() and "EMERGENCY" in window.estop.text()
+    assert window.steps.count() == 6
+
+
+def test_connecting_the_sim_rig_and_moving_the_turntable_updates_the_status(window, qtbot):
+    connect(qtbot, window)
+    panel = window.pages["rig"].panels["turntable"]
+    assert window.pages["rig"].header_state == "done"
+    panel.target.setValue(4.0)
+    panel.move.click()
+    qtbot.waitUntil(lambda: "4.00 deg" in panel.status.text(), timeout=WAIT_MS)
+    qtbot.waitUntil(lambda: not window.pool.busy("move-turntable"), timeout=WAIT_MS)
+    assert any("move-turntable: done at 4" in t for t in window.pages["rig"].messages.texts())
+    qtbot.waitUntil(lambda: "idle" in panel.status.text(), timeout=WAIT_MS)
+    panel.step.setValue(1.0)
+    panel.minus.click()
+    qtbot.waitUntil(lambda: "3.00 deg" in panel.status.text(), timeout=WAIT_MS)
+
+
+def test_emergency_stop_stops_a_running_move_while_another_worker_is_busy(window, qtbot):
+    connect(qtbot, window)
+    panel = window.pages["rig"].panels["turntable"]
+    release = threading.Event()
+    busy = window.pool.start(lambda: release.wait(20), name="busy")  # hogs nothing but a thread
+    try:
+        panel.move_to(150.0)
+        qtbot.waitUntil(lambda: panel.last.get("moving", False), timeout=WAIT_MS)
+        window.estop.click()
+        qtbot.waitUntil(lambda: not window.pool.busy("move-turntable"), timeout=WAIT_MS)
+        rig = window.state.rig
+        qtbot.waitUntil(lambda: not rig.status()["turntable"]["moving"], timeout=WAIT_MS)
+        assert rig.status()["turntable"]["position"] < 100.0
+        qtbot.waitUntil(lambda: "EMERGENCY STOP" in window.estop_state.text(), timeout=WAIT_MS)
+        assert "FAILED" not in window.estop_state.text()
+        assert busy.is_alive()  # the stop did not wait for the busy worker
+    finally:
+        release.set()
+
+
+def test_the_window_stays_responsive_during_a_long_worker(window, qtbot):
+    ticks = []
+    timer = QTimer()
+    timer.setInterval(20)
+    timer.timeout.connect(lambda: ticks.append(time.monotonic()))
+    timer.start()
+
+    def long_job(worker):
+        end = time.monotonic() + 1.5
+        x = np.zeros(200_000)
+        while time.monotonic() < end:
+            x = np.sin(x + 1.0)  # real work, holding and releasing the GIL like numpy does
+            worker.check()
+        return float(x[0])
+
+    started = time.monotonic()
+    w = window.pool.start(long_job, name="long")
+    qtbot.waitUntil(lambda: w.done, timeout=WAIT_MS)
+    ended = time.monotonic()
+    timer.stop()
+    during = [t for t in ticks if started < t < ended]
+    assert len(during) >= 20, (
+        f"only {len(during)} ticks of the GUI timer in {ended - started:.1f} s"
+    )
+    gaps = np.diff(during)
+    assert gaps.max() < 0.5, f"the GUI froze for {gaps.max():.2f} s"
+
+
+def test_a_worker_error_reaches_the_operator(window, qtbot):
+    page = window.pages["reconstruct"]
+    page.source.setCurrentText("a MERL .binary file")
+    page.file.setText("/nonexistent/x.binary")
+    page.run()
+    qtbot.waitUntil(lambda: page.header_state == "error", timeout=WAIT_MS)
+    assert "no such file" in page.header.text()
+    assert any("no such file" in t for t in page.messages.texts())
+
+
+def test_plan_page_lists_dense_and_our_method(window, qtbot, tmp_path):
+    folder = tmp_path / "plans"
+    folder.mkdir()
+    rng = np.random.default_rng(1)
+    ours = plans.Plan("few", "fewshot", SMALL, rng.choice(SMALL.size, 300, replace=False))
+    ours.save(folder / "few.npz")
+    page = window.pages["plan"]
+    page.refresh()
+    assert page.keys()[0] == DENSE
+    assert "Our few-sample method" in page.header.text()
+    assert method_label("fewshot").startswith("Our few-sample method")
+    page.select(str(folder / "few.npz"))
+    qtbot.waitUntil(lambda: window.state.plan is not None, timeout=WAIT_MS)
+    assert window.state.plan.name == "few"
+    assert page.bar_item is not None and page.coverage.has_image
+    assert page.stats["per_theta_h"].sum() == np.unique(ours.bins).size
+
+
+def test_demo_scan_fills_bins_and_previews_them(window, qtbot, gold):
+    plan = plans.dense(SMALL)
+    window.state.set_plan(plan)
+    page = window.show_page("scan")
+    assert "DEMO" in page.source_label.text()
+    page.start_source(DemoScan(plan, gold, noise=0.0, pace_s=0.0))
+    qtbot.waitUntil(lambda: page.worker.done, timeout=WAIT_MS)
+    assert page.header_state == "done", page.header.text()
+    assert page.filled == plan.bins.size
+    qtbot.waitUntil(lambda: page.previews >= 1 and page.sphere.has_image, timeout=WAIT_MS)
+    assert window.state.measured is not None
+    got = window.state.measured.values[:, SMALL.valid]
+    assert np.allclose(got, gold.values[:, SMALL.valid])
+
+
+def test_scan_pause_resume_abort(window, qtbot, gold):
+    plan = plans.dense(SMALL)
+    window.state.set_plan(plan)
+    page = window.show_page("scan")
+    worker = page.start_source(DemoScan(plan, gold, pace_s=0.05))
+    qtbot.waitUntil(lambda: page.filled > 0, timeout=WAIT_MS)
+    page.pause()
+    assert worker.paused and page.resume_button.isEnabled()
+    page.resume()
+    assert not worker.paused
+    page.abort()
+    qtbot.waitUntil(lambda: worker.done, timeout=WAIT_MS)
+    assert page.header_state == "error" and "aborted" in page.header.text()
+    assert 0 < page.filled < plan.bins.size
+    assert page.start_button.isEnabled()
+
+
+def test_reconstruct_a_small_table_with_pullpush(window, qtbot, gold):
+    rng = np.random.default_rng(2)
+    valid = np.flatnonzero(SMALL.valid.ravel())
+    plan = plans.Plan("half", "test", SMALL, rng.choice(valid, valid.size // 2, replace=False))
+    window.state.set_plan(plan)
+    window.state.set_measured(sample(gold, plan))
+    page = window.show_page("reconstruct")
+    page.method.setCurrentText("pullpush")
+    page.set_reference(gold)
+    page.run_button.click()
+    qtbot.waitUntil(lambda: page.result is not None, timeout=WAIT_MS)
+    assert page.header_state == "done"
+    assert page.sphere.has_image and page.slice.has_image and page.polar.has_image
+    assert "relative RMS" in page.metrics.text()
+    result = window.state.reconstruction
+    assert np.all(np.isfinite(result.values[:, SMALL.valid]))
+
+
+def test_export_writes_merl_binary_and_previews(window, qtbot, gold, tmp_path):
+    window.state.set_reconstruction(gold)
+    page = window.show_page("export")
+    page.export_binary(tmp_path / "out.binary")
+    qtbot.waitUntil(lambda: page.header_state == "done", timeout=WAIT_MS)
+    back = merl.load(tmp_path / "out.binary")
+    assert np.allclose(back.values[:, SMALL.valid], gold.values[:, SMALL.valid])
+    page.export_previews(tmp_path)
+    qtbot.waitUntil(lambda: (tmp_path / "gold-polar.png").is_file(), timeout=WAIT_MS)
+    assert (tmp_path / "gold-sphere.png").is_file() and (tmp_path / "gold-slice.png").is_file()
+
+
+def test_sessions_are_remembered_and_about_does_not_block(window, tmp_path):
+    session = tmp_path / "session"
+    session.mkdir()
+    (session / "session.json").write_text('{"state": "interrupted"}')
+    assert window.open_session(session)
+    assert window.state.session == session
+    assert window.settings.value("lastSession") == str(session)
+    assert [a.text() for a in window.recent_menu.actions()] == [str(session)]
+    assert not window.open_session(tmp_path / "missing")
+    box = window.show_about()
+    assert "CC BY-SA 4.0" in box.text() and "MIT" in box.text()
+    box.close()
+
+
+def test_closing_the_window_joins_every_thread(qtbot, tmp_path):
+    settings = QSettings(str(tmp_path / "gui.ini"), QSettings.Format.IniFormat)
+    w = MainWindow(settings=settings, plan_folder=str(tmp_path))
+    qtbot.addWidget(w)
+    w.show()
+    before = set(threading.enumerate())
+    connect(qtbot, w)
+    w.pages["rig"].panels["turntable"].move_to(100.0)
+    sleeper = w.pool.start(lambda worker: worker.sleep(60), name="sleeper")
+    assert sleeper.is_alive()
+    w.close()
+    left = [t.name for t in threading.enumerate() if t not in before and t.is_alive()]
+    assert not left, left
+    assert w.state.rig is None
+    # Geometry is remembered for the next window.
+    assert QSettings(str(tmp_path / "gui.ini"), QSettings.Format.IniFormat).value("geometry")
