@@ -1,0 +1,81 @@
+"""Throughput of bin filling: sphere pixels → (θh, θd, φd) bins and BRDF values → accumulators.
+
+Run: ``.venv/bin/python benchmarks/bench_binning.py [SPHERE_PX]``. A camera whose binned
+image shows the sphere ``SPHERE_PX`` pixels across (default 1600, a 24 MP raw binned 2×2),
+one thread (``OMP_NUM_THREADS``/BLAS do not matter: this is elementwise numpy). Prints
+pixels per second for mapping alone, samples (mapping + f = L/(E·k)), accumulation
+alone, and all together on the MERL grid; the target is ≥ 20 M px/s per core. Asserts
+nothing.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+
+from core.binning import Accumulator, SphereGeometry, brdf_samples, map_pixels
+from core.grid import MERL_GRID
+from core.radiometry import Calibration
+from core.rig import nominal_bench
+
+
+def best_of(fn, repeat: int = 5) -> float:
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return min(times)
+
+
+def main() -> None:
+    across = int(sys.argv[1]) if len(sys.argv) > 1 else 1600
+    distance, diameter = 1000.0, 25.4
+    f = across * distance / diameter
+    size = across + 40
+    bench = nominal_bench(
+        sphere_diameter_mm=diameter,
+        camera_distance_mm=distance,
+        light_arm_radius_mm=600.0,
+        light_arm_axis=(0.0, 1.0, 0.0),
+        fx=f,
+        fy=f,
+        cx=(size - 1) / 2,
+        cy=(size - 1) / 2,
+        width=size,
+        height=size,
+    )
+    t = time.perf_counter()
+    geo = SphereGeometry(bench)
+    print(f"sphere geometry: {len(geo):,} usable pixels in {time.perf_counter() - t:.2f} s")
+    grid = MERL_GRID
+    light = bench.arm.light_position(40.0)
+    rng = np.random.default_rng(0)
+    image = rng.uniform(0.1, 1.0, (size, size, 3)).astype(np.float32)
+    cal = Calibration(np.array([1.0, 1.1, 0.9]))
+    acc = Accumulator(grid)
+    n = len(geo)
+    mapped = map_pixels(geo, light, grid)
+    samples = brdf_samples(image, geo, light, grid, cal)
+    lit = len(mapped.bins)
+    t_map = best_of(lambda: map_pixels(geo, light, grid))
+    t_samples = best_of(lambda: brdf_samples(image, geo, light, grid, cal))
+    t_acc = best_of(lambda: acc.add(samples))
+    t_all = best_of(lambda: acc.add(brdf_samples(image, geo, light, grid, cal)))
+    print(f"arm angle 40°: {lit:,} of {n:,} pixels lit")
+    for what, secs in (
+        ("mapping (bins + irradiance)", t_map),
+        ("samples (mapping + f = L/(E·k))", t_samples),
+        ("accumulation (count, sum, sum²)", t_acc),
+        ("mapping + accumulation", t_all),
+    ):
+        print(
+            f"{what:34s} {secs * 1e3:8.1f} ms  {n / secs / 1e6:6.1f} M px/s (sphere)"
+            f"  {lit / secs / 1e6:6.1f} M px/s (lit)"
+        )
+
+
+if __name__ == "__main__":
+    main()

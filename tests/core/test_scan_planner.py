@@ -1,0 +1,78 @@
+"""Scan planner: coverage prediction, greedy cover, monotonic sweep, unreachable bins, time."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import sparse
+
+from core import plans
+from core.binning import SphereGeometry, map_pixels
+from core.grid import Grid
+from core.hdr import binned_camera
+from core.rig import Bench
+from core.scan_planner import Timing, candidate_angles, coverage, greedy_cover, plan_scan
+
+from .scan_rig import sim_bench
+
+GRID = Grid(16, 16, 32)
+
+
+@pytest.fixture(scope="module")
+def bench() -> Bench:
+    return sim_bench()
+
+
+def test_greedy_cover_multicover_picks_fewest_rows():
+    counts = sparse.csr_matrix(
+        np.array(
+            [
+                [1, 1, 0, 0],
+                [2, 2, 2, 0],
+                [0, 0, 1, 3],
+                [0, 0, 0, 0],
+            ]
+        )
+    )
+    assert greedy_cover(counts, np.array([2, 2, 2, 2])) == [1, 2]
+    assert greedy_cover(counts, np.array([3, 0, 0, 0])) == [1, 0]
+    assert greedy_cover(counts, np.zeros(4)) == []
+
+
+def test_schedule_covers_the_plan_as_predicted(bench):
+    plan = plans.dense(GRID)
+    s = plan_scan(bench, plan, min_samples=4, step_deg=2.0)
+    assert np.all(np.diff(s.angles_deg) > 0) or np.all(np.diff(s.angles_deg) < 0)  # one sweep
+    reachable = ~np.isin(s.bins, s.unreachable) & ~np.isin(s.bins, s.undersampled)
+    assert np.all(s.expected[reachable] >= 4)
+    assert 5 <= len(s.angles_deg) <= len(candidate_angles(-170.0, 170.0, step_deg=2.0))
+    # Check the prediction against a direct mapping at the chosen angles.
+    geo = SphereGeometry(Bench(binned_camera(bench.camera), bench.sphere, bench.arm))
+    seen = np.zeros(GRID.size, dtype=np.int64)
+    for a in s.angles_deg:
+        np.add.at(seen, map_pixels(geo, bench.arm.light_position(a), GRID).bins, 1)
+    np.testing.assert_array_equal(seen[s.bins], s.expected)
+    assert s.estimated_s > len(s.angles_deg) * Timing().per_angle_s()
+
+
+def test_unreachable_bins_are_reported(bench):
+    # θd bins near 90° need the light behind the sphere, past the soft limits; θd near 0 needs
+    # the light in front of the lens, where its housing hides the sphere.
+    plan = plans.dense(GRID)
+    s = plan_scan(bench, plan, limits_deg=(-170.0, 170.0), step_deg=2.0, min_samples=1)
+    _, i_td, _ = GRID.unravel(s.unreachable)
+    assert s.unreachable.size > 0
+    assert np.any(i_td == GRID.n_td - 1) and np.any(i_td == 0)
+    narrow = plan_scan(bench, plan, limits_deg=(20.0, 60.0), step_deg=2.0, min_samples=1)
+    assert narrow.unreachable.size > s.unreachable.size
+    assert np.all((narrow.angles_deg >= 20.0) & (narrow.angles_deg <= 60.0))
+
+
+def test_a_sparse_plan_needs_few_angles(bench):
+    dense = plans.dense(GRID)
+    counts, bins = coverage(bench, dense, candidate_angles(10.0, 170.0, step_deg=2.0))
+    seen = bins[np.asarray(counts.sum(axis=0)).ravel() > 0]
+    plan = plans.Plan("few", "lincomb", GRID, seen[::40])
+    s = plan_scan(bench, plan, min_samples=1, step_deg=2.0)
+    assert s.unreachable.size == 0 and np.all(s.expected >= 1)
+    assert len(s.angles_deg) < len(plan_scan(bench, dense, min_samples=1, step_deg=2.0).angles_deg)

@@ -1,0 +1,210 @@
+"""Sessions on disk and the scan generator: crash safety, resume, bad folders, the table."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from core import plans
+from core import session as session_mod
+from core.errors import BrdflabError, FormatError
+from core.grid import Grid
+from core.radiometry import Calibration
+from core.scan import Binned, Captured, Moved, Progress, Skipped, measure_reference, scan
+from core.session import Session, bench_from_dict, bench_to_dict, measured_table
+
+from .scan_rig import EXPOSURES, sim_bench, sim_devices
+
+GRID = Grid(16, 16, 32)
+ANGLES = (25.0, 45.0, 70.0, 100.0)
+
+
+def new_session(folder, *, angles=ANGLES, plan=None):
+    return Session.create(
+        folder,
+        bench=sim_bench(),
+        plan=plan or plans.dense(GRID),
+        angles_deg=angles,
+        exposures_s=EXPOSURES,
+        calibration=Calibration(np.ones(3)),
+        material={"name": "gold ggx"},
+    )
+
+
+def run_scan(devices, session, *, stop_after=None):
+    """Iterate a scan; stop (like a pause or a kill) after the ``stop_after``-th event."""
+    events = []
+    gen = scan(
+        devices,
+        session.bench,
+        session.plan,
+        session,
+        calibration=session.calibration,
+        exposures=session.exposures_s,
+    )
+    for ev in gen:
+        events.append(ev)
+        # The journal never names a file that is not on disk, at any point.
+        Session.open(session.folder).journal()
+        if stop_after is not None and len(events) >= stop_after:
+            gen.close()
+            break
+    return events
+
+
+def test_bench_round_trips_through_plain_data():
+    b = sim_bench()
+    back = bench_from_dict(json.loads(json.dumps(bench_to_dict(b))))
+    np.testing.assert_allclose(back.camera.matrix, b.camera.matrix)
+    np.testing.assert_allclose(back.arm.light_position(33.0), b.arm.light_position(33.0))
+    assert back.sphere.radius == b.sphere.radius
+
+
+def test_create_and_open(tmp_path):
+    s = new_session(tmp_path / "s")
+    again = Session.open(tmp_path / "s")
+    assert again.state == "created" and again.angles_deg == list(ANGLES)
+    assert again.plan.grid == GRID and again.calibration.scale.tolist() == [1, 1, 1]
+    assert {p.name for p in s.folder.iterdir()} >= {"session.json", "plan.npz", "journal.jsonl"}
+    with pytest.raises(BrdflabError, match="not an empty folder"):
+        new_session(tmp_path / "s")
+
+
+def test_hand_edited_or_foreign_session_files_are_clear_errors(tmp_path):
+    s = new_session(tmp_path / "s")
+    path = s.folder / "session.json"
+    text = path.read_text()
+    path.write_text(text.replace('"state": "created",', '"state": "created"'))
+    with pytest.raises(FormatError, match=r"session\.json: not valid JSON \(line \d+"):
+        Session.open(s.folder)
+    info = json.loads(text)
+    path.write_text(json.dumps({**info, "schema": 99}))
+    with pytest.raises(FormatError, match="schema 99"):
+        Session.open(s.folder)
+    path.write_text(json.dumps({**info, "bench": {"camera": {}}}))
+    with pytest.raises(FormatError, match="bad bench geometry"):
+        Session.open(s.folder)
+    with pytest.raises(FormatError, match=r"no session\.json"):
+        Session.open(tmp_path)
+
+
+def test_journal_paths_must_stay_inside_the_session(tmp_path):
+    s = new_session(tmp_path / "s")
+    (tmp_path / "outside.npz").write_bytes(b"x")
+    (s.folder / "journal.jsonl").write_text(
+        json.dumps({"index": 0, "samples": "../outside.npz"}) + "\n"
+    )
+    with pytest.raises(FormatError, match="outside the session"):
+        s.journal()
+
+
+def test_torn_last_journal_line_is_ignored_then_cut_off(tmp_path):
+    s = new_session(tmp_path / "s")
+    s.append_journal({"index": 0})
+    with open(s.folder / "journal.jsonl", "ab") as f:
+        f.write(b'{"index": 1, "sam')  # killed mid-append
+    assert [e["index"] for e in s.journal()] == [0]
+    s.append_journal({"index": 2})
+    assert [e["index"] for e in s.journal()] == [0, 2]
+    (s.folder / "journal.jsonl").write_text('{"index": 0}\nnot json\n{"index": 1}\n')
+    with pytest.raises(FormatError, match="line 2"):
+        s.journal()
+
+
+def test_a_write_interrupted_midway_leaves_a_loadable_session(tmp_path, monkeypatch):
+    s = new_session(tmp_path / "s")
+    s.append_journal({"index": 0})
+
+    def torn_write(path, *chunks):
+        tmp = path.with_name(f".{path.name}.tmp-1")
+        tmp.write_bytes(b"".join(chunks)[:10])
+        raise OSError("disk pulled")
+
+    monkeypatch.setattr(session_mod, "atomic_write", torn_write)
+    from core.binning import Samples
+
+    with pytest.raises(OSError, match="disk pulled"):
+        s.write_samples(1, Samples(np.arange(3), np.ones((3, 3), np.float32)), angle_deg=1.0)
+    with pytest.raises(OSError, match="disk pulled"):
+        s.update(state="scanning")
+    monkeypatch.undo()
+    again = Session.open(s.folder)
+    assert again.state == "created"  # the old session.json, whole
+    assert [e["index"] for e in again.journal()] == [0]
+    assert not (s.folder / "samples" / "a0001.npz").exists()
+    with pytest.raises(BrdflabError, match="missing"):
+        again.append_journal({"index": 1, "samples": "samples/a0001.npz"})
+
+
+def test_scan_yields_events_and_writes_the_session(tmp_path):
+    s = new_session(tmp_path / "s")
+    with sim_devices() as dev:
+        events = run_scan(dev, s)
+    kinds = [type(e).__name__ for e in events]
+    assert kinds[:4] == ["Moved", "Captured", "Binned", "Progress"] and len(events) == 16
+    moved = [e for e in events if isinstance(e, Moved)]
+    assert [round(e.actual_deg, 1) for e in moved] == list(ANGLES)
+    assert all(len(e.frames) == len(EXPOSURES) for e in events if isinstance(e, Captured))
+    last = events[-1]
+    assert isinstance(last, Progress) and (last.done, last.total, last.eta_s) == (4, 4, 0.0)
+    again = Session.open(s.folder)
+    assert again.state == "finished" and len(again.journal()) == 4
+    for sub, n in (("raw", 4 * len(EXPOSURES)), ("hdr", 4), ("samples", 4)):
+        assert len(list((s.folder / sub).iterdir())) == n
+    with np.load(s.folder / "bins.npz", allow_pickle=False) as z:
+        n_bins = z["bins"].size
+        assert z["mean"].shape == (n_bins, 3) and n_bins > 200
+    table = measured_table(again)
+    assert table.values.shape == (3, *GRID.shape)
+    measured = np.isfinite(table.values[1])
+    assert measured.sum() == n_bins
+    binned = [e for e in events if isinstance(e, Binned)][-1]
+    np.testing.assert_array_equal(binned.accumulator.count[1].reshape(GRID.shape) > 0, measured)
+
+
+def test_resume_after_a_stop_gives_the_same_bins(tmp_path):
+    whole = new_session(tmp_path / "whole")
+    with sim_devices() as dev:
+        run_scan(dev, whole)
+    parts = new_session(tmp_path / "parts")
+    with sim_devices() as dev:
+        first = run_scan(dev, parts, stop_after=6)  # mid-way through the second angle
+    assert isinstance(first[-1], Captured)
+    assert Session.open(parts.folder).state == "paused"
+    assert len(Session.open(parts.folder).journal()) == 1
+    with sim_devices() as dev:  # a fresh generator, fresh devices: a new process would be
+        second = run_scan(dev, Session.open(parts.folder))
+    assert [type(e) for e in second[:1]] == [Skipped]
+    assert sum(isinstance(e, Moved) for e in second) == 3
+    a, b = measured_table(Session.open(whole.folder)), measured_table(Session.open(parts.folder))
+    np.testing.assert_array_equal(np.isfinite(a.values), np.isfinite(b.values))
+    # Equal up to noise: the resumed camera draws other (tiny) sensor noise for the angles
+    # it redoes, which moves a few sparsely sampled bins.
+    m = np.isfinite(a.values)
+    rel = np.abs(a.values[m] / b.values[m] - 1)
+    assert np.mean(rel < 2e-3) > 0.99 and rel.max() < 0.05
+
+
+def test_restricted_plan_keeps_only_its_bins(tmp_path):
+    dense = plans.dense(GRID)
+    plan = plans.Plan("some", "cwb", GRID, dense.bins[::5])
+    s = new_session(tmp_path / "s", angles=(40.0,), plan=plan)
+    with sim_devices() as dev:
+        run_scan(dev, s)
+    got = np.isfinite(measured_table(Session.open(s.folder)).values[1]).ravel()
+    assert got.any() and not np.any(got & ~plan.bin_mask().ravel())
+
+
+def test_reference_calibration_on_the_simulated_rig(tmp_path):
+    s = new_session(tmp_path / "s")
+    with sim_devices() as dev:
+        view = {"now": "sample"}
+        dev.camera.link(view=lambda: view["now"])
+        view["now"] = "reference"
+        cal = measure_reference(dev, s.bench, s, albedo=0.99, angle_deg=20.0, exposures=EXPOSURES)
+    assert Session.open(s.folder).calibration.scale.tolist() == cal.scale.tolist()
+    # The simulated camera's responsivity is the truth: k = responsivity·intensity.
+    np.testing.assert_allclose(cal.scale, dev.camera.responsivity, rtol=0.01)
+    assert (s.folder / "hdr" / "reference.exr").is_file()
