@@ -58,7 +58,7 @@ def reconstruct(
 
 def load_methods() -> None:
     # Methods living in other modules register on import; importing here avoids cycles.
-    from . import cwb_solve, lincomb  # noqa: F401
+    from . import cwb_solve, lincomb, pca  # noqa: F401
 
 
 def sample(
