@@ -1,8 +1,9 @@
 """The connected rig: its devices, and for ``sim`` the in-process simulators behind them.
 
-Plain Python (no Qt), so a worker thread can connect, poll and close it. The simulated rig is
-started as ``brdflab device --rig sim`` does (:func:`app.cli.cmd_device.open_rig`): real
-protocol servers on free local ports, with the rig's settings pointed at them.
+Plain Python (no Qt): the GUI's worker threads connect, poll and close it, and the scan
+runner (:mod:`app.scan_runner`) builds its devices with it. The simulated rig is started as
+``brdflab device --rig sim`` does (:func:`devices.sim.rig.start_simulators`): real protocol
+servers on free local ports, with the rig's settings pointed at them.
 """
 
 from __future__ import annotations
@@ -15,7 +16,8 @@ from pathlib import Path
 from typing import Any
 
 from devices.config import AXIS_ROLES, RigConfig, load_rig
-from devices.protocols import AxisStatus
+from devices.protocols import AxisStatus, Clock
+from devices.sim.rig import start_simulators, stop_simulators
 
 
 class RigLink:
@@ -31,10 +33,25 @@ class RigLink:
         Role -> connected axis driver (``turntable``, ``stage`` when the rig has one).
     camera
         The connected camera, or None.
+
+    Parameters
+    ----------
+    source : str or Path
+        ``"sim"`` or a rig file.
+    config : RigConfig, keyword-only
+        Use this (already loaded, perhaps with changed settings) instead of reading
+        ``source`` again.
+    clock : Clock, keyword-only
+        Given to the drivers and, for ``sim``, the simulators: a
+        :class:`devices.clock.FakeClock` makes simulated motion take no wall time.
     """
 
-    def __init__(self, source: str | Path) -> None:
+    def __init__(
+        self, source: str | Path, *, config: RigConfig | None = None, clock: Clock | None = None
+    ) -> None:
         self.source = str(source)
+        self._given = config
+        self.clock = clock
         self.config: RigConfig | None = None
         self.axes: dict[str, Any] = {}
         self.camera: Any = None
@@ -58,16 +75,16 @@ class RigLink:
         logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
         with self._lock:
             try:
-                config = load_rig(self.source)
+                config = self._given or load_rig(self.source)
                 if self.simulated:
-                    config = self._start_simulators(config)
+                    config, self._sims = start_simulators(config, clock=self.clock)
                 self.config = config
                 for role in AXIS_ROLES:
                     if role in config.roles:
-                        axis = config.build(role)
+                        axis = config.build(role, clock=self.clock)
                         self.axes[role] = axis
                         axis.connect()
-                camera = config.build("camera")
+                camera = config.build("camera", clock=self.clock)
                 self.camera = camera
                 camera.connect()
                 self._link_camera()
@@ -75,19 +92,6 @@ class RigLink:
                 self._close_locked()
                 raise
         return self
-
-    def _start_simulators(self, config: RigConfig) -> RigConfig:
-        from devices.sim.stage import StageSimulator
-        from devices.sim.turntable import TurntableSimulator
-
-        tt = TurntableSimulator(port=0).start()
-        self._sims.append(tt)
-        config = config.with_settings("turntable", host="127.0.0.1", port=tt.port)
-        if "stage" in config.roles:
-            st = StageSimulator(port=0).start()
-            self._sims.append(st)
-            config = config.with_settings("stage", port=st.url)
-        return config
 
     def _link_camera(self) -> None:
         # The simulated camera renders the light at the arm's actual angle, and the sphere
@@ -148,7 +152,4 @@ class RigLink:
                     dev.close()
         self.axes.clear()
         self.camera = None
-        for sim in reversed(self._sims):
-            with contextlib.suppress(Exception):
-                sim.stop()
-        self._sims.clear()
+        stop_simulators(self._sims)

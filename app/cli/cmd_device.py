@@ -30,12 +30,9 @@ def open_rig(rig_arg: str) -> Iterator:
     if rig_arg != "sim":
         yield rig
         return
-    from devices.sim.stage import StageSimulator
-    from devices.sim.turntable import TurntableSimulator
+    from devices.sim.rig import simulated
 
-    with TurntableSimulator(port=0) as tt, StageSimulator(port=0) as st:
-        rig = rig.with_settings("turntable", host="127.0.0.1", port=tt.port)
-        rig = rig.with_settings("stage", port=st.url)
+    with simulated(rig) as rig:
         yield rig
 
 

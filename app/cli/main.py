@@ -29,6 +29,8 @@ COMMANDS = (
     "analyze",
     "plan",
     "evaluate",
+    "scan",
+    "reconstruct",
     "sim",
     "device",
 )

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import time
 from importlib import resources
 from pathlib import Path
@@ -23,6 +22,8 @@ from PySide6.QtWidgets import (
     QToolBar,
     QWidget,
 )
+
+from core.session import Session, measured_table
 
 from .pages.base import Page
 from .pages.calibrate import CalibratePage
@@ -49,6 +50,28 @@ Laboratories, licensed under CC BY-SA 4.0. The Neural-BRDF fits of the MERL mate
 (Sztrajman, Rainer, Ritschel and Weyrich, <i>Neural BRDF Representation and Importance
 Sampling</i>, 2021) are distributed under the MIT licence.</p>
 <p>Built with PySide6 (Qt for Python, LGPL) and pyqtgraph (MIT).</p>"""
+
+
+def load_session(path: Path) -> dict:
+    """Open a session and read its measured table (worker thread; reads only).
+
+    Returns
+    -------
+    dict
+        ``info`` (session.json), ``plan``, ``measured`` (None before any arm angle),
+        ``done`` and ``total`` arm angles.
+    """
+    session = Session.open(path)
+    done = len(session.finished())
+    table = measured_table(session) if done else None
+    return {
+        "path": path,
+        "info": dict(session.info),
+        "plan": session.plan,
+        "measured": table,
+        "done": done,
+        "total": len(session.angles_deg),
+    }
 
 
 def icon() -> QIcon:
@@ -88,6 +111,8 @@ class MainWindow(QMainWindow):
         self.state = AppState(rig_source=rig, plan_folder=plan_folder)
         self.pool = WorkerPool(self)
         self._closed = False
+        self.loaded_session: dict | None = None  # what the last open_session loaded
+        self.resume_box: QMessageBox | None = None
 
         self.pages: dict[str, Page] = {
             "rig": RigPage(self.state, self.pool),
@@ -235,31 +260,62 @@ class MainWindow(QMainWindow):
             self.open_session(Path(path))
 
     def open_session(self, path: Path) -> bool:
-        """Make ``path`` the current session (it must be a folder); remember it as recent.
+        """Make ``path`` the current session and load it in a worker; remember it as recent.
 
-        Reading the session's tables is core.session's job; until it exists this reads only
-        the plain JSON of ``session.json`` (never code) to say what the session holds.
+        When loaded (:func:`load_session`) the session's plan and measured table go to the
+        Plan, Scan and Reconstruct pages; an unfinished session is offered for resuming.
+        Returns False when ``path`` is not a folder (an unreadable one is reported when the
+        worker fails).
         """
         path = Path(path)
         if not path.is_dir():
             self.state.say(f"{path}: no such session folder", "error")
             return False
-        info: dict = {}
-        meta = path / "session.json"
-        if meta.is_file():
-            try:
-                info = json.loads(meta.read_text(encoding="utf-8"))
-            except (OSError, ValueError) as err:
-                self.state.say(f"{meta}: unreadable ({err})", "error")
-        self.state.set_session(path, info if isinstance(info, dict) else {})
+        self.state.set_session(path, {})
         recent = [p for p in self._recent() if p != str(path)]
         self.settings.setValue("recentSessions", [str(path), *recent][:MAX_RECENT])
         self.settings.setValue("lastSession", str(path))
         self._fill_recent()
         self.setWindowTitle(f"brdflab — {path.name}")
-        state = info.get("state", "new") if isinstance(info, dict) else "unknown"
-        self.state.say(f"session {path} ({state})")
+        self.state.say(f"opening session {path}…")
+        self.pool.start(
+            load_session,
+            path,
+            name="open-session",
+            on_returned=self._session_loaded,
+            on_errored=lambda err: self.state.say(f"cannot open session: {err}", "error"),
+        )
         return True
+
+    def _session_loaded(self, loaded: dict) -> None:
+        path, info = loaded["path"], loaded["info"]
+        self.state.set_session(path, info)
+        self.state.set_plan(loaded["plan"])
+        if loaded["measured"] is not None:
+            self.state.set_measured(loaded["measured"])
+        state, done, total = info.get("state"), loaded["done"], loaded["total"]
+        self.state.say(f"session {path}: {state}, {done} of {total} arm angles measured")
+        self.loaded_session = loaded
+        if state == "finished" and done >= total:
+            self.show_page("reconstruct")
+            return
+        box = QMessageBox(self)
+        box.setWindowTitle("Unfinished session")
+        box.setText(
+            f"{path.name} is {state}: {done} of {total} arm angles measured. Resume the scan?"
+        )
+        resume = box.addButton("Resume scan", QMessageBox.ButtonRole.AcceptRole)
+        box.addButton("Not now", QMessageBox.ButtonRole.RejectRole)
+        resume.clicked.connect(lambda: self.resume_session())
+        box.open()  # not exec(): nothing waits on the operator's answer
+        self.resume_box = box
+
+    def resume_session(self, **kw) -> object:
+        """Go on scanning the current (unfinished) session on the Scan page."""
+        if self.state.session is None:
+            return None
+        page = self.show_page("scan")
+        return page.resume_session(self.state.session, **kw)
 
     def _recent(self) -> list[str]:
         value = self.settings.value("recentSessions", [])

@@ -141,6 +141,7 @@ def make_source(plan: Plan, *, rig: Any = None, material: str = DEFAULT_MATERIAL
     """The real scan over ``rig`` when core.scan is there and usable, else the demo."""
     try:
         from . import core_scan_adapter
-    except ImportError:
-        return DemoScan(plan, material, **kw)
+    except Exception:  # a broken adapter must not take the page down: fall back, labelled
+        demo_kw = {k: kw[k] for k in ("noise", "pace_s", "seed") if k in kw}
+        return DemoScan(plan, material or DEFAULT_MATERIAL, **demo_kw)
     return core_scan_adapter.source(plan, rig=rig, material=material, **kw)

@@ -197,6 +197,20 @@ class SimCamera:
         if view is not None:
             self._view = view
 
+    def set_material(self, spec: str) -> None:
+        """Photograph another sample from now on (an analytic spec or a MERL path).
+
+        Loads it at once when connected, so a bad spec fails here; the rendered picture
+        cache is dropped (it is keyed by the light, not by the material).
+        """
+        was = self._connected
+        self._connected = False
+        self.material = spec
+        self._cache = None
+        self._sample, self._sample_label = None, ""
+        if was:
+            self.connect()
+
     # -- Camera protocol ------------------------------------------------------------------
     def connect(self) -> None:
         """Load the sample's material (idempotent)."""

@@ -9,14 +9,21 @@ import numpy as np
 import pytest
 from PySide6.QtCore import QSettings, QTimer
 
+from app.gui import core_scan_adapter
 from app.gui.main_window import MainWindow
 from app.gui.pages.plan import DENSE, method_label
 from app.gui.scan_source import DemoScan
+from app.scan_runner import open_scan
 from core import merl, plans
 from core.grid import Grid
 from core.models.registry import parse_spec
 from core.reconstruct import sample
+from core.scan import Binned
+from core.session import Session
 from core.tabulate import tabulate
+from devices.clock import FakeClock
+
+from .sim_plan import tiny_plan
 
 SMALL = Grid(16, 16, 32)
 WAIT_MS = 15000  # generous for slow CI; waits end as soon as the condition holds
@@ -151,8 +158,10 @@ def test_demo_scan_fills_bins_and_previews_them(window, qtbot, gold):
     plan = plans.dense(SMALL)
     window.state.set_plan(plan)
     page = window.show_page("scan")
-    assert "DEMO" in page.source_label.text()
-    page.start_source(DemoScan(plan, gold, noise=0.0, pace_s=0.0))
+    assert "DEMO" not in page.source_label.text()  # the real scan is in this build
+    demo = DemoScan(plan, gold, noise=0.0, pace_s=0.0)
+    assert "DEMO" in demo.label
+    page.start_source(demo)
     qtbot.waitUntil(lambda: page.worker.done, timeout=WAIT_MS)
     assert page.header_state == "done", page.header.text()
     assert page.filled == plan.bins.size
@@ -239,3 +248,75 @@ def test_closing_the_window_joins_every_thread(qtbot, tmp_path):
     assert w.state.rig is None
     # Geometry is remembered for the next window.
     assert QSettings(str(tmp_path / "gui.ini"), QSettings.Format.IniFormat).value("geometry")
+
+
+SCAN_WAIT_MS = 90000  # a real (tiny) scan: a few seconds here, generous for slow CI
+
+
+@pytest.fixture(scope="module")
+def plan_tiny():
+    return tiny_plan()
+
+
+def test_a_real_scan_through_the_scan_page_fills_bins_and_finishes(
+    window, qtbot, tmp_path, plan_tiny
+):
+    window.state.set_plan(plan_tiny)
+    page = window.show_page("scan")
+    assert "core.scan" in page.source_label.text() and "DEMO" not in page.source_label.text()
+    folder = tmp_path / "session"
+    src = core_scan_adapter.source(plan_tiny, rig="sim", session=folder, clock=FakeClock())
+    worker = page.start_source(src)
+    qtbot.waitUntil(lambda: page.filled > 0, timeout=SCAN_WAIT_MS)  # bins fill while it runs
+    qtbot.waitUntil(lambda: worker.done, timeout=SCAN_WAIT_MS)
+    assert page.header_state == "done", page.header.text()
+    n_bins = np.unique(plan_tiny.bins).size
+    assert page.filled == n_bins and page.progress.value() == page.progress.maximum() == 5
+    qtbot.waitUntil(lambda: page.previews >= 1 and page.sphere.has_image, timeout=WAIT_MS)
+    measured = window.state.measured
+    assert np.count_nonzero(np.any(np.isfinite(measured.values), axis=0)) == n_bins
+    assert Session.open(folder).state == "finished" and window.state.session == folder
+
+
+def scan_on_disk(plan, folder, *, stop_after_angles=None):
+    """A session measured with the runner (no GUI); optionally paused after some angles."""
+    with open_scan("sim", plan, folder, clock=FakeClock()) as run:
+        binned = 0
+        for ev in run:
+            binned += isinstance(ev, Binned)
+            if stop_after_angles is not None and binned >= stop_after_angles:
+                break
+    return folder
+
+
+def test_reopening_a_session_and_reconstructing_it(window, qtbot, tmp_path, plan_tiny):
+    folder = scan_on_disk(plan_tiny, tmp_path / "s")
+    assert window.open_session(folder)
+    qtbot.waitUntil(lambda: window.loaded_session is not None, timeout=WAIT_MS)
+    assert window.state.plan.name == "tiny" and window.state.measured is not None
+    page = window.pages["reconstruct"]
+    qtbot.waitUntil(page.isVisible, timeout=WAIT_MS)  # a finished session opens there
+    assert "measured 151 bins" in page.header.text()
+    page.method.setCurrentText("pullpush")
+    page.run_button.click()
+    qtbot.waitUntil(lambda: page.result is not None, timeout=WAIT_MS)
+    assert page.header_state == "done", page.header.text()
+    assert np.all(np.isfinite(window.state.reconstruction.values[:, SMALL.valid]))
+
+
+def test_reopening_a_paused_session_offers_resume_and_finishes_it(
+    window, qtbot, tmp_path, plan_tiny
+):
+    folder = scan_on_disk(plan_tiny, tmp_path / "s", stop_after_angles=2)
+    assert Session.open(folder).state == "paused"
+    window.open_session(folder)
+    qtbot.waitUntil(lambda: window.resume_box is not None, timeout=WAIT_MS)
+    assert "2 of 5" in window.resume_box.text()
+    window.resume_box.close()
+    worker = window.resume_session(clock=FakeClock())
+    page = window.pages["scan"]
+    qtbot.waitUntil(lambda: worker.done, timeout=SCAN_WAIT_MS)
+    assert page.header_state == "done", page.header.text()
+    assert page.filled == np.unique(plan_tiny.bins).size
+    assert Session.open(folder).state == "finished"
+    assert len(Session.open(folder).journal()) == 5

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -46,6 +47,15 @@ def format_eta(seconds: float | None) -> str:
     return f"ETA {m:d}:{s:02d}"
 
 
+def default_session_folder(plan_name: str) -> Path:
+    """A fresh folder for a scan's session, under the user data folder's ``sessions``."""
+    import platformdirs
+
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    safe = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in plan_name)
+    return Path(platformdirs.user_data_dir("brdflab")) / "sessions" / f"{safe}-{stamp}"
+
+
 class ScanPage(Page):
     title = "4 · Scan"
 
@@ -54,15 +64,23 @@ class ScanPage(Page):
         self.source_label = QLabel()
         self.source_label.setWordWrap(True)
         self.material = QLineEdit(DEFAULT_MATERIAL)
-        self.material.setToolTip("the demo's material: a core.models spec")
+        self.material.setToolTip(
+            "the simulated camera's sample: a core.models spec or a MERL .binary file"
+        )
+        self.session_dir = QLineEdit()
+        self.session_dir.setToolTip(
+            "a new folder for this scan's session, or an unfinished session to resume"
+        )
         self.noise = QDoubleSpinBox(decimals=3, minimum=0.0, maximum=0.5, value=0.01)
         self.pace = QDoubleSpinBox(decimals=2, minimum=0.0, maximum=5.0, value=0.15, suffix=" s")
         self.pace.setToolTip("demo: wall time per simulated arm angle")
         form = QFormLayout()
         form.addRow("Source:", self.source_label)
-        form.addRow("Material (demo):", self.material)
-        form.addRow("Noise (relative):", self.noise)
+        form.addRow("Session folder:", self.session_dir)
+        form.addRow("Material (simulated camera):", self.material)
+        form.addRow("Noise (demo):", self.noise)
         form.addRow("Time per angle (demo):", self.pace)
+        self.form = form
         self.body.addLayout(form)
 
         self.start_button = QPushButton("Start")
@@ -102,6 +120,8 @@ class ScanPage(Page):
 
         self.worker: Worker | None = None
         self.scan_source: ScanSource | None = None
+        #: The session's measured table, from a real scan's last event.
+        self.measured: TabulatedBrdf | None = None
         self.values: np.ndarray | None = None
         self.filled = 0
         self._dirty = False
@@ -126,7 +146,12 @@ class ScanPage(Page):
             self.set_header("Choose a plan on the <b>Plan</b> page first.")
             self.start_button.setEnabled(False)
             return
-        src = make_source(plan, rig=self.state.rig, material=self.material.text())
+        src = make_source(plan, rig=self._rig(), material=self.material.text())
+        for w in (self.noise, self.pace):
+            self.form.setRowVisible(w, src.demo)
+        self.form.setRowVisible(self.session_dir, not src.demo)
+        if not src.demo and not self.session_dir.text().strip():
+            self.session_dir.setText(str(default_session_folder(plan.name)))
         if src.demo:
             self.source_label.setText(
                 "<span style='color:#fb3'><b>DEMO</b></span> — the scan procedure (core.scan) "
@@ -154,18 +179,39 @@ class ScanPage(Page):
         plan = self.state.plan
         if plan is None or self.running:
             return
+        folder = self.session_dir.text().strip()
         src = make_source(
             plan,
-            rig=self.state.rig,
+            rig=self._rig(),
             material=self.material.text().strip() or DEFAULT_MATERIAL,
             noise=self.noise.value(),
             pace_s=self.pace.value(),
+            session=Path(folder) if folder else None,
+            plans_folder=self.state.plan_folder,
         )
         self.start_source(src)
+
+    def resume_session(self, folder: Path, **kw: Any) -> Worker | None:
+        """Go on with an unfinished session (its plan, material and angles); ``kw`` to the
+        source (tests pass a fake clock)."""
+        plan = self.state.plan
+        if plan is None or self.running:
+            return None
+        self.session_dir.setText(str(folder))
+        src = make_source(plan, rig=self._rig(), material=None, session=folder, resume=True, **kw)
+        if src.demo:
+            self.set_header("Resuming needs the scan procedure (core.scan).", "error")
+            return None
+        return self.start_source(src)
+
+    def _rig(self) -> Any:
+        """The connected rig, else what to connect for the scan (``sim`` or a rig file)."""
+        return self.state.rig if self.state.rig is not None else self.state.rig_source
 
     def start_source(self, src: ScanSource) -> Worker:
         """Run ``src`` (the page's own or a test's); the table starts empty."""
         self.scan_source = src
+        self.measured = None
         self.values = np.full((3, *src.plan.grid.shape), np.nan)
         self.filled = 0
         self._dirty = True
@@ -175,6 +221,8 @@ class ScanPage(Page):
         self.log.clear()
         self._log(src.label)
         stops = [self.state.rig.stop_all] if self.state.rig is not None else []
+        if hasattr(src, "stop"):  # a rig the source connected itself
+            stops.append(src.stop)
         self.worker = self.pool.start(
             src.events,
             name="scan",
@@ -226,9 +274,14 @@ class ScanPage(Page):
         if ev.kind == "binned" and ev.bins is not None and self.values is not None:
             flat = self.values.reshape(3, -1)  # a view: writes land in self.values
             flat[:, ev.bins] = ev.values
-            self.filled += int(ev.bins.size)
+            # A real scan sends a bin again whenever its running mean changes: count bins.
+            self.filled = int(np.count_nonzero(np.any(np.isfinite(flat), axis=0)))
             self._dirty = True
             self._log(f"{ev.message}  ({self.filled:,} bins filled)")
+        if ev.kind == "finished" and "measured" in ev.extra:
+            # The session's trimmed means (the paper's final values), not the running means.
+            self.measured = ev.extra["measured"]
+            self.state.set_session(Path(ev.extra["session"]), ev.extra.get("info", {}))
 
     def _eta(self, done: int, total: int) -> float | None:
         if done <= 0:
@@ -248,7 +301,9 @@ class ScanPage(Page):
         self._dirty = True
         self._maybe_render()
         aborted = worker is not None and worker.aborted
-        if self.values is not None and self.filled:
+        if self.measured is not None:
+            self.state.set_measured(self.measured)
+        elif self.values is not None and self.filled:
             name = self.material.text() if self.scan_source and self.scan_source.demo else "scan"
             self.state.set_measured(TabulatedBrdf(self.values.copy(), name=name))
         if aborted:

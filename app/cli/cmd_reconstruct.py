@@ -1,0 +1,76 @@
+"""``brdflab reconstruct SESSION --method M --out F.binary``: a full table from a session's bins.
+
+The measured table is :func:`core.session.measured_table` (per-bin trimmed means); the plan
+is the session's own copy unless ``--plan`` names another one on the same grid (a method
+such as ``cwb`` needs its plan's data, so a dense scan can be reconstructed the CWB way).
+The result goes to ``--out`` and into the session's ``reconstructions/`` folder.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from core import corpus as corpora
+from core import merl
+from core.errors import ConfigError
+from core.reconstruct import METHODS, load_methods, reconstruct
+from core.session import Session, measured_table
+
+from ..scan_runner import resolve_plan
+
+
+def register(sub):
+    load_methods()
+    p = sub.add_parser(
+        "reconstruct",
+        help="reconstruct a full BRDF from a session's measured bins",
+        description="Reconstruct a full table from the bins a scan measured, write it as a "
+        "MERL .binary file and into the session's reconstructions/ folder.",
+    )
+    p.add_argument("session", metavar="SESSION", help="session folder")
+    p.add_argument("--method", required=True, choices=sorted(METHODS), help="reconstruction")
+    p.add_argument("--corpus", metavar="DIR", help="corpus folder (lincomb, pca)")
+    p.add_argument("--plan", help="another plan on the session's grid (default the session's)")
+    p.add_argument("--plans", metavar="DIR", help="plan folder for --plan")
+    p.add_argument("--out", required=True, metavar="F", help="MERL .binary file to write")
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args, out) -> dict:
+    session = Session.open(args.session)
+    plan = session.plan if args.plan is None else resolve_plan(args.plan, folder=args.plans)
+    if plan.grid != session.grid:
+        raise ConfigError(
+            f"plan {plan.name} is on a {plan.grid} grid, the session on {session.grid}"
+        )
+    measured = measured_table(session)
+    n_bins = int(np.sum(np.any(np.isfinite(measured.values), axis=0)))
+    if n_bins == 0:
+        raise ConfigError(f"{session.folder}: no measured bins yet (scan first)")
+    c = corpora.load(args.corpus) if args.corpus else None
+    started = time.perf_counter()
+    estimate = reconstruct(args.method, measured, plan=plan, corpus=c)
+    seconds = time.perf_counter() - started
+    written = merl.save(estimate, args.out)
+    kept = merl.save(estimate, session.reconstruction_path(args.method))
+    if session.state != "finished":
+        out.say(f"note: the session is {session.state}; this uses the bins measured so far")
+    out.say(
+        f"{measured.name}: {args.method} from {n_bins:,} measured bins (plan {plan.name}) "
+        f"in {seconds:.2f} s -> {written}"
+    )
+    out.say(f"  also kept as {kept}")
+    return {
+        "session": str(session.folder),
+        "state": session.state,
+        "method": args.method,
+        "plan": plan.name,
+        "measured_bins": n_bins,
+        "seconds": round(seconds, 3),
+        "out": str(written),
+        "kept": str(kept),
+        "grid": list(session.grid.shape),
+    }

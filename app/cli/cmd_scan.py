@@ -1,0 +1,147 @@
+"""``brdflab scan``: measure a plan into a session folder on a rig, with progress and ETA.
+
+The work is :func:`app.scan_runner.open_scan` (shared with the GUI); this module drives the
+generator and talks to the terminal. Ctrl-C pauses: the generator is closed (the session is
+marked ``paused``; the journal keeps every finished arm angle), the rig stops, and the
+command says how to go on; the exit status is then 130.
+"""
+
+from __future__ import annotations
+
+import shlex
+import time
+from pathlib import Path
+
+from core.grid import parse_grid
+from core.scan import Binned, Moved, Progress
+
+from ..scan_runner import open_scan
+
+
+def register(sub):
+    p = sub.add_parser(
+        "scan",
+        help="measure a plan into a session folder on a rig",
+        description="Plan the arm angles for a sampling plan, photograph the white reference, "
+        "then move, bracket, merge and bin one arm angle at a time into a session folder. "
+        "Ctrl-C pauses; --resume goes on from the session's journal.",
+    )
+    p.add_argument("--rig", default="sim", help="rig file, or 'sim' (simulators in-process)")
+    p.add_argument(
+        "--plan", help="plan name or .npz path; 'dense' is built in (not needed with --resume)"
+    )
+    p.add_argument("--session", required=True, metavar="DIR", help="session folder")
+    p.add_argument(
+        "--material",
+        metavar="F",
+        help="simulated camera's sample: MERL .binary "
+        "or an analytic spec such as 'ggx(roughness=0.2,fresnel=gold)'",
+    )
+    p.add_argument("--resume", action="store_true", help="go on with an unfinished session")
+    p.add_argument("--plans", metavar="DIR", help="plan folder")
+    p.add_argument("--grid", help="grid of the built-in dense plan, e.g. 16x16x32")
+    p.add_argument("--min-samples", type=int, default=4, help="samples per bin to plan for")
+    p.add_argument(
+        "--instant",
+        action="store_true",
+        help="simulated rig: motion takes no wall time (simulators on a fake clock)",
+    )
+    p.set_defaults(func=run)
+    return p
+
+
+def resume_command(args) -> str:
+    """The command line that goes on with this scan."""
+    parts = ["brdflab", "scan", "--rig", str(args.rig), "--session", str(args.session)]
+    if args.plans:
+        parts += ["--plans", str(args.plans)]
+    if args.instant:
+        parts.append("--instant")
+    return shlex.join([*parts, "--resume"])
+
+
+def run(args, out) -> dict:
+    clock = None
+    if args.instant:
+        from devices.clock import FakeClock
+
+        clock = FakeClock()
+
+    def log(line: str) -> None:
+        # Setup steps go to stderr: with --json, stdout holds the summary only.
+        print(line, file=out.err)
+
+    started = time.monotonic()
+    try:
+        run_ = _open(args, clock, log)
+    except KeyboardInterrupt:
+        # During setup (the white reference): a session folder may exist; say how to go on.
+        if (Path(args.session) / "session.json").is_file():
+            _say_paused(args, out, "before the first arm angle")
+        raise
+    with run_:
+        s = run_.session
+        total = run_.total
+        what = "scan" if not run_.done_before else f"scan (resumed after {run_.done_before})"
+        if run_.schedule is not None:
+            est = run_.schedule.summary()
+            out.say(
+                f"session {s.folder}: plan {s.plan.name}, {total} arm angles, "
+                f"{est['covered']:,} of {est['plan_bins']:,} bins covered, "
+                f"estimated {est['estimated_s']:.0f} s"
+            )
+        else:
+            out.say(f"session {s.folder}: resuming, {run_.done_before} of {total} angles done")
+        measured_here = 0
+        angle = None
+        run_started = time.monotonic()
+        try:
+            for ev in run_:
+                if isinstance(ev, Moved):
+                    angle = ev.actual_deg
+                elif isinstance(ev, Binned):
+                    measured_here += 1
+                elif isinstance(ev, Progress):
+                    # The ETA counts this run's angles only: the skipped ones took no time.
+                    out.progress(
+                        ev.done - run_.done_before,
+                        ev.total - run_.done_before,
+                        what if angle is None else f"{what} (arm {angle:.1f}°)",
+                        started=run_started,
+                    )
+        except KeyboardInterrupt:
+            run_.close()  # before the message: the session is "paused" on disk when it shows
+            _say_paused(args, out, f"after {len(s.finished())} of {total} arm angles")
+            raise
+    summary = run_.summary()
+    summary["measured_here"] = measured_here
+    summary["seconds"] = round(time.monotonic() - started, 2)
+    out.say(
+        f"scan {summary['state']}: {summary['done']} of {summary['angles']} arm angles, "
+        f"{summary.get('measured_bins', 0):,} bins measured in {summary['seconds']:.1f} s"
+    )
+    out.say(
+        f"  reconstruct: brdflab reconstruct {shlex.quote(str(s.folder))} --method pullpush "
+        "--out F.binary"
+    )
+    return summary
+
+
+def _open(args, clock, log):
+    return open_scan(
+        args.rig,
+        args.plan,
+        args.session,
+        material=args.material,
+        resume=args.resume,
+        plans_folder=args.plans,
+        grid=parse_grid(args.grid) if args.grid else None,
+        min_samples=args.min_samples,
+        clock=clock,
+        log=log,
+    )
+
+
+def _say_paused(args, out, when: str) -> None:
+    print(f"\nbrdflab: scan paused {when}; resume with:\n  {resume_command(args)}", file=out.err)
+    out.err.flush()

@@ -1,0 +1,144 @@
+"""The Scan page's real source: :func:`app.scan_runner.open_scan` and core.scan's events.
+
+:func:`source` is what :func:`app.gui.scan_source.make_source` calls. It is cheap (the page
+builds one just to show its label); the rig is connected, the session created or resumed
+and the white reference measured inside :meth:`CoreScan.events`, which a worker iterates,
+so none of it runs on the GUI thread. core.scan's events become :class:`ScanEvent`s: a
+``binned`` event carries the bins whose running means (``Binned.accumulator``) changed with
+that arm angle, and the last event carries the session's measured table (trimmed means).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from core.plans import Plan
+from core.scan import Binned, Captured, Moved, Progress, Skipped
+from core.session import measured_table
+
+from ..rig_link import RigLink
+from ..scan_runner import ScanRun, open_scan
+from .scan_source import ScanEvent
+
+
+class CoreScan:
+    """A scan of ``plan`` into a session folder on a rig (see :func:`source`)."""
+
+    demo = False
+
+    def __init__(
+        self,
+        plan: Plan,
+        *,
+        rig: str | Path | RigLink | None,
+        material: str | None,
+        session: str | Path | None,
+        resume: bool = False,
+        clock: Any = None,
+        plans_folder: str | None = None,
+    ) -> None:
+        self.plan = plan
+        self.rig = rig if rig is not None else "sim"
+        self.material = material or None
+        self.session = Path(session) if session is not None else None
+        self.resume = resume
+        self.clock = clock
+        self.plans_folder = plans_folder
+        self._run: ScanRun | None = None
+        name = self.rig.source if isinstance(self.rig, RigLink) else str(self.rig)
+        where = f", session {self.session}" if self.session else ""
+        what = "resume" if resume else "scan"
+        self.label = (
+            f"core.scan ({what}) on rig <b>{name}</b>: plan {plan.name}, "
+            f"material {self.material or 'the rig’s'}{where}"
+        )
+
+    def stop(self) -> None:
+        """Stop the rig's axes (an abort callback; any thread)."""
+        if self._run is not None:
+            self._run.stop()
+
+    def events(self, worker: Any) -> Iterator[ScanEvent]:
+        """Set up, then translate core.scan's events; the run closes however this ends."""
+        if self.session is None:
+            raise ValueError("choose a session folder first")
+        resume = self.resume or (self.session / "session.json").is_file()
+        self._run = open_scan(
+            self.rig,
+            None if resume else self.plan,
+            self.session,
+            material=None if resume else self.material,
+            resume=resume,
+            plans_folder=self.plans_folder,
+            clock=self.clock,
+            log=lambda line: worker.report(ScanEvent("log", line)),
+        )
+        with self._run as run:
+            total = run.total
+            grid = run.session.grid
+            seen = np.zeros((3, grid.size), dtype=np.int32)
+            done = run.done_before
+            yield ScanEvent("log", f"session {run.session.folder}: {total} arm angles", done, total)
+            for ev in run:
+                if isinstance(ev, Skipped):
+                    yield ScanEvent("log", f"arm {ev.angle_deg:.1f}° already measured", done, total)
+                elif isinstance(ev, Moved):
+                    yield ScanEvent(
+                        "moved",
+                        f"arm at {ev.actual_deg:.2f}°",
+                        done,
+                        total,
+                        arm_angle=ev.actual_deg,
+                    )
+                elif isinstance(ev, Captured):
+                    yield ScanEvent("log", f"{len(ev.frames)} raw frames captured", done, total)
+                elif isinstance(ev, Binned):
+                    acc = ev.accumulator  # shared with the scan: read it before the next step
+                    changed = np.flatnonzero(np.any(acc.count != seen, axis=0))
+                    seen = acc.count.copy()
+                    values = acc.mean().reshape(3, -1)[:, changed]
+                    yield ScanEvent(
+                        "binned",
+                        f"{ev.samples:,} samples at arm {ev.angle_deg:.1f}°",
+                        done + 1,
+                        total,
+                        arm_angle=ev.angle_deg,
+                        bins=changed,
+                        values=values,
+                    )
+                elif isinstance(ev, Progress):
+                    done = ev.done
+                    yield ScanEvent("progress", "", done, total, extra={"eta_s": ev.eta_s})
+            session = run.session
+            table = measured_table(session)
+        yield ScanEvent(
+            "finished",
+            f"scan finished: {len(session.finished())} arm angles in {session.folder}",
+            total,
+            total,
+            extra={"session": session.folder, "info": dict(session.info), "measured": table},
+        )
+
+
+def source(plan: Plan, *, rig: Any = None, material: str | None = None, **kw: Any) -> CoreScan:
+    """The Scan page's source over the real scan procedure.
+
+    Parameters
+    ----------
+    plan : Plan
+    rig : RigLink, str or None, keyword-only
+        The GUI's connected rig (used, not closed), or ``"sim"`` / a rig file to connect
+        for this scan only.
+    material : str, keyword-only
+        The simulated camera's sample.
+    **kw
+        ``session`` (folder), ``resume``, ``clock``, ``plans_folder``; the demo's options
+        (``noise``, ``pace_s``) mean nothing to a real scan and are ignored.
+    """
+    keep = {k: kw[k] for k in ("session", "resume", "clock", "plans_folder") if k in kw}
+    keep.setdefault("session", None)
+    return CoreScan(plan, rig=rig, material=material, **keep)

@@ -1,0 +1,216 @@
+"""``brdflab scan`` and ``brdflab reconstruct`` end to end on the simulated rig.
+
+A tiny plan (151 bins of a 16×16×32 grid that five arm angles cover) and ``--instant`` (the
+simulators on a fake clock) keep each scan to a few seconds: real DNG files, rawpy, EXR,
+bins, sessions on disk.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from app.cli import output
+from app.cli.main import main
+from core import merl, plans
+from core.models.registry import parse_spec
+from core.session import Session, measured_table
+from core.tabulate import tabulate
+from devices.config import load_rig
+
+from ..conftest import REPO
+from . import sim_plan
+
+GRID = sim_plan.GRID
+MATERIAL = "ggx(roughness=0.2,fresnel=gold)"  # the sim rig's default sample
+#: Measured bins (trimmed means over the sphere pixels in a bin) against the tabulated truth
+#: (the model at the bin): the coarse grid's bins are wide, so single bins differ by up to
+#: ~1.35× either way on this specular material; the median is within a few per cent.
+BIN_FACTOR = 1.5
+
+
+@pytest.fixture(scope="module")
+def tiny_plan(tmp_path_factory):
+    path = tmp_path_factory.mktemp("plans") / "tiny.npz"
+    sim_plan.tiny_plan().save(path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def truth():
+    return tabulate(parse_spec(MATERIAL).eval, GRID, name="gold")
+
+
+def scan_args(plan, session, *more):
+    return [
+        "scan",
+        "--rig",
+        "sim",
+        "--plan",
+        str(plan),
+        "--session",
+        str(session),
+        "--instant",
+        *more,
+    ]
+
+
+def run_json(capsys, args):
+    capsys.readouterr()
+    code = main([*args, "--json"])
+    cap = capsys.readouterr()
+    return code, (json.loads(cap.out) if cap.out.strip() else None), cap.err
+
+
+@pytest.fixture(scope="module")
+def scanned(tiny_plan, tmp_path_factory):
+    """One uninterrupted scan of the tiny plan (shared: it is the reference for resumes)."""
+    folder = tmp_path_factory.mktemp("scan") / "whole"
+    assert main(scan_args(tiny_plan, folder)) == 0
+    return folder
+
+
+def test_scan_writes_the_session_and_reconstruct_reads_it(
+    scanned, tiny_plan, truth, tmp_path, capsys
+):
+    names = {p.name for p in scanned.iterdir()}
+    assert {"session.json", "journal.jsonl", "raw", "hdr", "samples", "bins.npz"} <= names
+    s = Session.open(scanned)
+    n = len(s.angles_deg)
+    assert s.state == "finished" and len(s.journal()) == n == 5
+    assert len(list((scanned / "hdr").glob("a*.exr"))) == n
+    assert (scanned / "hdr" / "reference.exr").is_file() and s.calibration is not None
+    assert len(list((scanned / "raw").glob("a*.dng"))) == n * len(s.exposures_s)
+
+    out = tmp_path / "rec.binary"
+    code, res, _ = run_json(
+        capsys, ["reconstruct", str(scanned), "--method", "pullpush", "--out", str(out)]
+    )
+    assert code == 0 and res["measured_bins"] > 100
+    rec = merl.load(out)
+    assert rec.grid == GRID
+    assert (scanned / "reconstructions" / "pullpush.binary").is_file()
+    measured = np.isfinite(measured_table(s).values)
+    got, want = rec.values[measured], truth.values[measured]
+    assert np.all(np.isfinite(got))
+    ratio = got / want
+    assert np.all((ratio > 1 / BIN_FACTOR) & (ratio < BIN_FACTOR)), ratio.min()
+    assert abs(np.median(ratio) - 1) < 0.1
+
+
+def test_json_summary_of_a_scan(tiny_plan, tmp_path, capsys):
+    code, res, err = run_json(capsys, scan_args(tiny_plan, tmp_path / "s"))
+    assert code == 0, err
+    assert res["state"] == "finished" and res["done"] == res["angles"] == 5
+    assert res["schedule"]["covered"] == res["schedule"]["plan_bins"] == res["measured_bins"]
+    assert len(res["calibration"]) == 3
+
+
+def test_ctrl_c_pauses_and_resume_gives_the_same_bins(
+    scanned, tiny_plan, tmp_path, capsys, monkeypatch
+):
+    folder = tmp_path / "parts"
+    real = output.Output.progress
+
+    def interrupt(self, done, total, *a, **k):
+        real(self, done, total, *a, **k)
+        if done >= 2:
+            raise KeyboardInterrupt  # Ctrl-C after the second arm angle
+
+    monkeypatch.setattr(output.Output, "progress", interrupt)
+    capsys.readouterr()
+    assert main(scan_args(tiny_plan, folder)) == 130
+    err = capsys.readouterr().err
+    assert "paused after 2 of 5 arm angles" in err and "--resume" in err
+    s = Session.open(folder)
+    assert s.state == "paused" and len(s.journal()) == 2
+    monkeypatch.setattr(output.Output, "progress", real)
+
+    code, res, err = run_json(capsys, scan_args(tiny_plan, folder, "--resume"))
+    assert code == 0, err
+    assert res["resumed"] and res["done_before"] == 2 and res["measured_here"] == 3
+    a, b = measured_table(Session.open(scanned)), measured_table(Session.open(folder))
+    np.testing.assert_array_equal(np.isfinite(a.values), np.isfinite(b.values))
+    m = np.isfinite(a.values)
+    rel = np.abs(b.values[m] / a.values[m] - 1)
+    # Up to noise: the resumed scan's sensor noise differs for the redone angles.
+    assert np.median(rel) < 0.01 and rel.max() < 0.1
+
+
+def test_kill_9_then_resume_finishes_a_consistent_session(scanned, tiny_plan, tmp_path):
+    folder = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "app.cli.main", *scan_args(tiny_plan, folder)]
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    proc = subprocess.Popen(
+        cmd, cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
+    journal = folder / "journal.jsonl"
+    try:
+        deadline = time.monotonic() + 60
+        while not (journal.is_file() and journal.read_bytes().count(b"\n") >= 1):
+            assert proc.poll() is None, "the scan ended before it could be killed"
+            assert time.monotonic() < deadline, "no journal line within 60 s"
+            time.sleep(0.01)
+        os.kill(proc.pid, signal.SIGKILL)
+    finally:
+        proc.wait(timeout=30)
+    assert proc.returncode == -signal.SIGKILL
+    s = Session.open(folder)
+    assert s.state == "scanning" and 1 <= len(s.journal()) < 5  # as the kill left it
+    assert main(scan_args(tiny_plan, folder, "--resume")) == 0
+    s = Session.open(folder)
+    assert s.state == "finished"
+    assert sorted(s.finished()) == list(range(5))
+    for entry in s.journal():
+        s.read_samples(entry)  # every file the journal names is whole
+    a, b = measured_table(Session.open(scanned)), measured_table(s)
+    np.testing.assert_array_equal(np.isfinite(a.values), np.isfinite(b.values))
+
+
+def one_line_error(capsys, args) -> str:
+    capsys.readouterr()
+    code = main(args)
+    err = capsys.readouterr().err.strip()
+    assert code == 2, err
+    assert len(err.splitlines()) == 1 and err.startswith("brdflab: error: "), err
+    return err
+
+
+def test_bad_requests_are_one_line_errors(scanned, tiny_plan, tmp_path, capsys):
+    err = one_line_error(
+        capsys, scan_args("no-such-plan", tmp_path / "a", "--plans", str(tmp_path))
+    )
+    assert "no plan named 'no-such-plan'" in err
+    err = one_line_error(capsys, scan_args(tiny_plan, scanned))
+    assert "finished" in err
+    other = tmp_path / "other.npz"
+    plans.Plan("other", "test", GRID, plans.load(tiny_plan).bins[::2]).save(other)
+    err = one_line_error(capsys, scan_args(other, scanned, "--resume"))
+    assert "not this session's plan" in err
+    err = one_line_error(capsys, scan_args(tiny_plan, tmp_path / "none", "--resume"))
+    assert "no session to resume" in err
+    err = one_line_error(
+        capsys,
+        ["reconstruct", str(tmp_path), "--method", "pullpush", "--out", str(tmp_path / "x.binary")],
+    )
+    assert "not a brdflab session" in err
+
+
+def test_an_unfinished_session_needs_resume(tiny_plan, tmp_path, capsys):
+    folder = tmp_path / "s"
+    Session.create(
+        folder,
+        bench=load_rig("sim").geometry.bench(),
+        plan=plans.load(tiny_plan),
+        angles_deg=[-22.0],
+        exposures_s=[0.01],
+    )
+    err = one_line_error(capsys, scan_args(tiny_plan, folder))
+    assert "add --resume" in err
