@@ -16,8 +16,9 @@ $(BIN)/brdflab: pyproject.toml
 
 setup: $(BIN)/brdflab
 
-# The main job, until the GUI lands: make a material, inspect it, preview it, and
-# compare it with a real MERL material decoded from the shared Neural-BRDF networks.
+# The main job, headless: make a material, inspect and preview it, compare it with a real MERL
+# material decoded from the shared Neural-BRDF networks, then measure one on the simulated rig
+# and reconstruct it. (The GUI: brdflab gui --rig sim.)
 run: setup
 	@mkdir -p $(OUT)
 	$(BIN)/brdflab synth ggx --param roughness=0.15 --param fresnel=gold --param diffuse=0.05 --out $(OUT)/ggx.binary
@@ -30,7 +31,17 @@ run: setup
 	  $(BIN)/brdflab render $(OUT)/gold-paint.binary --view sphere --out $(OUT)/gold-paint-sphere.png && \
 	  $(BIN)/brdflab compare $(OUT)/ggx.binary $(OUT)/gold-paint.binary; \
 	else echo "($(SHARED) not found: skipping the MERL material)"; fi
-	@echo "Results in $(OUT)/"
+	@echo "== A measurement on the simulated rig (Modbus turntable, Zaber stage, DNG camera) on a 16x16x32 grid"
+	$(BIN)/brdflab corpus build --source synthetic:12 --grid 16x16x32 --out $(OUT)/corpus
+	$(BIN)/brdflab analyze --corpus $(OUT)/corpus --out $(OUT)/plans --lincomb-n 0
+	rm -rf $(OUT)/session
+	$(BIN)/brdflab scan --rig sim --plan $(OUT)/plans/cwb.npz --session $(OUT)/session --instant \
+	  --material "ggx(roughness=0.2,fresnel=gold)"
+	$(BIN)/brdflab reconstruct $(OUT)/session --method pullpush --out $(OUT)/scanned.binary
+	$(BIN)/brdflab synth ggx --param roughness=0.2 --param fresnel=gold --grid 16x16x32 --out $(OUT)/scanned-truth.binary
+	$(BIN)/brdflab compare $(OUT)/scanned.binary $(OUT)/scanned-truth.binary
+	$(BIN)/brdflab render $(OUT)/scanned.binary --view sphere --out $(OUT)/scanned-sphere.png
+	@echo "Results in $(OUT)/ (the GUI: $(BIN)/brdflab gui --rig sim)"
 
 lint: setup
 	$(BIN)/ruff check .
