@@ -14,20 +14,12 @@ import sys
 import time
 
 import numpy as np
+from timing import best_of
 
 from core.binning import Accumulator, SphereGeometry, brdf_samples, map_pixels
 from core.grid import MERL_GRID
 from core.radiometry import Calibration
 from core.rig import nominal_bench
-
-
-def best_of(fn, repeat: int = 5) -> float:
-    times = []
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return min(times)
 
 
 def main() -> None:

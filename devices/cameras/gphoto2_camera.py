@@ -23,7 +23,7 @@ from typing import Any
 from ..errors import DeviceConnectionError, DeviceError
 from ..protocols import Clock, RawFrame, SoftLimits
 from ..settings import Section
-from .raw_metadata import read_raw_metadata
+from .raw_metadata import frame_from_raw
 
 #: libgphoto2's "no camera found" (GP_ERROR_MODEL_NOT_FOUND).
 NO_CAMERA = -105
@@ -187,13 +187,7 @@ class Gphoto2Camera:
             "requested_exposure_s": requested,
             "shutter_setting_s": used,
         }
-        info = read_raw_metadata(target)
-        exposure = used
-        if info is not None:
-            meta.update({k: v for k, v in info.items() if v is not None})
-            if info["exposure_s"] is not None:
-                exposure = float(info["exposure_s"])
-        return RawFrame(target, exposure, meta)
+        return frame_from_raw(target, used, meta)
 
 
 def from_settings(

@@ -11,6 +11,8 @@ from pathlib import Path
 import numpy as np
 import rawpy
 
+from ..protocols import RawFrame
+
 #: Raw file extensions the tethered camera and gphoto2 accept (lower case, with the dot).
 RAW_EXTENSIONS = (".dng", ".nef", ".nrw", ".cr2", ".cr3", ".arw", ".raf", ".orf", ".rw2", ".pef")
 
@@ -52,3 +54,18 @@ def cfa_name(pattern: np.ndarray | None, color_desc: bytes) -> str:
         return ""
     letters = color_desc.decode("ascii", errors="replace")
     return "".join(letters[int(i)] for i in np.asarray(pattern).ravel())
+
+
+def frame_from_raw(path: Path, fallback_exposure_s: float, meta: dict[str, object]) -> RawFrame:
+    """A RawFrame for a raw on disk: its own metadata where readable, else the fallback exposure.
+
+    ``meta`` gains the raw's metadata and ``exposure_source`` ("raw" or "requested").
+    """
+    info = read_raw_metadata(path)
+    exposure = fallback_exposure_s
+    if info is not None:
+        meta.update({k: v for k, v in info.items() if v is not None})
+        if info["exposure_s"] is not None:
+            exposure = float(info["exposure_s"])
+    meta["exposure_source"] = "raw" if info and info["exposure_s"] else "requested"
+    return RawFrame(path, exposure, meta)

@@ -28,7 +28,7 @@ from ..clock import RealClock
 from ..errors import DeviceError, DeviceTimeoutError
 from ..protocols import Clock, RawFrame, SoftLimits
 from ..settings import Section
-from .raw_metadata import RAW_EXTENSIONS, read_raw_metadata
+from .raw_metadata import RAW_EXTENSIONS, frame_from_raw
 
 #: The request file written into the watched folder before each bracket.
 REQUEST_NAME = "brdflab-request.json"
@@ -201,14 +201,7 @@ class TetheredCamera:
 
 def _frame(path: Path, requested: float, source: Path) -> RawFrame:
     meta: dict[str, object] = {"source": str(source), "requested_exposure_s": requested}
-    info = read_raw_metadata(path)
-    exposure = requested
-    if info is not None:
-        meta.update({k: v for k, v in info.items() if v is not None})
-        if info["exposure_s"] is not None:
-            exposure = float(info["exposure_s"])
-    meta["exposure_source"] = "raw" if info and info["exposure_s"] else "requested"
-    return RawFrame(path, exposure, meta)
+    return frame_from_raw(path, requested, meta)
 
 
 def from_settings(
