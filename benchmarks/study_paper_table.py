@@ -14,6 +14,7 @@ Prints markdown tables; writes nothing into the repository.
 from __future__ import annotations
 
 import argparse
+import json
 import time
 from pathlib import Path
 
@@ -77,6 +78,7 @@ def pct(x: float) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--work", default="/tmp/brdflab-study", type=Path)
+    ap.add_argument("--out", type=Path, help="also write the rows as JSON (for plot_study.py)")
     args = ap.parse_args()
     args.work.mkdir(parents=True, exist_ok=True)
     cdir = args.work / "corpus"
@@ -123,6 +125,25 @@ def main() -> None:
         f"Times: CWB solve {t_cwb:.1f} s, pull-push {t_pp:.1f} s (last material)."
     )
 
+    records: list[dict] = []
+
+    def record(method: str, pl: plans.Plan, noise: float, name: str, m: dict | float) -> None:
+        rel = m if isinstance(m, float) else m["relative_rms"]
+        records.append(
+            {
+                "method": method,
+                "samples": pl.n_samples,
+                "bins": int(pl.bins.size),
+                "noise": noise,
+                "material": name,
+                "relative_rms": float(rel),
+            }
+        )
+
+    for name, (_, rec, pp) in rows.items():
+        record("cwb", plan, 0.0, name, rec)
+        record("pullpush", plan, 0.0, name, pp)
+
     print("\n## Error against plan size (median relative RMS % over the four)\n")
     print("| CWB precision | bins measured | CWB recon. | pull-push |")
     print("| --- | --- | --- | --- |")
@@ -132,6 +153,7 @@ def main() -> None:
             measured = sample(truth, pl)
             for m in errs:
                 errs[m].append(metrics.relative_rms(reconstruct(m, measured, plan=pl), truth))
+                record(m, pl, 0.0, truth.name, errs[m][-1])
         print(
             f"| {100 * p:g} % | {pl.bins.size:,} | {100 * np.median(errs['cwb']):.2f} | "
             f"{100 * np.median(errs['pullpush']):.2f} |"
@@ -149,10 +171,13 @@ def main() -> None:
             measured = sample(truth, plan, noise=noise, rng=np.random.default_rng(k))
             for m in errs:
                 errs[m].append(metrics.relative_rms(reconstruct(m, measured, plan=plan), truth))
+                record(m, plan, noise, truth.name, errs[m][-1])
         print(
             f"| {100 * noise:g} % | {100 * np.median(errs['cwb']):.2f} | "
             f"{100 * np.median(errs['pullpush']):.2f} |"
         )
+    if args.out:
+        args.out.write_text(json.dumps({"rows": records}, indent=1))
 
 
 if __name__ == "__main__":
