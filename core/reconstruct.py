@@ -92,21 +92,51 @@ def sample(
 
 
 @method("pullpush")
-def pullpush_method(measured: TabulatedBrdf, *, domain: str = "linear", **_: Any) -> TabulatedBrdf:
+def pullpush_method(
+    measured: TabulatedBrdf,
+    *,
+    domain: str = "log-offset",
+    eps: float = 0.01,
+    extrapolate: bool = True,
+    passes: int = 4,
+    **_: Any,
+) -> TabulatedBrdf:
     """Pull-push (Gortler et al. 1996) per channel from the measured bins.
 
     Parameters
     ----------
     measured : TabulatedBrdf
-    domain : {"linear", "cosine", "log"}, keyword-only
-        Where to interpolate (``core.cwb.to_domain``); the result is mapped back.
+    domain : {"log-offset", "linear", "cosine", "log"}, keyword-only
+        Where to interpolate; the result is mapped back. ``log-offset`` (default):
+        ln(f + ε) with ε = ``eps`` × the channel's median measured value, which
+        evens out the specular peak and the diffuse floor. The others are
+        ``core.cwb.to_domain``'s.
+    eps : float, keyword-only
+        The offset of ``log-offset`` as a fraction of the median (> 0).
+    extrapolate, passes : keyword-only
+        Passed to :func:`core.pullpush.pull_push` (edge extrapolation toward the
+        horizon; residual passes against a smooth prior).
 
     Bins that are physically invalid carry no information and get weight 0; φd wraps.
     """
     grid = measured.grid
     w = np.isfinite(measured.values) & grid.valid
+    opts = {"extrapolate": extrapolate, "passes": passes}
+    if domain == "log-offset":
+        if not eps > 0:
+            raise ConfigError(f"eps must be > 0, got {eps}")
+        f = np.where(w, np.maximum(np.nan_to_num(measured.values, nan=0.0), 0.0), 0.0)
+        med = np.array([np.median(f[c][w[c]]) if w[c].any() else 0.0 for c in range(3)])
+        off = np.where(med > 0, eps * med, 1e-6).reshape(3, 1, 1, 1)
+        logf = np.where(w, np.log(f + off), 0.0)
+        if (w == w[:1]).all():  # the usual case: one pyramid pass fills all channels
+            filled = pull_push(logf, w[0].astype(float), **opts)
+        else:
+            filled = np.stack([pull_push(logf[c], w[c].astype(float), **opts) for c in range(3)])
+        out = np.maximum(np.exp(filled) - off, 0.0)
+        return TabulatedBrdf(np.where(grid.valid, out, np.nan), name=measured.name)
     mapped = to_domain(measured.values, grid, domain)
     out = np.empty(mapped.shape)
     for c in range(3):
-        out[c] = pull_push(np.where(w[c], mapped[c], 0.0), w[c].astype(float))
+        out[c] = pull_push(np.where(w[c], mapped[c], 0.0), w[c].astype(float), **opts)
     return TabulatedBrdf(from_domain(out, grid, domain), name=measured.name)

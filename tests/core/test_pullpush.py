@@ -41,3 +41,26 @@ def test_periodic_axis_wraps():
     # The last φd cell neighbours the first only when φd wraps.
     assert out[0, 0, -1] > 0.25
     assert flat[0, 0, -1] < 0.05
+
+
+def test_extrapolation_continues_a_rise_to_the_edge(rng):
+    # A ramp sampled only away from the last cells of a non-periodic axis.
+    f = np.broadcast_to(np.linspace(0.0, 1.0, 32)[None, :, None], (16, 32, 16)).copy()
+    w = (rng.uniform(size=f.shape) < 0.1).astype(float)
+    w[:, 24:, :] = 0.0
+    edge = np.s_[:, 28:, :]
+    ext = pull_push(f, w, extrapolate=True, passes=0)
+    clamp = pull_push(f, w, extrapolate=False, passes=0)
+    assert np.abs(ext[edge] - f[edge]).mean() < 0.75 * np.abs(clamp[edge] - f[edge]).mean()
+
+
+def test_residual_passes_sharpen_a_peak(rng):
+    i, j, k = np.meshgrid(*(np.arange(n) for n in (32, 32, 32)), indexing="ij")
+    f = 0.1 + np.exp(-((i - 10.0) ** 2 + (j - 16.0) ** 2 + (k - 16.0) ** 2) / 18.0)
+    w = (rng.uniform(size=f.shape) < 0.05).astype(float)
+    errs = [np.linalg.norm(pull_push(f, w, passes=p) - f) for p in (0, 4)]
+    assert errs[1] < 0.8 * errs[0]
+    # Still exact at the samples and for constants.
+    out = pull_push(f, w, passes=4)
+    np.testing.assert_array_equal(out[w == 1], f[w == 1])
+    np.testing.assert_allclose(pull_push(np.full(f.shape, 0.3), w, passes=4), 0.3, rtol=1e-12)
