@@ -6,24 +6,64 @@ from __future__ import annotations
 def register(sub):
     p = sub.add_parser("gui", help="the operator's GUI (default command)")
     p.add_argument("--rig", default="sim", help="sim or a rig .toml file")
-    p.add_argument("--session", help="open this session folder")
+    p.add_argument(
+        "--session",
+        help="open this session folder (with --demo: a new folder the demo scans into)",
+    )
+    p.add_argument(
+        "--demo",
+        action="store_true",
+        help="drive the GUI through a whole simulated session, take a screenshot of every "
+        "page, export the BRDF into the session and exit (needs --screenshots, --session)",
+    )
+    p.add_argument("--screenshots", metavar="DIR", help="with --demo: folder for the PNGs")
+    p.add_argument(
+        "--timeout",
+        type=float,
+        default=120.0,
+        metavar="S",
+        help="with --demo: give up after this many seconds (default 120)",
+    )
     p.set_defaults(func=run)
     return p
 
 
 def run(args, out) -> dict:
+    from pathlib import Path
+
+    from core.errors import ConfigError
+
+    if args.demo:
+        return _demo(args, out)
+    if args.screenshots is not None:
+        raise ConfigError("--screenshots goes with --demo")
     from app.gui.app import run as run_gui
+
+    if args.rig != "sim" and not Path(args.rig).is_file():
+        raise ConfigError(f"{args.rig}: rig file not found")
+    if args.session is not None and not Path(args.session).is_dir():
+        raise ConfigError(f"{args.session}: no such session folder")
+    status = run_gui(rig=args.rig, session=args.session)
+    return {"status": status}
+
+
+def _demo(args, out) -> dict:
+    from app.gui.app import run_demo
     from core.errors import ConfigError
 
     if args.rig != "sim":
-        from pathlib import Path
-
-        if not Path(args.rig).is_file():
-            raise ConfigError(f"{args.rig}: rig file not found")
-    if args.session is not None:
-        from pathlib import Path
-
-        if not Path(args.session).is_dir():
-            raise ConfigError(f"{args.session}: no such session folder")
-    status = run_gui(rig=args.rig, session=args.session)
-    return {"status": status}
+        raise ConfigError("--demo runs on the simulated rig only (--rig sim)")
+    if not args.screenshots or not args.session:
+        raise ConfigError("--demo needs --screenshots DIR and --session DIR")
+    if args.timeout <= 0:
+        raise ConfigError("--timeout must be positive")
+    result = run_demo(
+        rig=args.rig,
+        screenshots=args.screenshots,
+        session=args.session,
+        timeout_s=args.timeout,
+        log=lambda line: out.say(f"demo: {line}"),
+    )
+    out.say(f"demo finished: {len(result['screenshots'])} screenshots in {args.screenshots}")
+    out.say(f"exported {result['exported']}")
+    return result

@@ -21,17 +21,45 @@ def _check_display() -> None:
         )
 
 
-def run(*, rig: str = "sim", session: str | None = None, argv: list[str] | None = None) -> int:
-    """Open the window and run the event loop; the exit status of the loop."""
-    _check_display()
+def _application(argv: list[str] | None):
     from PySide6.QtWidgets import QApplication
 
-    from .main_window import MainWindow, icon
+    from .main_window import icon
 
     app = QApplication.instance() or QApplication(argv or [sys.argv[0]])
     app.setOrganizationName("brdflab")
     app.setApplicationName("brdflab")
     app.setWindowIcon(icon())
+    return app
+
+
+def run(*, rig: str = "sim", session: str | None = None, argv: list[str] | None = None) -> int:
+    """Open the window and run the event loop; the exit status of the loop."""
+    _check_display()
+    from .main_window import MainWindow
+
+    app = _application(argv)
     window = MainWindow(rig=rig, session=session)
     window.show()
     return int(app.exec())
+
+
+def run_demo(
+    *,
+    rig: str = "sim",
+    screenshots: str,
+    session: str,
+    timeout_s: float | None = None,
+    log=None,
+    argv: list[str] | None = None,
+) -> dict:
+    """Drive the window through a simulated session (:mod:`app.gui.demo`); what it made.
+
+    Raises :class:`app.gui.demo.DemoError` (a :class:`BrdflabError`) when a step fails.
+    """
+    _check_display()
+    from . import demo
+
+    _application(argv)
+    kw = {} if timeout_s is None else {"timeout_s": timeout_s}
+    return demo.run_demo(rig=rig, screenshots=screenshots, session=session, log=log, **kw)

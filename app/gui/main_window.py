@@ -5,6 +5,7 @@ from __future__ import annotations
 import time
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 from PySide6.QtCore import QSettings, QSize, Qt, Signal, Slot
 from PySide6.QtGui import QAction, QCloseEvent, QIcon, QKeySequence
@@ -74,6 +75,21 @@ def load_session(path: Path) -> dict:
     }
 
 
+def run_stops(stops: list[tuple[str, Any]]) -> list[str]:
+    """Call every stop (any thread); the errors, one line each. A stop may return a list of
+    errors (``RigLink.stop_all``) or raise; either way the others still run."""
+    errors: list[str] = []
+    for what, stop in stops:
+        try:
+            result = stop()
+        except Exception as err:  # reported to the operator, never raised into the thread
+            errors.append(f"{what}: {err or type(err).__name__}")
+            continue
+        if isinstance(result, list):
+            errors.extend(str(e) for e in result)
+    return errors
+
+
 def icon() -> QIcon:
     path = resources.files("resources").joinpath("icons", "brdflab.svg")
     return QIcon(str(path))
@@ -92,6 +108,8 @@ class MainWindow(QMainWindow):
         Where window state and recent sessions live (tests pass their own).
     plan_folder
         Plan folder override (else ``$BRDFLAB_PLANS`` or the user data folder).
+    clock
+        For the rig's drivers and simulators (a FakeClock: simulated motion takes no time).
     """
 
     estop_done = Signal(list)  # from the emergency-stop thread: errors of failed stops
@@ -103,12 +121,13 @@ class MainWindow(QMainWindow):
         session: str | Path | None = None,
         settings: QSettings | None = None,
         plan_folder: str | None = None,
+        clock: object = None,
     ) -> None:
         super().__init__()
         self.setWindowTitle("brdflab — BRDF measurement")
         self.setWindowIcon(icon())
         self.settings = settings or QSettings(ORGANISATION, APPLICATION)
-        self.state = AppState(rig_source=rig, plan_folder=plan_folder)
+        self.state = AppState(rig_source=rig, plan_folder=plan_folder, clock=clock)
         self.pool = WorkerPool(self)
         self._closed = False
         self.loaded_session: dict | None = None  # what the last open_session loaded
@@ -230,15 +249,23 @@ class MainWindow(QMainWindow):
 
         The stops run on a fresh thread, never in the worker queue (a busy move or scan
         worker cannot delay them) and never on the GUI thread (a silent device may take a
-        reply timeout). Workers that move devices are flagged so they do not go on.
+        reply timeout). Workers that move devices are flagged so they do not go on. A scan
+        that connected a rig of its own (none on the Rig page) has that rig stopped too.
         """
         self.pool.abort_motion()
+        stops: list[tuple[str, Any]] = []
         rig = self.state.rig
-        if rig is None:
+        if rig is not None:
+            stops.append(("rig", rig.stop_all))
+        scan = self.pages["scan"]
+        scan_stop = scan.own_rig_stop() if isinstance(scan, ScanPage) else None
+        if scan_stop is not None:
+            stops.append(("scan rig", scan_stop))
+        if not stops:
             self.state.say("EMERGENCY STOP: no rig connected", "warning")
             return
         self.state.say("EMERGENCY STOP: stopping every axis…", "error")
-        self.pool.start_thread(lambda: self.estop_done.emit(rig.stop_all()), "estop")
+        self.pool.start_thread(lambda: self.estop_done.emit(run_stops(stops)), "estop")
 
     @Slot(list)
     def _estop_done(self, errors: list) -> None:
@@ -366,6 +393,12 @@ class MainWindow(QMainWindow):
             if rig is not None:
                 self.state.rig = None
                 rig.close()  # stops the axes and the in-process simulators
+            rig_page = self.pages["rig"]
+            pending = rig_page.pending if isinstance(rig_page, RigPage) else None
+            if pending is not None and pending is not rig:
+                # Connected after the window began closing: its answer never arrived.
+                rig_page.pending = None
+                pending.close()
             stuck += self.pool.join_all(JOIN_TIMEOUT_S)
             if stuck:
                 print(f"brdflab: workers still running at exit: {', '.join(stuck)}")

@@ -28,10 +28,14 @@ class AppState(QObject):
     #: (level, text): "info", "warning" or "error"; the window shows it in the status bar.
     message = Signal(str, str)
 
-    def __init__(self, *, rig_source: str = "sim", plan_folder: str | None = None) -> None:
+    def __init__(
+        self, *, rig_source: str = "sim", plan_folder: str | None = None, clock: Any = None
+    ) -> None:
         super().__init__()
         self.rig_source = rig_source
         self.plan_folder = plan_folder
+        #: For the rig's drivers and simulators (None: real time; a FakeClock for the demo).
+        self.clock = clock
         self.rig: RigLink | None = None
         self.plan: Plan | None = None
         self.measured: TabulatedBrdf | None = None

@@ -34,6 +34,7 @@ KNOWN_METHODS = {
     "dense": "Dense: every valid bin",
     "cwb": "CWB (Common Wavelet Basis)",
     "lincomb": "Linear combination, 800 samples",
+    "demo": "Demo: a small plan for the simulated rig",
 }
 DENSE = "<dense>"
 

@@ -173,6 +173,8 @@ class RigPage(Page):
         self.body.addWidget(QLabel("Rig file (read-only; edit the .toml and reconnect):"))
         self.body.addWidget(self.config_view, 1)
         self.thread_error.connect(self._thread_error)
+        #: The rig being connected: set until the connect worker's answer reaches the page.
+        self.pending: RigLink | None = None
         self.timer = QTimer(self)
         self.timer.setInterval(POLL_MS)
         self.timer.timeout.connect(self.poll)
@@ -200,7 +202,8 @@ class RigPage(Page):
     def connect_rig(self) -> None:
         if self.state.rig is not None or self.pool.busy("connect"):
             return
-        link = RigLink(self.source())
+        link = RigLink(self.source(), clock=self.state.clock)
+        self.pending = link
         self.connect_button.setEnabled(False)
         self.set_header(f"Connecting to <b>{link.source}</b>…", "busy")
         self.pool.start(
@@ -211,6 +214,9 @@ class RigPage(Page):
         )
 
     def _connected(self, link: RigLink) -> None:
+        if self.pending is not link:
+            return  # the window closed (and closed this link) before the answer came
+        self.pending = None
         self.state.set_rig(link)
         cfg = link.config
         assert cfg is not None
@@ -243,6 +249,7 @@ class RigPage(Page):
             self.config_view.setPlainText(f"(cannot show the rig file: {err})")
 
     def _connect_failed(self, err: BaseException, link: RigLink) -> None:
+        self.pending = None
         self.connect_button.setEnabled(True)
         self.set_header(
             f"Could not connect to <b>{link.source}</b>: {err}<br>Check the rig file and "

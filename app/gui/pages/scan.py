@@ -188,6 +188,7 @@ class ScanPage(Page):
             pace_s=self.pace.value(),
             session=Path(folder) if folder else None,
             plans_folder=self.state.plan_folder,
+            clock=self.state.clock,
         )
         self.start_source(src)
 
@@ -236,6 +237,17 @@ class ScanPage(Page):
         self._buttons("running")
         self.set_header(f"Scanning plan <b>{src.plan.name}</b>…", "busy")
         return self.worker
+
+    def own_rig_stop(self) -> Any:
+        """The running scan's ``stop`` when the scan connected a rig of its own (not the
+        Rig page's), for the emergency stop; else None."""
+        src = self.scan_source
+        if not self.running or src is None or not hasattr(src, "stop"):
+            return None
+        rig = getattr(src, "rig", None)
+        if rig is not None and rig is self.state.rig:
+            return None  # the window's rig: the emergency stop stops it already
+        return src.stop
 
     def pause(self) -> None:
         if self.running and not self.worker.paused:

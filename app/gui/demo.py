@@ -1,0 +1,384 @@
+"""The GUI demonstrating itself: a whole simulated session, driven through the widgets.
+
+``brdflab gui --rig sim --demo --screenshots DIR --session DIR`` runs :func:`run_demo`: it
+opens the real window, then does what an operator does, page by page — picks the simulated
+rig and presses Connect, homes the turntable, looks at the calibration, picks a plan,
+types the session folder and presses Start, picks a method and presses Reconstruct,
+presses Export into the session — by clicking the buttons and setting the lists and fields
+the operator uses, and waiting for the workers' signals in a local event loop. A
+screenshot of the window is taken on every page, and the exported MERL file is read back.
+
+The simulated rig runs on a :class:`devices.clock.FakeClock` (as ``brdflab scan
+--instant``), so motion takes no wall time, and the plan is a small one
+(:func:`demo_plan`) on a 16×16×32 grid, so the whole demo takes seconds.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from PySide6.QtCore import QEventLoop, QSettings, Qt, QTimer
+from PySide6.QtTest import QTest
+from PySide6.QtWidgets import QApplication, QPushButton
+
+from core import merl, plans
+from core.errors import BrdflabError
+from core.grid import Grid
+
+#: The demo plan's grid: small enough that every step takes well under a second.
+DEMO_GRID = Grid(16, 16, 32)
+#: Arm angles (degrees) whose well-seen bins make the demo plan.
+DEMO_ANGLES = (20.0, 45.0, 70.0, 95.0, 120.0)
+#: Window size of the screenshots.
+SHOT_SIZE = (1280, 820)
+#: The whole demo must end within this (seconds); each wait checks it.
+DEFAULT_TIMEOUT_S = 120.0
+PAGES = ("rig", "calibrate", "plan", "scan", "reconstruct", "export")
+
+
+class DemoError(BrdflabError):
+    """The demo could not finish a step (one line: which step, and why)."""
+
+
+def demo_plan(rig: str = "sim") -> plans.Plan:
+    """A small plan the simulated rig measures in a few arm angles.
+
+    Every 4th of the bins that each of :data:`DEMO_ANGLES` sees with at least 15 pixels,
+    on :data:`DEMO_GRID` (about 150 bins; the scan planner picks five arm angles).
+    """
+    from core.binning import SphereGeometry, map_pixels
+    from core.hdr import binned_camera
+    from core.rig import Bench
+    from devices.config import load_rig
+
+    bench = load_rig(rig).geometry.bench()
+    geo = SphereGeometry(Bench(binned_camera(bench.camera), bench.sphere, bench.arm))
+    picked = []
+    for angle in DEMO_ANGLES:
+        mapped = map_pixels(geo, bench.arm.light_position(angle), DEMO_GRID)
+        u, n = np.unique(mapped.bins, return_counts=True)
+        picked.append(u[n >= 15][::4])
+    return plans.Plan("demo", "demo", DEMO_GRID, np.unique(np.concatenate(picked)))
+
+
+class Demo:
+    """Drives one :class:`~app.gui.main_window.MainWindow` through a session.
+
+    Parameters
+    ----------
+    window
+        The window, shown.
+    screenshots
+        Folder for ``gui-<page>.png``.
+    session
+        New (absent or empty) folder the scan records into; the export lands in its
+        ``reconstructions``.
+    work
+        Scratch folder (the demo plan's folder, the reference table).
+    timeout_s
+        For the whole demo.
+    log
+        Receives one line per step.
+    """
+
+    def __init__(
+        self,
+        window: Any,
+        *,
+        screenshots: Path,
+        session: Path,
+        work: Path,
+        timeout_s: float = DEFAULT_TIMEOUT_S,
+        log: Callable[[str], None] | None = None,
+    ) -> None:
+        self.w = window
+        self.shots = Path(screenshots)
+        self.session = Path(session)
+        self.work = Path(work)
+        self.deadline = time.monotonic() + timeout_s
+        self.timeout_s = timeout_s
+        self.log = log or (lambda _line: None)
+        self.saved: list[Path] = []
+        self.exported: Path | None = None
+
+    # -- helpers --------------------------------------------------------------------------
+    def wait(
+        self, what: str, cond: Callable[[], bool], *, fail: Callable[[], str | None] | None = None
+    ):
+        """Run the event loop until ``cond()`` holds; a DemoError past the deadline or when
+        ``fail()`` returns a reason (a page's error header)."""
+        loop = QEventLoop()
+        timer = QTimer()
+        timer.setInterval(20)
+        timer.timeout.connect(loop.quit)
+        timer.start()
+        try:
+            while True:
+                if cond():
+                    return
+                reason = fail() if fail is not None else None
+                if reason:
+                    raise DemoError(f"demo: {what}: {reason}")
+                if time.monotonic() > self.deadline:
+                    raise DemoError(
+                        f"demo: timed out after {self.timeout_s:g} s waiting for {what}"
+                    )
+                loop.exec()
+        finally:
+            timer.stop()
+
+    def settle(self, ms: int = 150) -> None:
+        """Let queued signals, layouts and repaints happen."""
+        loop = QEventLoop()
+        QTimer.singleShot(ms, loop.quit)
+        loop.exec()
+
+    def page_error(self, key: str) -> Callable[[], str | None]:
+        page = self.w.pages[key]
+
+        def check() -> str | None:
+            if page.header_state != "error":
+                return None
+            from PySide6.QtGui import QTextDocumentFragment
+
+            return QTextDocumentFragment.fromHtml(page.header.text()).toPlainText()
+
+        return check
+
+    def go(self, key: str) -> Any:
+        """Select the page in the step list, as the operator clicks it."""
+        self.log(f"page {key}")
+        row = list(self.w.pages).index(key)
+        item = self.w.steps.item(row)
+        rect = self.w.steps.visualItemRect(item)
+        QTest.mouseClick(self.w.steps.viewport(), Qt.MouseButton.LeftButton, pos=rect.center())
+        if self.w.steps.currentRow() != row:  # a click that missed (e.g. window not exposed)
+            self.w.steps.setCurrentRow(row)
+        page = self.w.pages[key]
+        self.wait(f"the {key} page to show", page.isVisible)
+        return page
+
+    def shoot(self, key: str) -> Path:
+        self.settle()
+        path = self.shots / f"gui-{key}.png"
+        if not self.w.grab().save(str(path), "PNG"):
+            raise DemoError(f"demo: cannot write screenshot {path}")
+        self.saved.append(path)
+        self.log(f"screenshot {path}")
+        return path
+
+    # -- the session ----------------------------------------------------------------------
+    def run(self) -> dict[str, Any]:
+        self.shots.mkdir(parents=True, exist_ok=True)
+        self.rig()
+        self.calibrate()
+        self.plan()
+        self.scan()
+        self.reconstruct()
+        self.export()
+        return {
+            "screenshots": [str(p) for p in self.saved],
+            "session": str(self.session),
+            "exported": str(self.exported),
+        }
+
+    def rig(self) -> None:
+        page = self.go("rig")
+        page.choose("sim")
+        page.connect_button.click()
+        self.wait(
+            "the simulated rig to connect",
+            lambda: self.w.state.rig is not None,
+            fail=self.page_error("rig"),
+        )
+        panel = page.panels["turntable"]
+        self.wait("the turntable's status", lambda: bool(panel.last))
+        panel.home.click()
+        self.wait(
+            "the turntable to home",
+            lambda: panel.last.get("homed") and not self.w.pool.busy("home-turntable"),
+        )
+        panel.target.setValue(20.0)
+        panel.move.click()
+        self.wait(
+            "the turntable to reach 20°",
+            lambda: (
+                abs(panel.last.get("position", 0.0) - 20.0) < 0.05
+                and not panel.last.get("moving", True)
+                and not self.w.pool.busy("move-turntable")
+            ),
+        )
+        self.shoot("rig")
+
+    def calibrate(self) -> None:
+        page = self.go("calibrate")
+        self.wait("the nominal geometry", lambda: page.header_state == "done")
+        self.shoot("calibrate")
+
+    def plan(self) -> None:
+        folder = self.work / "plans"
+        folder.mkdir(parents=True, exist_ok=True)
+        demo_plan(self.w.state.rig_source).save(folder / "demo.npz")
+        page = self.go("plan")
+        button(page, "Refresh").click()  # the plan folder was just written
+        key = str(folder / "demo.npz")
+        listed = page.keys()
+        if key not in listed:
+            raise DemoError(f"demo: the plan page does not list {key}")
+        page.list.setCurrentRow(listed.index(key))
+        self.wait(
+            "the demo plan to load",
+            lambda: (
+                page.header_state == "done"
+                and self.w.state.plan is not None
+                and self.w.state.plan.name == "demo"
+            ),
+            fail=self.page_error("plan"),
+        )
+        self.shoot("plan")
+
+    def scan(self) -> None:
+        page = self.go("scan")
+        if page.scan_source is None and "DEMO" in page.source_label.text():
+            raise DemoError("demo: core.scan is not in this build; nothing real to scan")
+        page.session_dir.setText(str(self.session))
+        self.wait("the Start button", page.start_button.isEnabled)
+        page.start_button.click()
+        self.wait(
+            "the scan to start", lambda: page.worker is not None, fail=self.page_error("scan")
+        )
+        self.wait(
+            "the scan to finish",
+            lambda: page.worker.done and page.header_state == "done",
+            fail=self.page_error("scan"),
+        )
+        self.wait(
+            "the scan's previews",
+            lambda: page.sphere.has_image and not self.w.pool.busy("scan-preview"),
+        )
+        if self.w.state.session is None or self.w.state.measured is None:
+            raise DemoError("demo: the scan finished without a session or measured table")
+        self.shoot("scan")
+
+    def reconstruct(self) -> None:
+        page = self.go("reconstruct")
+        # The simulated camera's material, tabulated, as the reference for the metrics.
+        truth = _truth(self.w.pages["scan"].material.text(), DEMO_GRID)
+        ref = merl.save(truth, self.work / "reference.binary")
+        from .pages.reconstruct import FROM_SCAN
+
+        page.source.setCurrentText(FROM_SCAN)
+        page.reference_file.setText(str(ref))
+        page.reference_file.setFocus()
+        QTest.keyClick(page.reference_file, Qt.Key.Key_Return)  # editingFinished: load it
+        self.wait(
+            "the reference to load",
+            lambda: page.reference is not None,
+            fail=self.page_error("reconstruct"),
+        )
+        page.method.setCurrentText("pullpush")
+        if page.method.currentText() != "pullpush":
+            raise DemoError("demo: the pullpush method is not registered")
+        page.run_button.click()
+        self.wait(
+            "the reconstruction",
+            lambda: page.result is not None and page.run_button.isEnabled(),
+            fail=self.page_error("reconstruct"),
+        )
+        self.shoot("reconstruct")
+
+    def export(self) -> None:
+        page = self.go("export")
+        from .pages.export import RECONSTRUCTION
+
+        page.what.setCurrentText(RECONSTRUCTION)
+        self.wait("the export button", page.session_button.isEnabled)
+        page.session_button.click()
+        self.wait(
+            "the export",
+            lambda: page.header_state == "done" and not self.w.pool.busy("export"),
+            fail=self.page_error("export"),
+        )
+        binaries = [p for p in page.written if p.suffix == ".binary"]
+        if not binaries:
+            raise DemoError("demo: the export wrote no MERL file")
+        self.exported = binaries[0]
+        back = merl.load(self.exported)  # what a user of the file would do
+        got = self.w.state.reconstruction
+        if back.values.shape != got.values.shape:
+            raise DemoError(f"demo: {self.exported} reads back as {back.values.shape}")
+        self.shoot("export")
+
+
+def button(page: Any, text: str) -> QPushButton:
+    """The page's push button labelled ``text`` (for buttons the page keeps no name for)."""
+    for b in page.findChildren(QPushButton):
+        if b.text() == text:
+            return b
+    raise DemoError(f"demo: no {text!r} button on the {page.title} page")
+
+
+def _truth(spec: str, grid: Grid):
+    from core.models.registry import parse_spec
+    from core.tabulate import tabulate
+
+    return tabulate(parse_spec(spec).eval, grid, name=spec)
+
+
+def check_session_folder(session: Path) -> None:
+    if session.exists() and (not session.is_dir() or any(session.iterdir())):
+        raise DemoError(f"{session}: the demo scans into a new folder; this one is not empty")
+
+
+def run_demo(
+    *,
+    rig: str = "sim",
+    screenshots: str | Path,
+    session: str | Path,
+    timeout_s: float = DEFAULT_TIMEOUT_S,
+    log: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """Open the window, run the demo session, close the window (joining every worker).
+
+    Needs a QApplication. Returns the screenshots, the session and the exported file;
+    raises :class:`DemoError` (one line) when a step fails or the time runs out.
+    """
+    from devices.clock import FakeClock
+
+    from .main_window import MainWindow
+
+    if rig != "sim":
+        raise DemoError("the demo runs on the simulated rig only (--rig sim)")
+    session = Path(session).resolve()
+    check_session_folder(session)
+    if QApplication.instance() is None:
+        raise DemoError("the demo needs a QApplication")
+    with tempfile.TemporaryDirectory(prefix="brdflab-demo-") as tmp:
+        work = Path(tmp)
+        # Its own settings: the demo neither reads nor changes the operator's window state
+        # and recent sessions.
+        settings = QSettings(str(work / "gui.ini"), QSettings.Format.IniFormat)
+        window = MainWindow(
+            rig=rig, settings=settings, plan_folder=str(work / "plans"), clock=FakeClock()
+        )
+        try:
+            window.resize(*SHOT_SIZE)
+            window.show()
+            demo = Demo(
+                window,
+                screenshots=Path(screenshots),
+                session=session,
+                work=work,
+                timeout_s=timeout_s,
+                log=log,
+            )
+            demo.wait("the window to show", window.isVisible)
+            return demo.run()
+        finally:
+            window.close()
+            window.deleteLater()

@@ -1,0 +1,92 @@
+"""The GUI's self-demonstration (``brdflab gui --demo``) and the emergency stop of a scan
+that connected its own rig."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from PySide6.QtCore import QSettings
+from PySide6.QtGui import QImage
+
+from app.cli.main import main as cli_main
+from app.gui import core_scan_adapter
+from app.gui.demo import PAGES, DemoError, demo_plan, run_demo
+from app.gui.main_window import MainWindow
+from core import merl
+from core.session import Session
+from devices.clock import FakeClock
+
+WAIT_MS = 60000
+
+
+def image_is_a_screenshot(path) -> None:
+    img = QImage(str(path))
+    assert not img.isNull(), f"{path} is not an image"
+    assert img.width() >= 800 and img.height() >= 500, (path, img.width(), img.height())
+    img = img.convertToFormat(QImage.Format.Format_RGB32)
+    px = np.frombuffer(img.constBits(), dtype=np.uint32, count=img.width() * img.height())
+    assert np.unique(px).size > 50, f"{path} is nearly one colour"
+
+
+def test_the_demo_drives_every_page_and_exports_into_the_session(qapp, tmp_path, capsys):
+    shots, session = tmp_path / "shots", tmp_path / "session"
+    argv = ["gui", "--demo", "--screenshots", str(shots), "--session", str(session)]
+    assert cli_main(argv) == 0
+    out = capsys.readouterr().out
+    assert "demo finished: 6 screenshots" in out
+    for page in PAGES:
+        image_is_a_screenshot(shots / f"gui-{page}.png")
+    binaries = list((session / "reconstructions").glob("*.binary"))
+    assert len(binaries) == 1 and str(binaries[0]) in out
+    table = merl.load(binaries[0])
+    assert np.all(np.isfinite(table.values[:, table.grid.valid]))
+    assert Session.open(session).state == "finished"
+    # The session is finished now: the demo will not scan into it again (one line, exit 2).
+    assert cli_main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not empty" in err[0]
+
+
+def test_the_demo_refuses_what_it_cannot_do(qapp, tmp_path, capsys):
+    assert cli_main(["gui", "--demo", "--session", str(tmp_path / "x")]) == 2
+    assert cli_main(["gui", "--screenshots", str(tmp_path)]) == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 2
+    with pytest.raises(DemoError, match="simulated rig only"):
+        run_demo(rig="some.toml", screenshots=tmp_path, session=tmp_path / "y")
+    with pytest.raises(DemoError, match="timed out"):
+        run_demo(screenshots=tmp_path / "shots", session=tmp_path / "z", timeout_s=0.01)
+
+
+def test_emergency_stop_stops_the_rig_a_scan_connected_itself(qtbot, tmp_path):
+    settings = QSettings(str(tmp_path / "gui.ini"), QSettings.Format.IniFormat)
+    w = MainWindow(settings=settings, plan_folder=str(tmp_path / "plans"))
+    qtbot.addWidget(w)
+    w.show()
+    try:
+        plan = demo_plan()
+        w.state.set_plan(plan)
+        page = w.show_page("scan")
+        src = core_scan_adapter.source(plan, rig="sim", session=tmp_path / "s", clock=FakeClock())
+        stops = []
+        real_stop, real_events = src.stop, src.events
+        src.stop = lambda: (stops.append(True), real_stop())
+
+        def events(worker):  # parks after the first arm angle, its own rig connected
+            for ev in real_events(worker):
+                yield ev
+                if ev.kind == "binned":
+                    worker.pause()
+
+        src.events = events
+        worker = page.start_source(src)
+        qtbot.waitUntil(lambda: page.filled > 0 and worker.paused, timeout=WAIT_MS)
+        assert w.state.rig is None and page.own_rig_stop() is not None
+        w.estop.click()
+        qtbot.waitUntil(lambda: bool(stops), timeout=WAIT_MS)
+        qtbot.waitUntil(lambda: worker.done, timeout=WAIT_MS)
+        assert worker.aborted
+        qtbot.waitUntil(lambda: "EMERGENCY STOP" in w.estop_state.text(), timeout=WAIT_MS)
+        assert "FAILED" not in w.estop_state.text()
+        assert page.own_rig_stop() is None  # nothing running any more
+    finally:
+        w.close()
