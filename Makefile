@@ -6,7 +6,7 @@ BIN    := $(VENV)/bin
 OUT    ?= out
 SHARED := ../shared/data/merl_nbrdf.zip
 
-.PHONY: setup run test lint format bench clean
+.PHONY: setup run test lint format bench bundle bundle-check clean
 
 $(BIN)/brdflab: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -57,6 +57,13 @@ format: setup
 
 bench: setup
 	@for b in benchmarks/bench_*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
+
+# A PyInstaller desktop bundle (about 100 s; outside `make test`), and its offscreen check.
+bundle: setup
+	packaging/build.sh
+
+bundle-check: bundle
+	packaging/check.sh
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache .ruff_cache *.egg-info
