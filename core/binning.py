@@ -44,7 +44,7 @@ from .radiometry import Calibration, scale_from_reference
 from .rig import Bench, sphere_pixels
 
 #: Pixels processed at a time: keeps the float32 temporaries in the CPU's cache.
-CHUNK = 8192
+CHUNK = 32768
 
 #: The paper's trimming: drop this fraction of samples at each end of a bin.
 TRIM = 0.25
@@ -186,52 +186,85 @@ def map_pixels(
     k_pd = np.float32(grid.n_pd / np.pi)
     one, half, pi = np.float32(1.0), np.float32(0.5), np.float32(np.pi)
     itype = np.int32 if grid.size < 2**31 else np.int64  # int32 arithmetic is faster
-    out_pix, out_bin, out_e = [], [], []
-    for lo in range(0, len(geometry), chunk):
+    n_all = len(geometry)
+    res_pix = np.empty(n_all, dtype=np.int64)
+    res_bin = np.empty(n_all, dtype=itype)
+    res_e = np.empty(n_all, dtype=np.float32)
+    filled = 0
+    f32 = np.float32
+    # Scratch buffers reused by every chunk (out= keeps the temporaries in cache).
+    buf = np.empty((12, min(chunk, max(n_all, 1))), dtype=f32)
+    ibuf = np.empty((2, buf.shape[1]), dtype=itype)
+    bbuf = np.empty(buf.shape[1], dtype=bool)
+    zero = f32(0.0)
+    n_th1, n_td1, n_pd1 = itype(grid.n_th - 1), itype(grid.n_td - 1), itype(grid.n_pd - 1)
+    n_td, n_pd = itype(grid.n_td), itype(grid.n_pd)
+    for lo in range(0, n_all, chunk):
         sl = slice(lo, lo + chunk)
         px, py, pz = geometry._p[:, sl]
         nx, ny, nz = geometry._n[:, sl]
-        ox, oy, oz = geometry._wo[:, sl]
-        mx, my, mz = geometry._m[:, sl]
-        cos_o = geometry._cos_o[sl]
+        m = px.size
+        wx, wy, wz, d2, cos_i, t0, t1, t2, t3, t4, t5, t6 = (b[:m] for b in buf)
         # wi = normalize(L − P), keeping 1/d² for the irradiance.
-        wx, wy, wz = light[0] - px, light[1] - py, light[2] - pz
-        d2 = wx * wx
-        d2 += wy * wy
-        d2 += wz * wz
-        inv = np.reciprocal(np.sqrt(d2))
-        wx *= inv
-        wy *= inv
-        wz *= inv
-        cos_i = wx * nx
-        cos_i += wy * ny
-        cos_i += wz * nz
+        np.subtract(light[0], px, out=wx)
+        np.subtract(light[1], py, out=wy)
+        np.subtract(light[2], pz, out=wz)
+        np.multiply(wx, wx, out=d2)
+        np.multiply(wy, wy, out=t0)
+        d2 += t0
+        np.multiply(wz, wz, out=t0)
+        d2 += t0
+        np.sqrt(d2, out=t0)
+        np.reciprocal(t0, out=t0)
+        wx *= t0
+        wy *= t0
+        wz *= t0
+        np.multiply(wx, nx, out=cos_i)
+        np.multiply(wy, ny, out=t0)
+        cos_i += t0
+        np.multiply(wz, nz, out=t0)
+        cos_i += t0
         use = cos_i > min_cos
         if hidden is not None:
             use &= ~hidden[sl]
         idx = np.flatnonzero(use)
-        if idx.size == 0:
+        k = idx.size
+        if k == 0:
             continue
-        if 2 * idx.size < use.size:  # mostly unlit: compacting first is cheaper
-            wx, wy, wz, nx, ny, nz = wx[idx], wy[idx], wz[idx], nx[idx], ny[idx], nz[idx]
+        ox, oy, oz = geometry._wo[:, sl]
+        mx, my, mz = geometry._m[:, sl]
+        cos_o = geometry._cos_o[sl]
+        if 2 * k < m:  # mostly unlit: compacting first is cheaper
+            wx, wy, wz = wx[idx], wy[idx], wz[idx]
+            nx, ny, nz = nx[idx], ny[idx], nz[idx]
             ox, oy, oz, mx, my, mz = ox[idx], oy[idx], oz[idx], mx[idx], my[idx], mz[idx]
             cos_i, cos_o, d2 = cos_i[idx], cos_o[idx], d2[idx]
-            sel = None
+            t0, t1, t2, t3, t4, t5, t6 = (t[:k] for t in (t0, t1, t2, t3, t4, t5, t6))
+            ii, it = ibuf[0, :k], ibuf[1, :k]
+            compact = True
         else:
-            sel = idx
-        c1 = wx * ox
-        c1 += wy * oy
-        c1 += wz * oz
+            ii, it = ibuf[0, :m], ibuf[1, :m]
+            compact = False
+        c1 = t1
+        np.multiply(wx, ox, out=c1)
+        np.multiply(wy, oy, out=t0)
+        c1 += t0
+        np.multiply(wz, oz, out=t0)
+        c1 += t0
         c1 += one  # 1 + wi·wo
         # |n × (wi + wo)| with n × wo precomputed: no cancellation near the peak.
-        bx = ny * wz
-        bx -= nz * wy
+        bx, by, bz = t2, t3, t4
+        np.multiply(ny, wz, out=bx)
+        np.multiply(nz, wy, out=t0)
+        bx -= t0
         bx += mx
-        by = nz * wx
-        by -= nx * wz
+        np.multiply(nz, wx, out=by)
+        np.multiply(nx, wz, out=t0)
+        by -= t0
         by += my
-        bz = nx * wy
-        bz -= ny * wx
+        np.multiply(nx, wy, out=bz)
+        np.multiply(ny, wx, out=t0)
+        bz -= t0
         bz += mz
         bx *= bx
         by *= by
@@ -239,44 +272,53 @@ def map_pixels(
         bz *= bz
         bx += bz
         np.sqrt(bx, out=bx)
-        theta_h = np.arctan2(bx, cos_i + cos_o)
+        np.add(cos_i, cos_o, out=t0)
+        theta_h = np.arctan2(bx, t0, out=t5)
         c1 *= half
         np.sqrt(c1, out=c1)
         np.minimum(c1, one, out=c1)  # cos θd
-        theta_d = np.arccos(c1)
-        y = wx * mx
-        y += wy * my
-        y += wz * mz
-        c1 *= cos_o - cos_i
-        phi_d = np.arctan2(y, c1)
+        theta_d = np.arccos(c1, out=t6)
+        y = t2
+        np.multiply(wx, mx, out=y)
+        np.multiply(wy, my, out=t0)
+        y += t0
+        np.multiply(wz, mz, out=t0)
+        y += t0
+        np.subtract(cos_o, cos_i, out=t0)
+        c1 *= t0
+        phi_d = np.arctan2(y, c1, out=t3)
         # Indices as core.grid computes them; φd folded onto [0, π) by reciprocity.
-        phi_d += (phi_d < 0) * pi
+        neg = np.less(phi_d, zero, out=bbuf[: phi_d.size])
+        np.multiply(neg, pi, out=t0)
+        phi_d += t0
         theta_h *= k_th
         np.sqrt(theta_h, out=theta_h)
         theta_d *= k_td
         phi_d *= k_pd
-        i_th = np.minimum(theta_h.astype(itype), grid.n_th - 1)
-        i_td = np.minimum(theta_d.astype(itype), grid.n_td - 1)
-        i_pd = np.minimum(phi_d.astype(itype), grid.n_pd - 1)
-        i_th *= grid.n_td
-        i_th += i_td
-        i_th *= grid.n_pd
-        i_th += i_pd  # the flat index
-        d2 = np.reciprocal(d2, out=d2)
-        d2 *= cos_i
-        if sel is not None:
-            i_th, d2 = i_th[sel], d2[sel]
+        i_th = ii
+        np.copyto(i_th, theta_h, casting="unsafe")
+        np.minimum(i_th, n_th1, out=i_th)
+        i_th *= n_td
+        np.copyto(it, theta_d, casting="unsafe")
+        np.minimum(it, n_td1, out=it)
+        i_th += it
+        i_th *= n_pd
+        np.copyto(it, phi_d, casting="unsafe")
+        np.minimum(it, n_pd1, out=it)
+        i_th += it  # the flat index
+        np.reciprocal(d2, out=t0)
+        t0 *= cos_i
+        dst = slice(filled, filled + k)
+        if compact or k == m:
+            res_bin[dst] = i_th
+            res_e[dst] = t0
         else:
-            sel = idx
-        out_pix.append(idx + lo)
-        out_bin.append(i_th)
-        out_e.append(d2)
-    if not out_pix:
-        empty = np.empty(0, dtype=np.int64)
-        return PixelBins(empty, empty.copy(), np.empty(0, dtype=np.float32))
-    return PixelBins(
-        np.concatenate(out_pix), np.concatenate(out_bin).astype(np.int64), np.concatenate(out_e)
-    )
+            np.take(i_th, idx, out=res_bin[dst])
+            np.take(t0, idx, out=res_e[dst])
+        np.add(idx, lo, out=res_pix[dst])
+        filled += k
+    # Views of the full-size outputs (the unlit pixels' slack is at most 12 bytes a pixel).
+    return PixelBins(res_pix[:filled], res_bin[:filled].astype(np.int64), res_e[:filled])
 
 
 class Samples(NamedTuple):
@@ -329,8 +371,11 @@ def brdf_samples(
         pixel, bins, irr = pixel[sel], bins[sel], irr[sel]
     lum = pixel_radiance(radiance, geometry, pixel)
     inv_k = (1.0 / calibration.scale).astype(np.float32)
-    lum *= np.reciprocal(irr)[:, None]
-    lum *= inv_k
+    inv_e = np.reciprocal(irr)
+    scale = np.empty_like(inv_e)
+    for c in range(3):  # a strided column at a time: broadcasting over a length-3 axis is slow
+        np.multiply(inv_e, inv_k[c], out=scale)
+        lum[:, c] *= scale
     return Samples(bins, lum)
 
 
@@ -385,30 +430,26 @@ class Accumulator:
 
     def add(self, samples: Samples) -> None:
         """Add one image's samples (NaN values are skipped per channel)."""
-        size = self.grid.size
-        # bincount zeroes a grid-sized array per call: worth it for images with many samples
-        # per bin's worth of grid, while add.at (unbuffered, repeated bins all count) is
-        # cheaper for small images on a fine grid.
-        dense = len(samples.bins) * 8 > size
-        finite = np.isfinite(samples.values)
+        bins = np.asarray(samples.bins, dtype=np.int64)
+        values = samples.values
+        if bins.size == 0:
+            return
+        # ufunc.at's fast path (matching dtypes, 1-D int64 indices) scatters straight into
+        # the running arrays: no grid-sized temporaries, whatever the image size.
+        finite = np.isfinite(values)
         all_finite = bool(finite.all())
-        if dense and all_finite:
-            self.count += np.bincount(samples.bins, minlength=size).astype(np.int32)[None]
+        if all_finite:
+            counts = np.bincount(bins, minlength=self.grid.size)
+            self.count += counts.astype(np.int32)[None]
         for c in range(3):
-            v = samples.values[:, c].astype(np.float64)
-            b = samples.bins
+            v = values[:, c].astype(np.float64)
             if not all_finite:
                 ok = finite[:, c]
-                b, v = b[ok], v[ok]
-            if dense:
-                if not all_finite:
-                    self.count[c] += np.bincount(b, minlength=size).astype(np.int32)
-                self.total[c] += np.bincount(b, weights=v, minlength=size)
-                self.total_sq[c] += np.bincount(b, weights=v * v, minlength=size)
-            else:
-                np.add.at(self.count[c], b, 1)
-                np.add.at(self.total[c], b, v)
-                np.add.at(self.total_sq[c], b, v * v)
+                np.add.at(self.count[c], bins, ok.astype(np.int32))
+                v[~ok] = 0.0
+            np.add.at(self.total[c], bins, v)
+            v *= v
+            np.add.at(self.total_sq[c], bins, v)
 
     def mean(self) -> np.ndarray:
         """Running mean, shape (3, *grid.shape); NaN where a bin has no sample."""
