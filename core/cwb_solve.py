@@ -98,10 +98,16 @@ def _content(boxes: dict, levels: int) -> list[set[tuple[int, int, int]]]:
     return content
 
 
-def _valid_pyramid(grid: Grid, n: int, levels: int) -> list[np.ndarray]:
-    """``pyr[ℓ]``: bool (2^ℓ,)*3, whether the box at level ℓ holds any valid bin."""
+def _valid_cube(grid: Grid, n: int) -> np.ndarray:
+    """Bool (n, n, n): the grid's valid bins in the corner of the zero-padded cube."""
     cube = np.zeros((n, n, n), dtype=bool)
     cube[: grid.n_th, : grid.n_td, : grid.n_pd] = grid.valid
+    return cube
+
+
+def _valid_pyramid(grid: Grid, n: int, levels: int) -> list[np.ndarray]:
+    """``pyr[ℓ]``: bool (2^ℓ,)*3, whether the box at level ℓ holds any valid bin."""
+    cube = _valid_cube(grid, n)
     pyr = [cube]
     for _ in range(levels):
         c = pyr[-1]
@@ -318,8 +324,7 @@ def collapse_low_levels(
     counts = np.bincount(flat, minlength=side**3)
     with np.errstate(invalid="ignore", divide="ignore"):
         means = np.where(counts > 0, sums / counts, mapped.mean() if mapped.size else 0.0)
-    cube = np.zeros((n, n, n), dtype=bool)
-    cube[: grid.n_th, : grid.n_td, : grid.n_pd] = grid.valid
+    cube = _valid_cube(grid, n)
     frac = cube.reshape(side, cell, side, cell, side, cell).mean(axis=(1, 3, 5))
     coarse = haar3((means.reshape((side,) * 3) * frac).astype(np.float32))
     h = side // 2

@@ -14,7 +14,7 @@ from PySide6.QtCore import QObject, Signal
 from core.brdf import TabulatedBrdf
 from core.plans import Plan
 
-from .rig_link import RigLink
+from ..rig_link import RigLink
 
 
 class AppState(QObject):

@@ -23,6 +23,7 @@ from typing import Any
 from ..errors import DeviceConnectionError, DeviceError
 from ..protocols import Clock, RawFrame, SoftLimits
 from ..settings import Section
+from .exposure import checked_exposure
 from .raw_metadata import frame_from_raw
 
 #: libgphoto2's "no camera found" (GP_ERROR_MODEL_NOT_FOUND).
@@ -112,9 +113,7 @@ class Gphoto2Camera:
     def set_exposure(self, seconds: float) -> float:
         """Set ``shutterspeed`` to the nearest choice (in stops); returns its time."""
         camera = self._require()
-        value = float(seconds)
-        if not math.isfinite(value) or value <= 0:
-            raise DeviceError(f"{self.name}: exposure must be a positive time, got {seconds!r}")
+        value = checked_exposure(self.name, seconds)
         label = min(self._choices, key=lambda c: abs(math.log(self._choices[c] / value)))
         gp = self._gp
         try:

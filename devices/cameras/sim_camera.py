@@ -34,6 +34,7 @@ from ..protocols import Clock, RawFrame, SoftLimits
 from ..settings import Section
 from .charuco import CharucoSpec, render_charuco
 from .dng import CFA_PATTERNS, exposure_fraction, write_dng
+from .exposure import checked_exposure
 from .sensor import SensorModel, cfa_colours, mosaic
 
 #: What :func:`stage_view` and a ``view`` callable report: which sphere the camera sees.
@@ -230,9 +231,7 @@ class SimCamera:
 
     def set_exposure(self, seconds: float) -> float:
         """Set the exposure time; returns the time used (clamped, to the nearest 1 µs)."""
-        value = float(seconds)
-        if not math.isfinite(value) or value <= 0:
-            raise DeviceError(f"{self.name}: exposure must be a positive time, got {seconds!r}")
+        value = checked_exposure(self.name, seconds)
         lo, hi = self.exposure_range_s
         self._exposure_s = float(exposure_fraction(min(max(value, lo), hi)))
         return self._exposure_s

@@ -15,7 +15,6 @@ Polling goes through a :class:`~devices.protocols.Clock`, so tests drive it with
 from __future__ import annotations
 
 import json
-import math
 import os
 import shutil
 from collections.abc import Mapping, Sequence
@@ -28,6 +27,7 @@ from ..clock import RealClock
 from ..errors import DeviceError, DeviceTimeoutError
 from ..protocols import Clock, RawFrame, SoftLimits
 from ..settings import Section
+from .exposure import checked_exposure
 from .raw_metadata import RAW_EXTENSIONS, frame_from_raw
 
 #: The request file written into the watched folder before each bracket.
@@ -98,9 +98,7 @@ class TetheredCamera:
 
     def set_exposure(self, seconds: float) -> float:
         """Record the exposure to request; the camera software sets it, so it is returned as is."""
-        value = float(seconds)
-        if not math.isfinite(value) or value <= 0:
-            raise DeviceError(f"{self.name}: exposure must be a positive time, got {seconds!r}")
+        value = checked_exposure(self.name, seconds)
         self._exposure_s = value
         return value
 

@@ -19,7 +19,7 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from ..rig_link import RigLink
+from ...rig_link import RigLink
 from ..state import AppState
 from ..workers import WorkerPool
 from .base import Page
