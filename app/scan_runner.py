@@ -3,10 +3,13 @@
 :func:`open_scan` does everything between "here is a rig, a plan and a folder" and the
 :func:`core.scan.scan` generator: it checks the request against the folder (a new session,
 or one to resume with the same plan), connects the rig (for ``sim`` the simulators run
-in-process, :mod:`devices.sim.rig`), plans the arm angles (:func:`core.scan_planner.plan_scan`),
-creates the session, photographs the white reference if the session has no calibration yet,
-and hands back a :class:`ScanRun`: the generator to iterate plus a :meth:`ScanRun.close`
-that pauses the scan and stops every device. Nothing here knows about Qt or terminals; the
+in-process, :mod:`devices.sim.rig`), calibrates the rig (:func:`core.calibrate.calibrate`:
+sphere, arm zero and tilt, white reference) unless a calibration is given for reuse, plans the
+arm angles with the calibrated bench (:func:`core.scan_planner.plan_scan`), creates the
+session with the calibration in it, and hands back a :class:`ScanRun`: the generator to
+iterate plus a :meth:`ScanRun.close` that pauses the scan and stops every device.
+:func:`open_calibration` runs the calibration alone (``brdflab calibrate``, the GUI's
+Calibrate page). Nothing here knows about Qt or terminals; the
 caller drives the iteration (``brdflab scan`` with a progress bar, the GUI from a worker).
 
 Checks happen before anything is connected, so a bad request costs no device time, and
@@ -15,7 +18,10 @@ every refusal is a :class:`core.errors.BrdflabError` with a one-line message.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
+import shutil
+import tempfile
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,11 +30,21 @@ from typing import Any
 import numpy as np
 
 from core import plans as plans_mod
+from core.calibrate import (
+    DEFAULT_ARM_ANGLES,
+    Calibrated,
+    CalibrationEvent,
+    CalibrationProgress,
+    calibrate,
+    check_rig,
+    read_calibration,
+    residual_lines,
+)
+from core.calibration import RigCalibration
 from core.errors import BrdflabError, ConfigError
 from core.grid import Grid
 from core.plans import Plan
-from core.radiometry import Calibration
-from core.scan import Event, ScanDevices, measure_reference, scan
+from core.scan import Event, ScanDevices, scan
 from core.scan_planner import ScanSchedule, Timing, plan_scan
 from core.session import Session
 from devices.config import RigConfig, load_rig
@@ -39,6 +55,8 @@ from .rig_link import RigLink
 #: Arm angle (degrees) for the white reference: the sphere fully lit, the light clear of
 #: the lens (arm angle 0 puts the light in front of the camera).
 REFERENCE_ANGLE_DEG = 20.0
+#: ``exposures`` value that meters every arm angle (:func:`core.scan.scan`).
+AUTO_EXPOSURES = "auto"
 #: The built-in plan that needs no file: every valid bin of the grid.
 DENSE = "dense"
 
@@ -173,6 +191,9 @@ class ScanRun:
             "done_before": self.done_before,
             "resumed": self.resumed,
             "calibration": (again.calibration.to_dict()["scale"] if again.calibration else None),
+            "rig_calibration": (
+                again.rig_calibration.to_dict() if again.rig_calibration is not None else None
+            ),
         }
         if self.schedule is not None:
             out["schedule"] = self.schedule.summary()
@@ -192,12 +213,13 @@ def open_scan(
     resume: bool = False,
     plans_folder: str | Path | None = None,
     grid: Grid | None = None,
-    exposures: Sequence[float] | None = None,
+    exposures: Sequence[float] | str | None = None,
     min_samples: int = 4,
+    calibration: RigCalibration | str | Path | None = None,
     clock: Clock | None = None,
     log: Callable[[str], None] | None = None,
 ) -> ScanRun:
-    """Check the request, connect the rig, plan, create or open the session, calibrate.
+    """Check the request, connect the rig, calibrate, plan, create or open the session.
 
     Parameters
     ----------
@@ -218,10 +240,19 @@ def open_scan(
     plans_folder : path, keyword-only
     grid : Grid, keyword-only
         Grid of the built-in dense plan.
-    exposures : sequence of float, keyword-only
+    exposures : sequence of float or "auto", keyword-only
         The bracket; default the rig's exposure ladder (resuming: the session's).
+        ``"auto"`` meters every arm angle (:func:`core.scan.scan`); the session then records
+        ``exposure_mode: "auto"`` (a resume meters too), and the calibration and the
+        planner's time estimate use the rig's ladder.
     min_samples : int, keyword-only
         Samples per bin the planner aims for.
+    calibration : RigCalibration or path, keyword-only
+        Reuse this rig calibration (a ``calibration.json`` of ``brdflab calibrate``, or
+        another session folder of the same rig): it is stored in the new session and
+        nothing is re-measured. Default: calibrate the rig first (sphere, arm, white
+        reference) and store the result. A calibration of another rig is refused; resuming
+        keeps the session's own.
     clock : Clock, keyword-only
         For the drivers and simulators (a FakeClock: simulated motion takes no time).
     log : callable, keyword-only
@@ -237,7 +268,9 @@ def open_scan(
     """
     say = log or (lambda _line: None)
     folder = Path(session_dir)
+    auto = _auto_exposures(exposures)
     existing = _existing_session(folder, resume=resume)
+    given = None if calibration is None else read_calibration(calibration)
     if existing is not None:
         material = _resume_material(existing, material)
         if plan is not None:
@@ -246,6 +279,13 @@ def open_scan(
                 raise PlanMismatchError(
                     f"{folder}: plan {wanted.name} is not this session's plan "
                     f"{existing.plan.name}; resume without --plan or with the session's"
+                )
+        if given is not None and existing.calibration is not None:
+            before = existing.rig_calibration
+            if before is None or before.to_dict() != given.to_dict():
+                raise ConfigError(
+                    f"{folder}: a resumed session keeps its own calibration; "
+                    "resume without --calibration"
                 )
         the_plan = existing.plan
     else:
@@ -257,10 +297,13 @@ def open_scan(
                 f"{folder}: exists and is not an empty folder or a session; pick a new one"
             )
 
-    link, owns = _link(rig, material, clock)
+    link, owns, config = _link(rig, material, clock)
     try:
-        if existing is not None:
-            _check_rig(existing, link.config)
+        if config is not None:
+            if existing is not None:
+                _check_rig(existing, config)
+            if given is not None:
+                check_rig(given, config.name, where=_where(calibration))
         if owns:
             say(f"connecting rig {link.source}…")
             link.connect()
@@ -268,6 +311,9 @@ def open_scan(
             raise ConfigError("the rig is not connected; connect it first")
         elif material is not None:
             _use_material(link.camera, material)
+        config = link.config
+        if given is not None:
+            check_rig(given, config.name, where=_where(calibration))
         devices = ScanDevices(
             turntable=link.axes["turntable"], camera=link.camera, stage=link.axes.get("stage")
         )
@@ -275,10 +321,22 @@ def open_scan(
         session = existing
         if session is None:
             session, schedule = _new_session(
-                folder, link, devices, the_plan, material, exposures, min_samples, say
+                folder,
+                link,
+                devices,
+                the_plan,
+                material,
+                None if auto else exposures,
+                min_samples,
+                given,
+                say,
             )
+            if auto:
+                session.update(exposure_mode=AUTO_EXPOSURES)
         if session.calibration is None:
-            _calibrate(session, link.config, devices, say)
+            # A session created before its calibration finished (killed during it).
+            cal = given or _measure(config, devices, session.folder, session.exposures_s, say)
+            session.set_calibration(cal)
         done_before = len(session.finished())
         events = scan(
             devices,
@@ -286,7 +344,11 @@ def open_scan(
             session.plan,
             session,
             calibration=session.calibration,
-            exposures=session.exposures_s,
+            exposures=(
+                AUTO_EXPOSURES
+                if session.info.get("exposure_mode") == AUTO_EXPOSURES
+                else session.exposures_s
+            ),
         )
     except BaseException:
         if owns:
@@ -305,6 +367,26 @@ def open_scan(
 
 # ---------------------------------------------------------------------------------------------
 # Steps of open_scan
+
+
+def _where(source: object) -> str:
+    """How an error names a calibration: its file or folder, or just "calibration"."""
+    return "calibration" if isinstance(source, RigCalibration) else str(source)
+
+
+def _auto_exposures(exposures: Sequence[float] | str | None) -> bool:
+    """Whether ``exposures`` asks for metering; a bad value is a ConfigError."""
+    if isinstance(exposures, str):
+        if exposures != AUTO_EXPOSURES:
+            raise ConfigError(
+                f"exposures must be {AUTO_EXPOSURES!r} or a list of seconds, got {exposures!r}"
+            )
+        return True
+    if exposures is not None:
+        times = [float(t) for t in exposures]
+        if not times or not all(np.isfinite(t) and t > 0 for t in times):
+            raise ConfigError(f"a bracket needs positive exposure times, got {times}")
+    return False
 
 
 def _existing_session(folder: Path, *, resume: bool) -> Session | None:
@@ -343,16 +425,17 @@ def _resume_material(session: Session, material: str | None) -> str | None:
 
 def _link(
     rig: str | Path | RigLink, material: str | None, clock: Clock | None
-) -> tuple[RigLink, bool]:
-    """The rig's devices, not yet connected unless the caller's; whether the run owns them."""
+) -> tuple[RigLink, bool, RigConfig | None]:
+    """The rig's devices, not yet connected unless the caller's; whether the run owns them;
+    the rig's configuration when known before connecting."""
     if isinstance(rig, RigLink):
-        return rig, False
+        return rig, False, rig.config
     config = load_rig(rig)
     if material is not None:
         config = _with_material(config, material)
     # The drivers turn every pymodbus failure into one clear error; its own log is noise.
     logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
-    return RigLink(str(rig), config=config, clock=clock), True
+    return RigLink(str(rig), config=config, clock=clock), True, config
 
 
 def _with_material(config: RigConfig, material: str) -> RigConfig:
@@ -389,60 +472,256 @@ def _new_session(
     material: str | None,
     exposures: Sequence[float] | None,
     min_samples: int,
+    given: RigCalibration | None,
     say: Callable[[str], None],
 ) -> tuple[Session, ScanSchedule]:
     config = link.config
     geometry = config.geometry
-    bench = geometry.bench()
+    nominal = geometry.bench()
     bracket = tuple(float(t) for t in (exposures or geometry.exposure_ladder_s))
-    limits = geometry.limits["turntable"]
-    speed = float(config.roles["turntable"].settings.get("speed_deg_s", Timing.speed_deg_s))
-    say(f"planning arm angles for plan {plan.name} ({np.unique(plan.bins).size:,} bins)…")
-    schedule = plan_scan(
-        bench,
-        plan,
-        limits_deg=(limits.low, limits.high),
-        min_samples=min_samples,
-        start_deg=float(devices.turntable.position()),
-        timing=Timing(speed_deg_s=speed, exposures_s=bracket),
-    )
-    if schedule.angles_deg.size == 0:
-        raise ConfigError(f"no arm angle of rig {config.name} sees a bin of plan {plan.name}")
-    spec = material or config.roles["camera"].settings.get("material")
-    notes: dict[str, Any] = {}
-    if spec is not None:
-        notes = {"name": Path(spec).name if spec.endswith(".binary") else spec, "spec": spec}
-    session = Session.create(
-        folder,
-        bench=bench,
-        plan=plan,
-        angles_deg=schedule.angles_deg.tolist(),
-        exposures_s=bracket,
-        rig=config.snapshot(),
-        material=notes,
-    )
+    # Calibrate before planning, so that the arm angles are planned on the bench as it is.
+    # The folder must stay empty until the session is created: the calibration's files go
+    # to a hidden sibling first and move in afterwards (same filesystem: renames).
+    parent = folder.parent
+    parent.mkdir(parents=True, exist_ok=True)
+    staging = None
+    try:
+        if given is not None:
+            cal = given
+            say("using the given rig calibration (not re-measured)")
+            for line in residual_lines(cal):
+                say(f"  {line}")
+        else:
+            staging = Path(tempfile.mkdtemp(prefix=f".{folder.name}.calibrating-", dir=parent))
+            cal = _measure(config, devices, staging, bracket, say)
+        bench = cal.bench(nominal)
+        limits = geometry.limits["turntable"]
+        speed = float(config.roles["turntable"].settings.get("speed_deg_s", Timing.speed_deg_s))
+        say(f"planning arm angles for plan {plan.name} ({np.unique(plan.bins).size:,} bins)…")
+        schedule = plan_scan(
+            bench,
+            plan,
+            limits_deg=(limits.low, limits.high),
+            min_samples=min_samples,
+            start_deg=float(devices.turntable.position()),
+            timing=Timing(speed_deg_s=speed, exposures_s=bracket),
+        )
+        if schedule.angles_deg.size == 0:
+            raise ConfigError(f"no arm angle of rig {config.name} sees a bin of plan {plan.name}")
+        spec = material or config.roles["camera"].settings.get("material")
+        notes: dict[str, Any] = {}
+        if spec is not None:
+            notes = {"name": Path(spec).name if spec.endswith(".binary") else spec, "spec": spec}
+        session = Session.create(
+            folder,
+            bench=nominal,
+            plan=plan,
+            angles_deg=schedule.angles_deg.tolist(),
+            exposures_s=bracket,
+            calibration=cal,
+            rig=config.snapshot(),
+            material=notes,
+        )
+        if staging is not None:
+            for sub in ("raw", "hdr"):
+                for f in sorted((staging / sub).glob("*")):
+                    f.replace(session.folder_of(sub) / f.name)
+    finally:
+        if staging is not None:
+            shutil.rmtree(staging, ignore_errors=True)
     return session, schedule
 
 
-def _calibrate(
-    session: Session, config: RigConfig, devices: ScanDevices, say: Callable[[str], None]
-) -> None:
+def _measure(
+    config: RigConfig,
+    devices: ScanDevices,
+    directory: Path,
+    exposures: Sequence[float],
+    say: Callable[[str], None],
+) -> RigCalibration:
+    """Run the calibration procedure on the connected rig; log its steps and residuals."""
+    say("calibrating the rig (sphere outline, arm zero and tilt, white reference)…")
+    cal = None
+    for ev in _calibration_events(config, devices, directory, exposures):
+        if isinstance(ev, CalibrationProgress) and ev.done < ev.total:
+            say(f"  {ev.message}…")
+        elif isinstance(ev, Calibrated):
+            cal = ev.calibration
+    assert cal is not None
+    for line in residual_lines(cal):
+        say(f"  {line}")
+    return cal
+
+
+def _calibration_events(
+    config: RigConfig,
+    devices: ScanDevices,
+    directory: Path,
+    exposures: Sequence[float],
+    *,
+    arm_angles_deg: Sequence[float] = DEFAULT_ARM_ANGLES,
+    sphere_angle_deg: float = REFERENCE_ANGLE_DEG,
+    intrinsics: RigCalibration | None = None,
+) -> Iterator[CalibrationEvent]:
+    """:func:`core.calibrate.calibrate` with the rig's geometry; the result names the rig."""
     geometry = config.geometry
-    if devices.stage is None or geometry.stage_reference_mm is None:
-        # Without a sample changer the white reference cannot be put in view: values are
-        # then relative (scale 1), and the session says so.
-        say("no stage with a white reference position: BRDF values stay uncalibrated")
-        session.set_calibration(Calibration(np.ones(3), residuals={"uncalibrated": True}))
-        return
-    say("measuring the white reference…")
-    cal = measure_reference(
+    with_reference = devices.stage is not None and geometry.stage_reference_mm is not None
+    limits = geometry.limits.get("turntable")
+    if limits is not None:  # a narrower arm than the default views allow: use what it reaches
+        arm_angles_deg = [a for a in arm_angles_deg if limits.low <= a <= limits.high]
+    events = calibrate(
         devices,
-        session.bench,
-        session,
+        geometry.bench(),
+        directory=directory,
+        exposures_s=exposures,
+        arm_angles_deg=arm_angles_deg,
+        sphere_angle_deg=sphere_angle_deg,
         albedo=geometry.reference_albedo,
-        angle_deg=REFERENCE_ANGLE_DEG,
-        exposures=session.exposures_s,
-        reference_mm=geometry.stage_reference_mm,
-        sample_mm=geometry.stage_sample_mm,
+        reference_mm=geometry.stage_reference_mm if with_reference else None,
+        sample_mm=geometry.stage_sample_mm if with_reference else None,
+        intrinsics=intrinsics,
     )
-    say("radiometric scale " + ", ".join(f"{k:.4g}" for k in cal.scale))
+    try:
+        for ev in events:
+            if isinstance(ev, Calibrated):
+                ev = Calibrated(dataclasses.replace(ev.calibration, rig=config.name))
+            yield ev
+    finally:
+        events.close()
+
+
+# ---------------------------------------------------------------------------------------------
+# The calibration alone
+
+
+@dataclass
+class CalibrationRun:
+    """A calibration ready to iterate. Use it as a context manager, or call :meth:`close`.
+
+    Attributes
+    ----------
+    events : iterator of core.calibrate events
+        :class:`core.calibrate.CalibrationImage`, :class:`~core.calibrate.CalibrationProgress`
+        and last :class:`~core.calibrate.Calibrated` (whose calibration names the rig).
+    link : RigLink
+    directory : Path
+        Where the raw brackets and HDR images go.
+    calibration : RigCalibration or None
+        The result, once the iteration has passed :class:`~core.calibrate.Calibrated`.
+    """
+
+    events: Iterator[CalibrationEvent]
+    link: RigLink
+    directory: Path
+    calibration: RigCalibration | None = None
+    _owns_link: bool = field(default=True, repr=False)
+    _closed: bool = field(default=False, repr=False)
+
+    def __iter__(self) -> Iterator[CalibrationEvent]:
+        for ev in self.events:
+            if isinstance(ev, Calibrated):
+                self.calibration = ev.calibration
+            yield ev
+
+    def __enter__(self) -> CalibrationRun:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def stop(self) -> None:
+        """Stop every axis now (any thread)."""
+        self.link.stop_all()
+
+    def close(self) -> None:
+        """Stop the procedure and release the rig (closed if this run connected it, else
+        only stopped). Idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            close = getattr(self.events, "close", None)
+            if close is not None:
+                close()
+        finally:
+            if self._owns_link:
+                self.link.close()
+            else:
+                self.link.stop_all()
+
+
+def open_calibration(
+    rig: str | Path | RigLink,
+    directory: str | Path,
+    *,
+    material: str | None = None,
+    exposures: Sequence[float] | None = None,
+    arm_angles_deg: Sequence[float] = DEFAULT_ARM_ANGLES,
+    sphere_angle_deg: float = REFERENCE_ANGLE_DEG,
+    intrinsics: RigCalibration | str | Path | None = None,
+    clock: Clock | None = None,
+    log: Callable[[str], None] | None = None,
+) -> CalibrationRun:
+    """Connect the rig and set up :func:`core.calibrate.calibrate` on it.
+
+    Parameters
+    ----------
+    rig : str, Path or RigLink
+        ``"sim"``, a rig file, or a connected :class:`RigLink` (stopped, not closed, by
+        :meth:`CalibrationRun.close`).
+    directory : path
+        Work folder for the raw brackets and HDR images (created; may hold earlier files,
+        which same-named views overwrite).
+    material : str, keyword-only
+        The simulated camera's sample (a glossy one gives the sharpest highlight).
+    exposures : sequence of float, keyword-only
+        The bracket; default the rig's exposure ladder.
+    arm_angles_deg, sphere_angle_deg : keyword-only
+        See :func:`core.calibrate.calibrate`.
+    intrinsics : RigCalibration or path, keyword-only
+        Take the intrinsics from this calibration (same rig).
+    clock : Clock, keyword-only
+    log : callable, keyword-only
+
+    Returns
+    -------
+    CalibrationRun
+    """
+    say = log or (lambda _line: None)
+    folder = Path(directory)
+    if folder.exists() and not folder.is_dir():
+        raise ConfigError(f"{folder}: exists and is not a folder")
+    given = None if intrinsics is None else read_calibration(intrinsics)
+    link, owns, config = _link(rig, material, clock)
+    try:
+        if config is not None and given is not None:
+            check_rig(given, config.name, where=_where(intrinsics))
+        if owns:
+            say(f"connecting rig {link.source}…")
+            link.connect()
+        elif not link.connected:
+            raise ConfigError("the rig is not connected; connect it first")
+        elif material is not None:
+            _use_material(link.camera, material)
+        config = link.config
+        if given is not None:
+            check_rig(given, config.name, where=_where(intrinsics))
+        devices = ScanDevices(
+            turntable=link.axes["turntable"], camera=link.camera, stage=link.axes.get("stage")
+        )
+        folder.mkdir(parents=True, exist_ok=True)
+        bracket = tuple(float(t) for t in (exposures or config.geometry.exposure_ladder_s))
+        events = _calibration_events(
+            config,
+            devices,
+            folder,
+            bracket,
+            arm_angles_deg=arm_angles_deg,
+            sphere_angle_deg=sphere_angle_deg,
+            intrinsics=given,
+        )
+    except BaseException:
+        if owns:
+            link.close()
+        raise
+    return CalibrationRun(events=events, link=link, directory=folder, _owns_link=owns)

@@ -635,6 +635,8 @@ class RigCalibration:
         Per-channel scale from the white reference.
     residuals : dict
         ``outline_px``, ``arm_deg``, ``charuco_rms_px``, ... (JSON-able numbers).
+    rig : str or None
+        Name of the rig it was measured on (a calibration is reusable on that rig only).
     """
 
     intrinsics: tuple[float, float, float, float]
@@ -645,6 +647,7 @@ class RigCalibration:
     arm_tilt_deg: tuple[float, float] = (0.0, 0.0)
     radiometry: Calibration | None = None
     residuals: Mapping[str, Any] = field(default_factory=dict)
+    rig: str | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "intrinsics", _floats(self.intrinsics, 4, "intrinsics"))
@@ -679,6 +682,7 @@ class RigCalibration:
         """Plain JSON-able data (for ``session.json`` or a rig's calibration file)."""
         return {
             "schema": SCHEMA_VERSION,
+            "rig": self.rig,
             "intrinsics": list(self.intrinsics),
             "distortion": list(self.distortion),
             "sphere": {
@@ -696,6 +700,8 @@ class RigCalibration:
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], *, where: str = "calibration") -> RigCalibration:
         """Inverse of :meth:`to_dict`; a FormatError names what is wrong."""
+        if not isinstance(data, Mapping):
+            raise FormatError(f"{where}: not a rig calibration (a JSON object expected)")
         try:
             version = data.get("schema")
             if version != SCHEMA_VERSION:
@@ -714,6 +720,7 @@ class RigCalibration:
                 if rad is None
                 else Calibration.from_dict(rad, where=f"{where}: radiometry"),
                 residuals=dict(data.get("residuals", {})),
+                rig=None if data.get("rig") is None else str(data["rig"]),
             )
         except (KeyError, TypeError, ValueError, AttributeError) as err:
             raise FormatError(f"{where}: bad rig calibration ({err!r})") from None

@@ -105,9 +105,16 @@ def _valid_cube(grid: Grid, n: int) -> np.ndarray:
     return cube
 
 
-def _valid_pyramid(grid: Grid, n: int, levels: int) -> list[np.ndarray]:
-    """``pyr[ℓ]``: bool (2^ℓ,)*3, whether the box at level ℓ holds any valid bin."""
+def _valid_pyramid(
+    grid: Grid, n: int, levels: int, measurable: np.ndarray | None = None
+) -> list[np.ndarray]:
+    """``pyr[ℓ]``: bool (2^ℓ,)*3, whether the box at level ℓ holds any valid bin.
+
+    ``measurable`` (bool, ``grid.shape``) narrows "valid" to the bins a rig can reach.
+    """
     cube = _valid_cube(grid, n)
+    if measurable is not None:
+        cube[: grid.n_th, : grid.n_td, : grid.n_pd] &= np.asarray(measurable, dtype=bool)
     pyr = [cube]
     for _ in range(levels):
         c = pyr[-1]
@@ -153,7 +160,12 @@ def _centre_sample(valid: np.ndarray, lev: int, pos: tuple[int, int, int], n: in
     return tuple(int(v) for v in lo + best)
 
 
-def select_rows(cwb: CwbAnalysis, *, progress: Callable[[int], None] | None = None) -> CwbRows:
+def select_rows(
+    cwb: CwbAnalysis,
+    *,
+    progress: Callable[[int], None] | None = None,
+    measurable: np.ndarray | None = None,
+) -> CwbRows:
     """Choose one independent equation per CWB coefficient (module notes).
 
     Parameters
@@ -161,6 +173,9 @@ def select_rows(cwb: CwbAnalysis, *, progress: Callable[[int], None] | None = No
     cwb : CwbAnalysis
         A Haar analysis; its ``indices`` must include the scaling coefficient (index 0).
     progress : callable(boxes_done), keyword-only
+    measurable : ndarray of bool, shape ``grid.shape``, keyword-only
+        Bins a rig can measure (default: every valid bin). Bins outside it are treated like
+        invalid ones (known zeros), so use it with an analysis of tables that are 0 there.
 
     Returns
     -------
@@ -175,7 +190,7 @@ def select_rows(cwb: CwbAnalysis, *, progress: Callable[[int], None] | None = No
         indices = np.union1d([0], indices)  # the mean is always solved for
     boxes = _detail_boxes(indices, n)
     content = _content(boxes, levels)
-    valid = _valid_pyramid(cwb.grid, n, levels)
+    valid = _valid_pyramid(cwb.grid, n, levels, measurable)
     rows_level: list[int] = []
     rows_pos: list[tuple[int, int, int]] = []
     rows_measured: list[bool] = []
@@ -271,9 +286,19 @@ def design_matrix(rows: CwbRows, indices: np.ndarray, n: int) -> sp.csr_matrix:
     return H
 
 
-def build_plan(cwb: CwbAnalysis, *, name: str = "cwb", meta: dict | None = None) -> Plan:
-    """A CWB plan: the measured rows' bins, plus what the solve needs in ``plan.data``."""
-    rows = select_rows(cwb)
+def build_plan(
+    cwb: CwbAnalysis,
+    *,
+    name: str = "cwb",
+    meta: dict | None = None,
+    measurable: np.ndarray | None = None,
+) -> Plan:
+    """A CWB plan: the measured rows' bins, plus what the solve needs in ``plan.data``.
+
+    ``measurable`` restricts the measured rows to the bins a rig reaches
+    (:func:`select_rows`).
+    """
+    rows = select_rows(cwb, measurable=measurable)
     n = cwb.n
     indices = np.union1d([0], cwb.indices)
     meas = rows.pos[rows.measured]

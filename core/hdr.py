@@ -440,6 +440,7 @@ def choose_exposures(
     radiance: np.ndarray,
     *,
     region: np.ndarray | None = None,
+    dark_region: np.ndarray | None = None,
     noise: NoiseModel | None = None,
     highest: float = 0.8,
     dark_percentile: float = 5.0,
@@ -460,7 +461,10 @@ def choose_exposures(
     radiance : ndarray, any shape
         Signal per second, e.g. from :func:`meter` or a merged bracket (NaN ignored).
     region : ndarray of bool, keyword-only
-        Which values matter (the sphere); default all.
+        Which values must not saturate (the whole sphere); default all.
+    dark_region : ndarray of bool, keyword-only
+        Which values the dark percentile is taken over (e.g. the pixels the binning uses,
+        lit and seen above the grazing limit); default ``region``.
     noise : NoiseModel, keyword-only
     highest, dark_percentile, dark_snr, ratio : float, keyword-only
     limits_s : (float, float), keyword-only
@@ -474,15 +478,23 @@ def choose_exposures(
         Increasing exposure times, seconds.
     """
     noise = noise or NoiseModel()
-    x = np.asarray(radiance, dtype=np.float64)
-    if region is not None:
-        x = x[np.broadcast_to(np.asarray(region, dtype=bool), x.shape)]
-    x = x[np.isfinite(x) & (x > 0)]
-    if x.size == 0:
+    values = np.asarray(radiance, dtype=np.float64)
+
+    def pick(mask: np.ndarray | None) -> np.ndarray:
+        x = (
+            values
+            if mask is None
+            else values[np.broadcast_to(np.asarray(mask, bool), values.shape)]
+        )
+        return x[np.isfinite(x) & (x > 0)]
+
+    x = pick(region)
+    d = x if dark_region is None else pick(dark_region)
+    if x.size == 0 or d.size == 0:
         raise ConfigError("metering found no light on the sphere; check the light and the view")
     lo, hi = limits_s
     shortest = float(np.clip(highest / x.max(), lo, hi))
-    dark = float(np.percentile(x, dark_percentile))
+    dark = float(np.percentile(d, dark_percentile))
     # Signal s with s / sqrt(g·s + σr²) = snr: s = snr²·(g + sqrt(g² + 4σr²/snr²))/2.
     g, r2 = noise.shot, noise.read_var
     s_needed = dark_snr**2 * (g + math.sqrt(g * g + 4 * r2 / dark_snr**2)) / 2

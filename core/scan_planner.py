@@ -7,7 +7,10 @@ grazing light or view, the light's housing in front of the lens). That gives a s
 ``angles × bins`` matrix of expected sample counts. The planner then picks angles greedily —
 each time the one that adds the most still-needed samples, a bin needing
 ``min(min_samples, what all candidates together can give)`` — until nothing more can be
-gained (the classical ln n-approximate greedy set multicover). The chosen angles are sorted
+gained (the classical ln n-approximate greedy set multicover) — or, with ``min_gain``, until
+the best remaining angle would add fewer than that many bin-samples: the last angles of a
+greedy cover each top up a handful of bins, so a small stop saves scan time for a few
+bins left short of ``min_samples`` (:attr:`ScanSchedule.short`). The chosen angles are sorted
 into one monotonic sweep starting from the end nearest the arm's current position.
 
 Bins the candidates never see are *unreachable* (e.g. large θd needs the light behind the
@@ -18,7 +21,7 @@ fewer than ``min_samples`` times in total are *under-sampled*.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import sparse
@@ -80,6 +83,10 @@ class ScanSchedule:
     undersampled : ndarray of int64
         Plan bins seen, but fewer than ``min_samples`` times by all candidates together.
     min_samples : int
+    short : ndarray of int64
+        Plan bins the chosen angles give fewer samples than they could (fewer than
+        ``min(min_samples, all candidates' total)``): left short by the ``min_gain`` stop.
+    min_gain : int
     travel_deg : float
         Arm travel from ``start_deg`` through the sweep.
     estimated_s : float
@@ -94,6 +101,8 @@ class ScanSchedule:
     min_samples: int
     travel_deg: float
     estimated_s: float
+    short: np.ndarray = field(default_factory=lambda: np.empty(0, np.int64))
+    min_gain: int = 1
 
     def summary(self) -> dict:
         return {
@@ -102,7 +111,9 @@ class ScanSchedule:
             "covered": int(np.sum(self.expected >= self.min_samples)),
             "undersampled": int(self.undersampled.size),
             "unreachable": int(self.unreachable.size),
+            "short": int(self.short.size),
             "min_samples": self.min_samples,
+            "min_gain": self.min_gain,
             "travel_deg": round(self.travel_deg, 1),
             "estimated_s": round(self.estimated_s, 1),
         }
@@ -168,12 +179,16 @@ def coverage(
     return m, bins
 
 
-def greedy_cover(counts: sparse.csr_matrix, need: np.ndarray) -> list[int]:
+def greedy_cover(counts: sparse.csr_matrix, need: np.ndarray, *, min_gain: int = 1) -> list[int]:
     """Rows of ``counts`` that together give every column ``need`` samples (greedy).
 
-    Each step takes the row with the largest ``Σ min(still_needed, count)``; stops when
-    nothing more is needed or no row adds anything. Ties go to the lower row.
+    Each step takes the row with the largest gain ``Σ min(still_needed, count)`` (the
+    bin-samples it still contributes); stops when nothing more is needed or the best row
+    would add fewer than ``min_gain`` bin-samples (1: until no row adds anything). Ties go
+    to the lower row.
     """
+    if min_gain < 1:
+        raise ConfigError(f"min_gain must be at least 1, got {min_gain}")
     need = np.asarray(need, dtype=np.int64).copy()
     counts = counts.tocsr()
     chosen: list[int] = []
@@ -187,7 +202,7 @@ def greedy_cover(counts: sparse.csr_matrix, need: np.ndarray) -> list[int]:
             gains[nonempty] = np.add.reduceat(gain_each, starts[nonempty])
         gains[taken] = 0
         best = int(np.argmax(gains))
-        if gains[best] <= 0:
+        if gains[best] <= 0 or gains[best] < min_gain:
             break
         chosen.append(best)
         taken[best] = True
@@ -204,6 +219,7 @@ def plan_scan(
     limits_deg: tuple[float, float] = (-170.0, 170.0),
     step_deg: float = 0.5,
     min_samples: int = 4,
+    min_gain: int = 1,
     start_deg: float = 0.0,
     timing: Timing | None = None,
     options: BinningOptions | None = None,
@@ -221,6 +237,11 @@ def plan_scan(
         Spacing of the candidate angles.
     min_samples : int, keyword-only
         Samples wanted per bin (4 is the least from which the 25 % trim drops anything).
+    min_gain : int, keyword-only
+        Stop adding arm angles once the best next one would add fewer than this many
+        still-needed bin-samples (``Σ min(still_needed, count)`` over the plan's bins); the
+        bins left below their target are :attr:`ScanSchedule.short`. 1 (the default) runs
+        the cover to the end.
     start_deg : float, keyword-only
         Where the arm is now; the sweep starts at the nearer end.
     timing : Timing, keyword-only
@@ -238,7 +259,7 @@ def plan_scan(
     counts, bins = coverage(bench, plan, cands, options=options)
     total = np.asarray(counts.sum(axis=0)).ravel()
     need = np.minimum(total, min_samples)
-    chosen = greedy_cover(counts, need)
+    chosen = greedy_cover(counts, need, min_gain=min_gain)
     angles = np.sort(cands[chosen])
     if angles.size and abs(angles[-1] - start_deg) < abs(angles[0] - start_deg):
         angles = angles[::-1]
@@ -259,4 +280,6 @@ def plan_scan(
         min_samples=int(min_samples),
         travel_deg=travel,
         estimated_s=estimated,
+        short=bins[expected < need],
+        min_gain=int(min_gain),
     )

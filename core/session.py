@@ -2,8 +2,8 @@
 
 Layout of a session folder (DESIGN.md, "Session folder")::
 
-    session.json      schema, rig snapshot, bench geometry, calibration, plan, material
-                      notes, arm angles, exposures, state
+    session.json      schema, rig snapshot, nominal bench geometry, calibration, plan,
+                      material notes, arm angles, exposures, state
     plan.npz          the plan the scan measures (a copy: the session stands alone)
     journal.jsonl     one JSON line per finished arm angle
     raw/              the raw brackets (aNNNN_i.dng)
@@ -17,12 +17,19 @@ Crash safety: every file is written to a temporary name, fsynced and renamed
 are on disk, so after a kill at any point the journal names complete files only. A torn last
 journal line (killed mid-append) is ignored on reading and cut off before the next append.
 
+Calibration: ``session.json``'s ``"calibration"`` is a :class:`core.calibration.RigCalibration`
+dict (geometry, radiometry, residuals; it has a ``"schema"`` key), and ``"bench"`` stays the
+rig file's nominal bench; :attr:`Session.bench` is the calibrated one. Sessions written before
+the rig calibration hold a radiometry-only dict (:class:`core.radiometry.Calibration`, no
+``"schema"``): they still open, and bin with the nominal bench.
+
 Loading reads JSON and ``np.load(allow_pickle=False)`` only, resolves every path the journal
 names inside the folder (no ``..``, no absolute paths) and writes nothing.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as _dt
 import io
 import json
@@ -38,6 +45,7 @@ from . import plans as plans_mod
 from .atomic import atomic_write, fsync_dir
 from .binning import BinningOptions, Samples, trimmed_mean
 from .brdf import TabulatedBrdf
+from .calibration import RigCalibration
 from .errors import BrdflabError, FormatError
 from .grid import Grid
 from .plans import Plan
@@ -138,7 +146,7 @@ class Session:
         plan: Plan,
         angles_deg: Sequence[float],
         exposures_s: Sequence[float],
-        calibration: Calibration | None = None,
+        calibration: RigCalibration | Calibration | None = None,
         rig: Mapping[str, Any] | None = None,
         material: Mapping[str, Any] | None = None,
         options: BinningOptions | None = None,
@@ -149,13 +157,15 @@ class Session:
         ----------
         folder : path-like
         bench : Bench
-            Full-resolution geometry (the raw frames' pixel grid).
+            The nominal full-resolution geometry (the raw frames' pixel grid), as the rig
+            file gives it; a rig calibration refines it (:attr:`bench`).
         plan : Plan
         angles_deg : sequence of float
             Arm angles in scan order.
         exposures_s : sequence of float
             The bracket.
-        calibration : Calibration, keyword-only
+        calibration : RigCalibration or Calibration, keyword-only
+            The rig calibration (or, as older sessions did, the radiometric scale only).
         rig : mapping, keyword-only
             The rig snapshot (:meth:`devices.config.RigConfig.snapshot`).
         material : mapping, keyword-only
@@ -230,14 +240,23 @@ class Session:
             raise FormatError(f"{path}: unknown state {info['state']!r}")
         session = cls(folder, info)
         session.bench  # noqa: B018  (validates the geometry now, not mid-scan)
+        session.calibration  # noqa: B018
         session.grid  # noqa: B018
         return session
 
     # -- what it holds ----------------------------------------------------------------------
     @property
-    def bench(self) -> Bench:
-        """The full-resolution bench geometry."""
+    def nominal_bench(self) -> Bench:
+        """The full-resolution bench as the rig file describes it (before calibration)."""
         return bench_from_dict(self.info["bench"], where=str(self.folder / "session.json"))
+
+    @property
+    def bench(self) -> Bench:
+        """The full-resolution bench the scan bins with: calibrated when the session has a
+        rig calibration (:meth:`RigCalibration.bench`), else the nominal one."""
+        nominal = self.nominal_bench
+        rig_cal = self.rig_calibration
+        return nominal if rig_cal is None else rig_cal.bench(nominal)
 
     @property
     def grid(self) -> Grid:
@@ -259,11 +278,25 @@ class Session:
         return self._plan
 
     @property
+    def rig_calibration(self) -> RigCalibration | None:
+        """The rig calibration, or None (none yet, or an older radiometry-only session)."""
+        cal = self.info.get("calibration")
+        if cal is None or not _is_rig_calibration(cal):
+            return None
+        return RigCalibration.from_dict(cal, where=f"{self.folder / 'session.json'}: calibration")
+
+    @property
     def calibration(self) -> Calibration | None:
+        """The radiometric scale the scan bins with (what :func:`core.scan.scan` takes)."""
         cal = self.info.get("calibration")
         if cal is None:
             return None
-        return Calibration.from_dict(cal, where=str(self.folder / "session.json"))
+        where = f"{self.folder / 'session.json'}: calibration"
+        if not isinstance(cal, Mapping):
+            raise FormatError(f"{where}: expected a JSON object, got {type(cal).__name__}")
+        if _is_rig_calibration(cal):
+            return RigCalibration.from_dict(cal, where=where).radiometry
+        return Calibration.from_dict(cal, where=where)
 
     @property
     def options(self) -> BinningOptions:
@@ -315,7 +348,14 @@ class Session:
         self.info.update(fields)
         self._write_info()
 
-    def set_calibration(self, calibration: Calibration) -> None:
+    def set_calibration(self, calibration: RigCalibration | Calibration) -> None:
+        """Store the rig calibration; a radiometric scale alone replaces the radiometry of
+        the session's rig calibration when it has one (else it is stored as older sessions
+        stored it)."""
+        if isinstance(calibration, Calibration):
+            rig_cal = self.rig_calibration
+            if rig_cal is not None:
+                calibration = dataclasses.replace(rig_cal, radiometry=calibration)
         self.update(calibration=calibration.to_dict())
 
     def write_samples(self, index: int, samples: Samples, *, angle_deg: float) -> str:
@@ -430,6 +470,11 @@ class Session:
         """Where a reconstruction called ``name`` goes (``reconstructions/NAME.binary``)."""
         safe = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in name)
         return self.folder_of("reconstructions") / f"{safe}.binary"
+
+
+def _is_rig_calibration(data: Any) -> bool:
+    # A RigCalibration dict carries its schema; the older radiometry-only dict does not.
+    return isinstance(data, Mapping) and "schema" in data
 
 
 def _named_files(entry: Mapping[str, Any]) -> list[str]:

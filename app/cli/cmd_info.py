@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from core import merl
+from core.table_stats import summarize  # also imported from here by cmd_synth
 
 
 def register(sub):
@@ -10,26 +11,6 @@ def register(sub):
     p.add_argument("file", help="MERL .binary file")
     p.set_defaults(func=run)
     return p
-
-
-def summarize(brdf) -> dict:
-    """Facts about a table: dims, bins measured and physically valid, ranges, mean colour."""
-    valid = brdf.grid.valid
-    measured = brdf.measured()
-    use = valid & measured
-    vals = brdf.values[:, use]
-    finite_any = vals.size > 0
-    return {
-        "name": brdf.name,
-        "dims": list(brdf.grid.shape),
-        "bins": brdf.grid.size,
-        "valid_bins": int(valid.sum()),
-        "measured_bins": int(measured.sum()),
-        "measured_valid_bins": int(use.sum()),
-        "min": vals.min(axis=1).tolist() if finite_any else None,
-        "max": vals.max(axis=1).tolist() if finite_any else None,
-        "mean": vals.mean(axis=1).tolist() if finite_any else None,
-    }
 
 
 def run(args, out) -> dict:

@@ -8,10 +8,12 @@ command says how to go on; the exit status is then 130.
 
 from __future__ import annotations
 
+import math
 import shlex
 import time
 from pathlib import Path
 
+from core.errors import ConfigError
 from core.grid import parse_grid
 from core.scan import Binned, Moved, Progress
 
@@ -22,8 +24,9 @@ def register(sub):
     p = sub.add_parser(
         "scan",
         help="measure a plan into a session folder on a rig",
-        description="Plan the arm angles for a sampling plan, photograph the white reference, "
-        "then move, bracket, merge and bin one arm angle at a time into a session folder. "
+        description="Calibrate the rig (sphere, arm zero and tilt, white reference; or reuse "
+        "--calibration), plan the arm angles for a sampling plan, then move, bracket, merge "
+        "and bin one arm angle at a time into a session folder. "
         "Ctrl-C pauses; --resume goes on from the session's journal.",
     )
     p.add_argument("--rig", default="sim", help="rig file, or 'sim' (simulators in-process)")
@@ -41,6 +44,19 @@ def register(sub):
     p.add_argument("--plans", metavar="DIR", help="plan folder")
     p.add_argument("--grid", help="grid of the built-in dense plan, e.g. 16x16x32")
     p.add_argument("--min-samples", type=int, default=4, help="samples per bin to plan for")
+    p.add_argument(
+        "--exposures",
+        default="ladder",
+        metavar="auto|ladder|T1,T2,...",
+        help="the bracket: 'ladder' (the rig's, default), 'auto' (meter every arm angle) "
+        "or exposure times in seconds",
+    )
+    p.add_argument(
+        "--calibration",
+        metavar="CAL.json|SESSION",
+        help="reuse this rig calibration (brdflab calibrate --out, or another session of the "
+        "same rig) instead of calibrating before the scan",
+    )
     p.add_argument(
         "--instant",
         action="store_true",
@@ -137,9 +153,27 @@ def _open(args, clock, log):
         plans_folder=args.plans,
         grid=parse_grid(args.grid) if args.grid else None,
         min_samples=args.min_samples,
+        exposures=parse_exposures(args.exposures),
+        calibration=args.calibration,
         clock=clock,
         log=log,
     )
+
+
+def parse_exposures(text: str) -> list[float] | str | None:
+    """``--exposures``: ``"auto"``, None for ``"ladder"``, or the listed seconds."""
+    value = text.strip().lower()
+    if value in ("auto", "ladder"):
+        return None if value == "ladder" else "auto"
+    try:
+        times = [float(t) for t in value.split(",") if t.strip()]
+    except ValueError:
+        raise ConfigError(
+            f"--exposures: expected auto, ladder or seconds such as 0.001,0.01,0.1; got {text!r}"
+        ) from None
+    if not times or not all(math.isfinite(t) and t > 0 for t in times):
+        raise ConfigError(f"--exposures: exposure times must be positive seconds, got {text!r}")
+    return times
 
 
 def _say_paused(args, out, when: str) -> None:

@@ -29,8 +29,11 @@ COMMANDS = (
     "analyze",
     "plan",
     "evaluate",
+    "calibrate",
     "scan",
+    "rebin",
     "reconstruct",
+    "export",
     "sim",
     "device",
 )

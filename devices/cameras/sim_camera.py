@@ -8,6 +8,12 @@ forgot to wait for the move records the wrong light). Pixel radiance is ``f·E``
 ``E = I·cos θi/d²`` (:mod:`core.sphere_render`); the sensor model (:mod:`.sensor`) adds
 shot and read noise, black level and saturation, and :mod:`.dng` writes the file.
 
+Calibration truth: the rig file describes the *nominal* bench; the optional ``[camera]`` keys
+``true_arm_zero_offset_deg``, ``true_arm_tilt_deg = [tx, tz]`` and ``true_sphere_offset_mm =
+[x, y, z]`` make the simulated camera render a bench that differs from it
+(:func:`true_bench`), as a real rig does, so that calibration (:mod:`core.calibrate`) has
+something to find. :attr:`SimCamera.bench` is that true bench.
+
 Radiometric scale: a white diffuser (ρ = 1) facing the light at the arm's radius reaches
 the white level in ``white_saturation_s`` seconds. :attr:`SimCamera.responsivity` is the
 resulting linear signal per unit radiance per second.
@@ -16,6 +22,7 @@ resulting linear signal per unit radiance per second.
 from __future__ import annotations
 
 import math
+import zlib
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -23,10 +30,11 @@ from typing import Any
 import numpy as np
 
 from core import merl
+from core.calibration import adjusted_arm
 from core.errors import BrdflabError, ConfigError
 from core.models.lambert import Lambert
 from core.models.registry import parse_spec
-from core.rig import Bench, SpherePixels, sphere_pixels
+from core.rig import Bench, LightArm, Sphere, SpherePixels, sphere_pixels
 from core.sphere_render import BrdfFunction, render_sphere
 
 from ..errors import DeviceError
@@ -154,6 +162,9 @@ class SimCamera:
         self.cfa = cfa
         self.iso = int(iso)
         self.seed = int(seed)
+        #: Seed each frame's noise from its file name instead of the frame count, so that a
+        #: resumed scan re-shoots an angle with the same noise (bit-identical bins).
+        self.noise_per_file = False
         self.exposure_range_s = (float(lo), float(hi))
         self.name = name
         self.serial = serial
@@ -273,7 +284,8 @@ class SimCamera:
             raise DeviceError(f"{self.name}: view callable returned {view!r}, not one of {VIEWS}")
         t = self._exposure_s
         linear = self.radiance_mosaic(angle, view) * (self.responsivity * t)
-        rng = np.random.default_rng([self.seed, self._frames])
+        key = zlib.crc32(Path(path).name.encode()) if self.noise_per_file else self._frames
+        rng = np.random.default_rng([self.seed, key])
         raw = self.sensor.expose(linear, rng)
         written = write_dng(
             path,
@@ -395,6 +407,25 @@ class SimCamera:
         return image
 
 
+def true_bench(
+    nominal: Bench,
+    *,
+    arm_zero_offset_deg: float = 0.0,
+    arm_tilt_deg: Sequence[float] = (0.0, 0.0),
+    sphere_offset_mm: Sequence[float] = (0.0, 0.0, 0.0),
+) -> Bench:
+    """The bench as it really is: ``nominal`` with its sphere moved and its arm turned.
+
+    The sphere centre moves by ``sphere_offset_mm`` (camera frame, mm); the arm's zero and
+    axis turn as :func:`core.calibration.adjusted_arm` models them, and the arm pivots about
+    the moved centre, so that a perfect calibration reproduces this bench exactly.
+    """
+    offset = np.asarray(sphere_offset_mm, dtype=float)
+    sphere = Sphere(nominal.sphere.centre + offset, nominal.sphere.radius)
+    arm = adjusted_arm(nominal.arm, arm_zero_offset_deg, tuple(arm_tilt_deg))
+    return Bench(nominal.camera, sphere, LightArm(arm.radius, arm.axis, arm.zero, sphere.centre))
+
+
 def _looks_like_path(spec: str) -> bool:
     text = spec.strip()
     return text.endswith(".binary") or "/" in text or "\\" in text or Path(text).is_file()
@@ -412,8 +443,10 @@ def from_settings(
 
     Keys: ``material``, ``bayer``, ``black_level``, ``white_level``, ``gain_e_per_dn``,
     ``read_noise_e``, ``white_saturation_s``, ``iso``, ``seed``, ``min_exposure_s``,
-    ``max_exposure_s``, ``serial`` (see ``docs/devices.md``). The turntable and stage are
-    linked afterwards with :meth:`SimCamera.link`.
+    ``max_exposure_s``, ``serial`` (see ``docs/devices.md``), and the calibration truth
+    ``true_arm_zero_offset_deg``, ``true_arm_tilt_deg``, ``true_sphere_offset_mm`` (see the
+    module notes; default 0). The turntable and stage are linked afterwards with
+    :meth:`SimCamera.link`.
     """
     if geometry is None:
         raise sec.error(None, "the simulated camera needs the rig's [geometry]")
@@ -445,8 +478,14 @@ def from_settings(
         "name": name,
         "serial": sec.str("serial", "SIM-0001"),
     }
+    bench = true_bench(
+        geometry.bench(),
+        arm_zero_offset_deg=sec.float("true_arm_zero_offset_deg", 0.0, min=-30.0, max=30.0),
+        arm_tilt_deg=sec.floats("true_arm_tilt_deg", (0.0, 0.0), length=2),
+        sphere_offset_mm=sec.floats("true_sphere_offset_mm", (0.0, 0.0, 0.0), length=3),
+    )
     sec.finish()
     try:
-        return SimCamera(geometry.bench(), **kwargs)
+        return SimCamera(bench, **kwargs)
     except ConfigError as err:
         raise sec.error("material", str(err)) from None

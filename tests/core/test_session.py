@@ -208,3 +208,73 @@ def test_reference_calibration_on_the_simulated_rig(tmp_path):
     # The simulated camera's responsivity is the truth: k = responsivity·intensity.
     np.testing.assert_allclose(cal.scale, dev.camera.responsivity, rtol=0.01)
     assert (s.folder / "hdr" / "reference.exr").is_file()
+
+
+# ---------------------------------------------------------------------------------------------
+# The rig calibration in session.json
+
+
+def rig_calibration(**changes):
+    from core.calibration import RigCalibration
+
+    bench = sim_bench()
+    fields = {
+        "intrinsics": (8000.0, 8000.0, 159.5, 119.5),
+        "sphere_centre_mm": bench.sphere.centre + np.array([0.8, -0.4, 2.0]),
+        "sphere_radius_mm": bench.sphere.radius,
+        "arm_zero_offset_deg": 1.25,
+        "arm_tilt_deg": (0.3, -0.6),
+        "radiometry": Calibration(np.array([2.0, 3.0, 4.0])),
+        "residuals": {"outline_px": 0.24, "arm_deg": 0.1},
+        "rig": "sim",
+    }
+    return RigCalibration(**{**fields, **changes})
+
+
+def test_rig_calibration_round_trips_and_sets_the_bench(tmp_path):
+    cal = rig_calibration()
+    s = Session.create(
+        tmp_path / "s",
+        bench=sim_bench(),
+        plan=plans.dense(GRID),
+        angles_deg=ANGLES,
+        exposures_s=EXPOSURES,
+        calibration=cal,
+    )
+    again = Session.open(s.folder)
+    assert again.rig_calibration.to_dict() == cal.to_dict()
+    assert again.calibration.scale.tolist() == [2.0, 3.0, 4.0]  # what the scan bins with
+    # session.json keeps the nominal bench; Session.bench is the calibrated one.
+    assert again.info["bench"] == session_mod.bench_to_dict(sim_bench())
+    np.testing.assert_allclose(again.nominal_bench.sphere.centre, sim_bench().sphere.centre)
+    np.testing.assert_allclose(again.bench.sphere.centre, cal.sphere_centre_mm)
+    np.testing.assert_allclose(
+        again.bench.arm.light_position(30.0), cal.bench(sim_bench()).arm.light_position(30.0)
+    )
+    # A radiometric scale alone replaces the rig calibration's radiometry, not the geometry.
+    again.set_calibration(Calibration(np.array([5.0, 5.0, 5.0])))
+    third = Session.open(s.folder)
+    assert third.calibration.scale.tolist() == [5.0, 5.0, 5.0]
+    assert third.rig_calibration.arm_zero_offset_deg == 1.25
+
+
+def test_older_radiometry_only_sessions_still_open(tmp_path):
+    s = new_session(tmp_path / "old")  # stores a radiometry-only Calibration, as before
+    assert "schema" not in s.info["calibration"] and "scale" in s.info["calibration"]
+    again = Session.open(s.folder)
+    assert again.calibration.scale.tolist() == [1, 1, 1]
+    assert again.rig_calibration is None
+    np.testing.assert_allclose(again.bench.sphere.centre, sim_bench().sphere.centre)
+
+
+def test_a_session_with_an_unknown_calibration_schema_is_refused(tmp_path):
+    s = new_session(tmp_path / "s")
+    info = json.loads((s.folder / "session.json").read_text())
+    info["calibration"] = {**rig_calibration().to_dict(), "schema": 99}
+    (s.folder / "session.json").write_text(json.dumps(info))
+    with pytest.raises(FormatError, match="unknown calibration schema 99"):
+        Session.open(s.folder)
+    info["calibration"] = "garbage"
+    (s.folder / "session.json").write_text(json.dumps(info))
+    with pytest.raises(FormatError, match="calibration: expected a JSON object"):
+        Session.open(s.folder)

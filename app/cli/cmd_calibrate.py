@@ -1,0 +1,94 @@
+"""``brdflab calibrate``: calibrate a rig (sphere, arm zero and tilt, white reference) into a file.
+
+The work is :func:`app.scan_runner.open_calibration` (shared with the GUI's Calibrate page);
+this module drives the generator, writes the calibration (``--out``) and prints its
+residuals. ``brdflab scan --calibration CAL.json`` then reuses it without re-measuring.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+from core.calibrate import CalibrationProgress, residual_lines, write_calibration
+from core.errors import ConfigError
+
+from ..scan_runner import open_calibration
+
+
+def register(sub):
+    p = sub.add_parser(
+        "calibrate",
+        help="calibrate a rig's sphere, arm and radiometric scale into a file",
+        description="Photograph the sphere from both sides (outline: centre and distance), "
+        "the specular highlight at several arm angles (arm zero and tilt) and the white "
+        "reference (radiometric scale); write the calibration as JSON and print residuals.",
+    )
+    p.add_argument("--rig", default="sim", help="rig file, or 'sim' (simulators in-process)")
+    p.add_argument("--out", required=True, metavar="CAL.json", help="calibration file to write")
+    p.add_argument(
+        "--work",
+        metavar="DIR",
+        help="keep the raw brackets and HDR images here (default: a temporary folder)",
+    )
+    p.add_argument(
+        "--material",
+        metavar="F",
+        help="simulated camera's sample (a glossy one gives the sharpest highlight)",
+    )
+    p.add_argument(
+        "--intrinsics",
+        metavar="CAL.json",
+        help="take the intrinsics from this calibration (file or session folder)",
+    )
+    p.add_argument(
+        "--instant",
+        action="store_true",
+        help="simulated rig: motion takes no wall time (simulators on a fake clock)",
+    )
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args, out) -> dict:
+    target = Path(args.out)
+    if target.is_dir():
+        raise ConfigError(f"{target}: is a folder; --out names the calibration file to write")
+    if not target.parent.is_dir():
+        raise ConfigError(f"{target.parent}: no such folder for --out")
+    clock = None
+    if args.instant:
+        from devices.clock import FakeClock
+
+        clock = FakeClock()
+    started = time.monotonic()
+    with tempfile.TemporaryDirectory(prefix="brdflab-calibrate-") as tmp:
+        work = Path(args.work) if args.work else Path(tmp)
+        run_ = open_calibration(
+            args.rig,
+            work,
+            material=args.material,
+            intrinsics=args.intrinsics,
+            clock=clock,
+            log=lambda line: print(line, file=out.err),
+        )
+        with run_:
+            for ev in run_:
+                if isinstance(ev, CalibrationProgress):
+                    out.progress(ev.done, ev.total, ev.message, started=started)
+        cal = run_.calibration
+    if cal is None:  # the generator always ends with the result; a guard, not a path
+        raise ConfigError("the calibration did not finish")
+    write_calibration(target, cal)
+    lines = residual_lines(cal)
+    for line in lines:
+        out.say(line)
+    out.say(f"wrote {target}; reuse it with: brdflab scan --calibration {target} ...")
+    return {
+        "out": str(target),
+        "work": str(args.work) if args.work else None,
+        "seconds": round(time.monotonic() - started, 2),
+        "calibration": cal.to_dict(),
+        "report": lines,
+    }

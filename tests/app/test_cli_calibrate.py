@@ -1,0 +1,240 @@
+"""``brdflab calibrate``, ``scan --calibration`` (reuse, no re-measurement) and ``rebin``."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+
+import numpy as np
+import pytest
+
+from app.cli.main import main
+from core.session import Session
+
+from . import sim_plan
+
+
+def run_json(capsys, args):
+    capsys.readouterr()
+    code = main([*args, "--json"])
+    cap = capsys.readouterr()
+    return code, (json.loads(cap.out) if cap.out.strip() else None), cap.err
+
+
+def digest(folder):
+    return {
+        p.relative_to(folder).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file()
+    }
+
+
+@pytest.fixture(scope="module")
+def tiny_plan(tmp_path_factory):
+    path = tmp_path_factory.mktemp("plans") / "tiny.npz"
+    sim_plan.tiny_plan().save(path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def cal_file(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("cal")
+    out = folder / "cal.json"
+    work = folder / "work"
+    assert (
+        main(["calibrate", "--rig", "sim", "--out", str(out), "--work", str(work), "--instant"])
+        == 0
+    )
+    return out, work
+
+
+def scan(capsys, plan, session, *more):
+    return run_json(
+        capsys,
+        [
+            "scan",
+            "--rig",
+            "sim",
+            "--plan",
+            str(plan),
+            "--session",
+            str(session),
+            "--instant",
+            *more,
+        ],
+    )
+
+
+def test_calibrate_writes_the_file_and_reports_residuals(cal_file, capsys, tmp_path):
+    out, work = cal_file
+    data = json.loads(out.read_text())
+    assert data["schema"] == 1 and data["rig"] == "sim"
+    assert set(data["residuals"]) >= {"outline_px", "arm_deg", "radiometry_relative_mad"}
+    # The unperturbed sim rig calibrates to its nominal geometry.
+    assert abs(data["arm"]["zero_offset_deg"]) < 0.1
+    assert np.abs(data["sphere"]["centre_mm"][:2]).max() < 0.05
+    assert len(list((work / "hdr").glob("*.exr"))) == 9
+    code, res, err = run_json(capsys, ["calibrate", "--out", str(tmp_path / "c.json"), "--instant"])
+    assert code == 0, err
+    assert res["calibration"]["rig"] == "sim" and res["work"] is None
+    assert any(line.startswith("arm zero offset") for line in res["report"])
+    capsys.readouterr()
+    assert main(["calibrate", "--out", str(tmp_path / "c2.json"), "--instant"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert any("outline residual" in line for line in lines)
+    assert any("radiometric scale" in line for line in lines)
+
+
+def test_scan_reuses_a_calibration_without_measuring_it(cal_file, tiny_plan, tmp_path, capsys):
+    out, _ = cal_file
+    wanted = json.loads(out.read_text())
+    first = tmp_path / "first"
+    code, res, err = scan(capsys, tiny_plan, first, "--calibration", str(out))
+    assert code == 0, err
+    assert res["rig_calibration"] == wanted
+    assert "not re-measured" in err
+
+    def no_calibration_frames(folder):
+        s = Session.open(folder)
+        assert s.rig_calibration.to_dict() == wanted
+        n = len(s.angles_deg)
+        assert len(list((folder / "raw").glob("*.dng"))) == n * len(s.exposures_s)
+        assert sorted(p.name for p in (folder / "hdr").iterdir()) == [
+            f"a{i:04d}.exr" for i in range(n)
+        ]
+
+    no_calibration_frames(first)
+    # A later session of the same rig reuses the first session's calibration.
+    second = tmp_path / "second"
+    code, res, err = scan(capsys, tiny_plan, second, "--calibration", str(first))
+    assert code == 0, err
+    no_calibration_frames(second)
+    assert Session.open(second).bench.sphere.centre.tolist() == (
+        Session.open(first).bench.sphere.centre.tolist()
+    )
+
+
+def test_another_rigs_calibration_is_refused(cal_file, tiny_plan, tmp_path, capsys):
+    out, _ = cal_file
+    other = tmp_path / "other.json"
+    other.write_text(json.dumps({**json.loads(out.read_text()), "rig": "lab-2"}))
+    code, _, err = scan(capsys, tiny_plan, tmp_path / "s", "--calibration", str(other))
+    assert code == 2
+    assert "rig 'lab-2', not 'sim'" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "s").exists()
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        (None, "no such calibration file"),
+        ("{oops", "not valid JSON"),
+        (json.dumps({"schema": 42}), "unknown calibration schema 42"),
+        (json.dumps({"schema": 1, "intrinsics": [1, 2]}), "bad rig calibration"),
+    ],
+)
+def test_bad_calibration_files_are_one_line_errors(content, message, tiny_plan, tmp_path, capsys):
+    path = tmp_path / "cal.json"
+    if content is not None:
+        path.write_text(content)
+    for args in (
+        ["scan", "--plan", str(tiny_plan), "--session", str(tmp_path / "s"), "--instant"],
+        ["rebin", str(tmp_path), "--out", str(tmp_path / "r")],
+    ):
+        code, res, err = run_json(capsys, [*args, "--calibration", str(path)])
+        assert code == 2 and message in res["error"], res
+        assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert not (tmp_path / "s").exists() and not (tmp_path / "r").exists()
+
+
+def test_rebin_with_another_calibration(cal_file, tiny_plan, tmp_path, capsys):
+    out, _ = cal_file
+    session = tmp_path / "measured"
+    code, _, err = scan(capsys, tiny_plan, session, "--calibration", str(out))
+    assert code == 0, err
+    before = digest(session)
+    shifted = json.loads(out.read_text())
+    shifted["arm"]["zero_offset_deg"] += 1.0
+    other = tmp_path / "shifted.json"
+    other.write_text(json.dumps(shifted))
+    new = tmp_path / "rebinned"
+    code, res, err = run_json(
+        capsys, ["rebin", str(session), "--calibration", str(other), "--out", str(new)]
+    )
+    assert code == 0, err
+    assert res["state"] == "finished" and res["angles"] == 5 and res["measured_bins"] > 50
+    assert digest(session) == before  # the original is untouched
+    with np.load(session / "bins.npz") as a, np.load(new / "bins.npz") as b:
+        common, ia, ib = np.intersect1d(a["bins"], b["bins"], return_indices=True)
+        assert common.size > 50
+        assert not np.allclose(a["mean"][ia], b["mean"][ib], rtol=1e-3)
+    assert Session.open(new).rig_calibration.arm_zero_offset_deg == pytest.approx(
+        shifted["arm"]["zero_offset_deg"]
+    )
+    # It reconstructs like any session.
+    code, res, err = run_json(
+        capsys,
+        ["reconstruct", str(new), "--method", "pullpush", "--out", str(tmp_path / "r.binary")],
+    )
+    assert code == 0, err
+    # An existing target is refused in one line.
+    code, res, err = run_json(
+        capsys, ["rebin", str(session), "--calibration", str(other), "--out", str(new)]
+    )
+    assert code == 2 and "not an empty folder" in res["error"]
+
+
+def test_scan_exposures_option(cal_file, tiny_plan, tmp_path, capsys):
+    out, _ = cal_file
+    for bad, message in (("0.1,x", "expected auto, ladder or seconds"), ("0,-1", "positive")):
+        code, res, _ = scan(capsys, tiny_plan, tmp_path / "bad", "--exposures", bad)
+        assert code == 2 and message in res["error"]
+    assert not (tmp_path / "bad").exists()
+    folder = tmp_path / "auto"
+    code, _, err = scan(capsys, tiny_plan, folder, "--exposures", "auto", "--calibration", str(out))
+    assert code == 0, err
+    s = Session.open(folder)
+    assert s.info["exposure_mode"] == "auto" and s.state == "finished"
+    assert all(e["exposure_mode"] == "auto" for e in s.journal())
+    fixed = tmp_path / "fixed"
+    code, _, err = scan(
+        capsys, tiny_plan, fixed, "--exposures", "0.004,0.032,0.25", "--calibration", str(out)
+    )
+    assert code == 0, err
+    s = Session.open(fixed)
+    assert s.exposures_s == [0.004, 0.032, 0.25] and "exposure_mode" not in s.info
+    assert all(e["exposures_s"] == [0.004, 0.032, 0.25] for e in s.journal())
+
+
+def test_runner_on_a_callers_link_reuses_without_capturing(tiny_plan, tmp_path):
+    import dataclasses
+
+    from app.rig_link import RigLink
+    from app.scan_runner import open_calibration, open_scan
+    from core.errors import ConfigError
+    from devices.clock import FakeClock
+    from devices.config import load_rig
+
+    config = load_rig("sim").with_settings("camera", true_arm_zero_offset_deg=1.0)
+    link = RigLink("sim", config=config, clock=FakeClock()).connect()
+    try:
+        with open_calibration(link, tmp_path / "work") as run:
+            kinds = [type(ev).__name__ for ev in run]
+        assert kinds[-1] == "Calibrated" and kinds.count("CalibrationImage") == 9
+        cal = run.calibration
+        assert cal.rig == "sim" and abs(cal.arm_zero_offset_deg - 1.0) < 0.1
+        assert link.connected  # a caller's link is stopped, not closed
+        other = dataclasses.replace(cal, rig="lab-2")
+        with pytest.raises(ConfigError, match="rig 'lab-2', not 'sim'"):
+            open_scan(link, tiny_plan, tmp_path / "refused", calibration=other)
+        assert not (tmp_path / "refused").exists()
+        frames_before = link.camera._frames
+        with open_scan(link, tiny_plan, tmp_path / "s", calibration=cal) as scan_run:
+            for _ in scan_run:
+                pass
+        s = scan_run.session
+        # Only the scan's own brackets: no calibration frame was captured.
+        assert link.camera._frames - frames_before == len(s.angles_deg) * len(s.exposures_s)
+        assert Session.open(s.folder).rig_calibration.to_dict() == cal.to_dict()
+    finally:
+        link.close()
