@@ -1,4 +1,5 @@
-# Quick start:  make run   (set up, then run the pipeline on built-in defaults)
+# Quick start:  make run   (set up, then open the GUI on the simulated rig; without a screen,
+#                           the GUI's offscreen self-demonstration, then make run-cli)
 #               make test  (set up, then lint, check layering and run the tests)
 PYTHON ?= python3
 VENV   := .venv
@@ -6,7 +7,7 @@ BIN    := $(VENV)/bin
 OUT    ?= out
 SHARED := ../shared/data/merl_nbrdf.zip
 
-.PHONY: setup run test lint format bench bundle bundle-check clean
+.PHONY: setup run run-cli gui-demo screenshots test lint format bench bundle bundle-check clean
 
 $(BIN)/brdflab: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -16,10 +17,32 @@ $(BIN)/brdflab: pyproject.toml
 
 setup: $(BIN)/brdflab
 
+# The operator's GUI on the simulated rig. Without a display (CI, SSH) Qt cannot open a
+# window, so the GUI demonstrates itself offscreen instead (a whole simulated session clicked
+# through its widgets, a screenshot per page), and then the headless pipeline runs.
+run: setup
+	@if [ -n "$$DISPLAY$$WAYLAND_DISPLAY" ]; then \
+	  $(BIN)/brdflab gui --rig sim; \
+	else \
+	  echo "== No display (DISPLAY and WAYLAND_DISPLAY unset): the GUI's self-demonstration, offscreen"; \
+	  $(MAKE) --no-print-directory gui-demo && $(MAKE) --no-print-directory run-cli; \
+	fi
+
+# The GUI clicking through a simulated session offscreen: screenshots and the session in $(OUT)/.
+gui-demo: setup
+	@mkdir -p $(OUT)
+	rm -rf $(OUT)/session-gui $(OUT)/screenshots
+	QT_QPA_PLATFORM=offscreen $(BIN)/brdflab gui --rig sim --demo \
+	  --screenshots $(OUT)/screenshots --session $(OUT)/session-gui
+
+# The README's screenshots, from the demo.
+screenshots: gui-demo
+	cp $(OUT)/screenshots/gui-*.png docs/images/
+
 # The main job, headless: make a material, inspect and preview it, compare it with a real MERL
 # material decoded from the shared Neural-BRDF networks, then measure one on the simulated rig
-# and reconstruct it. (The GUI: brdflab gui --rig sim.)
-run: setup
+# and reconstruct it.
+run-cli: setup
 	@mkdir -p $(OUT)
 	$(BIN)/brdflab synth ggx --param roughness=0.15 --param fresnel=gold --param diffuse=0.05 --out $(OUT)/ggx.binary
 	$(BIN)/brdflab info $(OUT)/ggx.binary
@@ -41,7 +64,7 @@ run: setup
 	$(BIN)/brdflab synth ggx --param roughness=0.2 --param fresnel=gold --grid 16x16x32 --out $(OUT)/scanned-truth.binary
 	$(BIN)/brdflab compare $(OUT)/scanned.binary $(OUT)/scanned-truth.binary
 	$(BIN)/brdflab render $(OUT)/scanned.binary --view sphere --out $(OUT)/scanned-sphere.png
-	@echo "Results in $(OUT)/ (the GUI: $(BIN)/brdflab gui --rig sim)"
+	@echo "Results in $(OUT)/ (the GUI: make run on a machine with a screen, or $(BIN)/brdflab gui --rig sim)"
 
 lint: setup
 	$(BIN)/ruff check .

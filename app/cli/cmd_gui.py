@@ -13,8 +13,9 @@ def register(sub):
     p.add_argument(
         "--demo",
         action="store_true",
-        help="drive the GUI through a whole simulated session, take a screenshot of every "
-        "page, export the BRDF into the session and exit (needs --screenshots, --session)",
+        help="drive the GUI through a whole simulated session (calibrate, plan, scan, "
+        "reconstruct), take a screenshot of every page, export the BRDF, EXR slices and the "
+        "report into the session and exit (needs --screenshots, --session)",
     )
     p.add_argument("--screenshots", metavar="DIR", help="with --demo: folder for the PNGs")
     p.add_argument(
@@ -66,4 +67,7 @@ def _demo(args, out) -> dict:
     )
     out.say(f"demo finished: {len(result['screenshots'])} screenshots in {args.screenshots}")
     out.say(f"exported {result['exported']}")
+    others = len(result.get("files", [])) - 1
+    if others > 0:
+        out.say(f"  and {others} more files beside it (EXR slices, previews, the report)")
     return result

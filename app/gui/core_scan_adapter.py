@@ -5,7 +5,9 @@ builds one just to show its label); the rig is connected, the session created or
 and the white reference measured inside :meth:`CoreScan.events`, which a worker iterates,
 so none of it runs on the GUI thread. core.scan's events become :class:`ScanEvent`s: a
 ``binned`` event carries the bins whose running means (``Binned.accumulator``) changed with
-that arm angle, and the last event carries the session's measured table (trimmed means).
+that arm angle and the arm angle's merged HDR frame (the EXR the journal names, tone-mapped
+here on the worker thread), and the last event carries the session's measured table
+(trimmed means).
 """
 
 from __future__ import annotations
@@ -16,13 +18,27 @@ from typing import Any
 
 import numpy as np
 
+from core.hdr import read_exr
 from core.plans import Plan
 from core.scan import Binned, Captured, Moved, Progress, Skipped
-from core.session import measured_table
+from core.session import Session, measured_table
 
 from ..rig_link import RigLink
 from ..scan_runner import ScanRun, open_scan
+from .images import hdr_rgb8
 from .scan_source import ScanEvent
+
+
+def hdr_frame(session: Session, index: int) -> dict[str, Any]:
+    """The merged HDR frame of arm angle ``index`` as the journal names it, tone-mapped
+    (``hdr_rgb8``: uint8 (H, W, 3)) with its ``hdr_path``; empty when there is none."""
+    entry = session.finished().get(index)
+    rel = entry.get("hdr") if entry else None
+    if not rel:
+        return {}
+    path = session.folder / rel
+    radiance, _meta = read_exr(path)
+    return {"hdr_rgb8": hdr_rgb8(radiance), "hdr_path": path}
 
 
 class CoreScan:
@@ -40,8 +56,11 @@ class CoreScan:
         resume: bool = False,
         clock: Any = None,
         plans_folder: str | None = None,
+        calibration: Any = None,
     ) -> None:
         self.plan = plan
+        #: An accepted rig calibration for a new session (None: the runner calibrates).
+        self.calibration = calibration
         self.rig = rig if rig is not None else "sim"
         self.material = material or None
         self.session = Path(session) if session is not None else None
@@ -67,6 +86,9 @@ class CoreScan:
         if self.session is None:
             raise ValueError("choose a session folder first")
         resume = self.resume or (self.session / "session.json").is_file()
+        extra: dict[str, Any] = {}
+        if self.calibration is not None and not resume:
+            extra["calibration"] = self.calibration
         self._run = open_scan(
             self.rig,
             None if resume else self.plan,
@@ -76,6 +98,7 @@ class CoreScan:
             plans_folder=self.plans_folder,
             clock=self.clock,
             log=lambda line: worker.report(ScanEvent("log", line)),
+            **extra,
         )
         with self._run as run:
             total = run.total
@@ -101,6 +124,11 @@ class CoreScan:
                     changed = np.flatnonzero(np.any(acc.count != seen, axis=0))
                     seen = acc.count.copy()
                     values = acc.mean().reshape(3, -1)[:, changed]
+                    try:
+                        frame = hdr_frame(run.session, ev.index)
+                    except Exception as err:  # a preview: the scan goes on without it
+                        frame = {}
+                        yield ScanEvent("log", f"no HDR preview: {err}", done, total)
                     yield ScanEvent(
                         "binned",
                         f"{ev.samples:,} samples at arm {ev.angle_deg:.1f}°",
@@ -109,6 +137,7 @@ class CoreScan:
                         arm_angle=ev.angle_deg,
                         bins=changed,
                         values=values,
+                        extra=frame,
                     )
                 elif isinstance(ev, Progress):
                     done = ev.done
@@ -136,9 +165,11 @@ def source(plan: Plan, *, rig: Any = None, material: str | None = None, **kw: An
     material : str, keyword-only
         The simulated camera's sample.
     **kw
-        ``session`` (folder), ``resume``, ``clock``, ``plans_folder``; the demo's options
+        ``session`` (folder), ``resume``, ``clock``, ``plans_folder``, ``calibration``
+        (an accepted ``RigCalibration`` for a new session); the demo's options
         (``noise``, ``pace_s``) mean nothing to a real scan and are ignored.
     """
-    keep = {k: kw[k] for k in ("session", "resume", "clock", "plans_folder") if k in kw}
+    names = ("session", "resume", "clock", "plans_folder", "calibration")
+    keep = {k: kw[k] for k in names if k in kw}
     keep.setdefault("session", None)
     return CoreScan(plan, rig=rig, material=material, **keep)

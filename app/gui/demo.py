@@ -2,11 +2,13 @@
 
 ``brdflab gui --rig sim --demo --screenshots DIR --session DIR`` runs :func:`run_demo`: it
 opens the real window, then does what an operator does, page by page — picks the simulated
-rig and presses Connect, homes the turntable, looks at the calibration, picks a plan,
-types the session folder and presses Start, picks a method and presses Reconstruct,
-presses Export into the session — by clicking the buttons and setting the lists and fields
-the operator uses, and waiting for the workers' signals in a local event loop. A
-screenshot of the window is taken on every page, and the exported MERL file is read back.
+rig, validates its rig file and presses Connect, homes the turntable; runs the calibration,
+looks at a highlight view and accepts it; picks a plan and waits for its arm angles; types
+the session folder and presses Start; picks a method and presses Reconstruct; presses Export
+all into the session (MERL file, EXR slices, previews, report) — by clicking the buttons and
+setting the lists and fields the operator uses, and waiting for the workers' signals in a
+local event loop. A screenshot of the window is taken on every page, and the exported MERL
+file is read back.
 
 The simulated rig runs on a :class:`devices.clock.FakeClock` (as ``brdflab scan
 --instant``), so motion takes no wall time, and the plan is a small one
@@ -105,6 +107,7 @@ class Demo:
         self.log = log or (lambda _line: None)
         self.saved: list[Path] = []
         self.exported: Path | None = None
+        self.files: list[Path] = []
 
     # -- helpers --------------------------------------------------------------------------
     def wait(
@@ -185,11 +188,16 @@ class Demo:
             "screenshots": [str(p) for p in self.saved],
             "session": str(self.session),
             "exported": str(self.exported),
+            "files": [str(p) for p in self.files],
         }
 
     def rig(self) -> None:
         page = self.go("rig")
         page.choose("sim")
+        page.validate_button.click()  # the rig file, checked as the operator would
+        self.wait("the rig file's validation", lambda: page.validation.text()[:1] in "✓✗")
+        if not page.validation.text().startswith("✓"):
+            raise DemoError(f"demo: the sim rig file does not validate: {page.validation.text()}")
         page.connect_button.click()
         self.wait(
             "the simulated rig to connect",
@@ -217,7 +225,24 @@ class Demo:
 
     def calibrate(self) -> None:
         page = self.go("calibrate")
-        self.wait("the nominal geometry", lambda: page.header_state == "done")
+        page.folder.setText(str(self.work / "calibration"))
+        self.wait("the Run calibration button", page.run_button.isEnabled)
+        page.run_button.click()
+        self.wait(
+            "the calibration",
+            lambda: page.result is not None and page.worker.done,
+            fail=self.page_error("calibrate"),
+        )
+        highlights = [i for i, v in enumerate(page.shown_views) if v.step == "highlight"]
+        if not highlights:
+            raise DemoError("demo: the calibration showed no highlight view")
+        page.views.setCurrentRow(highlights[len(highlights) // 2])  # outline and highlight
+        page.accept_button.click()
+        self.wait(
+            "the calibration to be accepted",
+            lambda: self.w.state.calibration is not None and page.saved is not None,
+            fail=self.page_error("calibrate"),
+        )
         self.shoot("calibrate")
 
     def plan(self) -> None:
@@ -240,6 +265,10 @@ class Demo:
             ),
             fail=self.page_error("plan"),
         )
+        self.wait(
+            "the plan's arm angles",
+            lambda: page.schedule is not None and page.schedule["plan"] is self.w.state.plan,
+        )
         self.shoot("plan")
 
     def scan(self) -> None:
@@ -261,6 +290,8 @@ class Demo:
             "the scan's previews",
             lambda: page.sphere.has_image and not self.w.pool.busy("scan-preview"),
         )
+        if not page.frame.has_image:
+            raise DemoError("demo: the scan showed no HDR frame")
         if self.w.state.session is None or self.w.state.measured is None:
             raise DemoError("demo: the scan finished without a session or measured table")
         self.shoot("scan")
@@ -307,6 +338,15 @@ class Demo:
         binaries = [p for p in page.written if p.suffix == ".binary"]
         if not binaries:
             raise DemoError("demo: the export wrote no MERL file")
+        missing = {".exr", ".png", ".html"} - page.kinds()
+        if missing:
+            raise DemoError(f"demo: the export wrote no {', '.join(sorted(missing))} file")
+        self.files = list(page.written)
+        self.wait(
+            "the written previews",
+            lambda: all(pane.has_image for pane in page.panes.values()),
+            fail=self.page_error("export"),
+        )
         self.exported = binaries[0]
         back = merl.load(self.exported)  # what a user of the file would do
         got = self.w.state.reconstruction

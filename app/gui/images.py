@@ -18,6 +18,8 @@ from core.brdf import TabulatedBrdf
 UNMEASURED = np.array([70, 70, 78], dtype=np.uint8)
 #: θh ticks (degrees) of slice and plan plots; the axis is the table's √ index space.
 THETA_H_TICKS = (0.5, 2, 5, 10, 20, 30, 45, 60, 90)
+#: HDR frames show this fraction of their bright end and above (three decades).
+HDR_DECADES_FLOOR = 1e-3
 
 
 def slice_rgb8(values: np.ndarray, *, phi_d: float = np.pi / 2) -> np.ndarray:
@@ -55,6 +57,23 @@ def polar_rgb8(brdf: TabulatedBrdf, *, theta_i_deg: float = 45.0, size: int = 48
     return preview.polar(brdf, theta_i=np.radians(theta_i_deg), size=size).image
 
 
+def hdr_rgb8(radiance: np.ndarray) -> np.ndarray:
+    """A merged HDR frame (H, W, 3) linear radiance, tone-mapped to sRGB uint8 (H, W, 3).
+
+    A specular sphere's highlight is decades above its body, so the frame is log-compressed
+    (:func:`core.preview.log_compress`) before the sRGB curve (:func:`core.preview.to_srgb8`).
+    """
+    img = np.asarray(radiance, dtype=np.float64)
+    peak = np.max(img, axis=-1)
+    lit = peak[np.isfinite(peak) & (peak > 0)]
+    if lit.size:
+        # Three decades below the bright end are shown; below that is sensor noise, which
+        # the log would otherwise lift into a speckled background.
+        floor = float(np.percentile(lit, 99.9)) * HDR_DECADES_FLOOR
+        img = np.where(img > floor, img, 0.0)
+    return preview.to_srgb8(preview.log_compress(img))
+
+
 def theta_h_ticks(n_th: int) -> list[tuple[float, str]]:
     """Ticks in the θh √-index space labelled in degrees (θh = 90°·(i/n)²)."""
     return [(np.sqrt(d / 90.0) * n_th, f"{d:g}°") for d in THETA_H_TICKS]
@@ -68,7 +87,7 @@ class ImagePane(QWidget):
         self.title = QLabel(f"<b>{title}</b>")
         self.view = pg.GraphicsLayoutWidget()
         self.view.setBackground("#202024")
-        self.box = self.view.addViewBox(lockAspect=True, enableMouse=False)
+        self.box = self.view.addViewBox(lockAspect=True, enableMouse=False, enableMenu=False)
         self.box.invertY(True)  # image row 0 is the top
         self.item = pg.ImageItem(axisOrder="row-major")
         self.box.addItem(self.item)
@@ -101,7 +120,7 @@ class SlicePane(QWidget):
     def __init__(self, title: str = "θh × θd slice (φd = 90°, log scale)", parent=None) -> None:
         super().__init__(parent)
         self.title = QLabel(f"<b>{title}</b>")
-        self.plot = pg.PlotWidget()
+        self.plot = pg.PlotWidget(enableMenu=False)  # no mouse: no context menu (costly)
         self.plot.setBackground("#202024")
         self.plot.setLabel("bottom", "θd (degrees)")
         self.plot.setLabel("left", "θh")

@@ -128,6 +128,7 @@ class MainWindow(QMainWindow):
         self.setWindowIcon(icon())
         self.settings = settings or QSettings(ORGANISATION, APPLICATION)
         self.state = AppState(rig_source=rig, plan_folder=plan_folder, clock=clock)
+        self.state.settings = self.settings
         self.pool = WorkerPool(self)
         self._closed = False
         self.loaded_session: dict | None = None  # what the last open_session loaded

@@ -25,6 +25,7 @@ class AppState(QObject):
     measured_changed = Signal()
     reconstruction_changed = Signal()
     session_changed = Signal()
+    calibration_changed = Signal()
     #: (level, text): "info", "warning" or "error"; the window shows it in the status bar.
     message = Signal(str, str)
 
@@ -40,8 +41,15 @@ class AppState(QObject):
         self.plan: Plan | None = None
         self.measured: TabulatedBrdf | None = None
         self.reconstruction: TabulatedBrdf | None = None
+        #: The reference table loaded on the Reconstruct page (metrics, the report's too).
+        self.reference: TabulatedBrdf | None = None
         self.session: Path | None = None
         self.session_info: dict[str, Any] = {}
+        #: The accepted rig calibration (a ``core.calibration.RigCalibration``): the Plan page
+        #: plans with its bench, the Scan page hands it to ``open_scan``.
+        self.calibration: Any = None
+        #: The window's QSettings (pages remember things per rig there); None in bare tests.
+        self.settings: Any = None
 
     def set_rig(self, rig: RigLink | None) -> None:
         self.rig = rig
@@ -63,6 +71,15 @@ class AppState(QObject):
         self.session = path
         self.session_info = info or {}
         self.session_changed.emit()
+
+    def set_calibration(self, calibration: Any) -> None:
+        self.calibration = calibration
+        self.calibration_changed.emit()
+
+    def rig_config(self) -> Any:
+        """The connected rig's config, else None (the caller loads ``rig_source`` itself)."""
+        rig = self.rig
+        return rig.config if rig is not None and rig.config is not None else None
 
     def say(self, text: str, level: str = "info") -> None:
         self.message.emit(level, text)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,13 +16,16 @@ from app.gui.pages.plan import DENSE, method_label
 from app.gui.scan_source import DemoScan
 from app.scan_runner import open_scan
 from core import merl, plans
+from core.calibration import RigCalibration
 from core.grid import Grid
 from core.models.registry import parse_spec
+from core.radiometry import Calibration
 from core.reconstruct import sample
 from core.scan import Binned
 from core.session import Session
 from core.tabulate import tabulate
 from devices.clock import FakeClock
+from devices.config import load_rig
 
 from .sim_plan import tiny_plan
 
@@ -258,6 +262,24 @@ def plan_tiny():
     return tiny_plan()
 
 
+def nominal_calibration() -> RigCalibration:
+    """The sim rig's nominal geometry as a calibration (relative values, scale 1).
+
+    Given to the scans here so the runner does not photograph a calibration before each
+    one (seconds per test); the Calibrate page's tests run the real procedure.
+    """
+    geometry = load_rig("sim").geometry
+    cam, bench = geometry.camera, geometry.bench()
+    return RigCalibration(
+        intrinsics=(cam.fx, cam.fy, cam.cx, cam.cy),
+        sphere_centre_mm=tuple(bench.sphere.centre),
+        sphere_radius_mm=bench.sphere.radius,
+        radiometry=Calibration(np.ones(3), residuals={"uncalibrated": True}),
+        residuals={"uncalibrated": True},
+        rig="sim",
+    )
+
+
 def test_a_real_scan_through_the_scan_page_fills_bins_and_finishes(
     window, qtbot, tmp_path, plan_tiny
 ):
@@ -265,7 +287,9 @@ def test_a_real_scan_through_the_scan_page_fills_bins_and_finishes(
     page = window.show_page("scan")
     assert "core.scan" in page.source_label.text() and "DEMO" not in page.source_label.text()
     folder = tmp_path / "session"
-    src = core_scan_adapter.source(plan_tiny, rig="sim", session=folder, clock=FakeClock())
+    src = core_scan_adapter.source(
+        plan_tiny, rig="sim", session=folder, clock=FakeClock(), calibration=nominal_calibration()
+    )
     worker = page.start_source(src)
     qtbot.waitUntil(lambda: page.filled > 0, timeout=SCAN_WAIT_MS)  # bins fill while it runs
     qtbot.waitUntil(lambda: worker.done, timeout=SCAN_WAIT_MS)
@@ -276,11 +300,19 @@ def test_a_real_scan_through_the_scan_page_fills_bins_and_finishes(
     measured = window.state.measured
     assert np.count_nonzero(np.any(np.isfinite(measured.values), axis=0)) == n_bins
     assert Session.open(folder).state == "finished" and window.state.session == folder
+    # The current HDR frame: one per arm angle, the last one the journal's last EXR.
+    assert page.frames == 5 and page.frame.has_image
+    last = Session.open(folder).journal()[-1]["hdr"]
+    assert Path(last).name in page.frame.title.text()
+    frame = page.frame.item.image
+    assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.max() > 200
 
 
 def scan_on_disk(plan, folder, *, stop_after_angles=None):
     """A session measured with the runner (no GUI); optionally paused after some angles."""
-    with open_scan("sim", plan, folder, clock=FakeClock()) as run:
+    with open_scan(
+        "sim", plan, folder, clock=FakeClock(), calibration=nominal_calibration()
+    ) as run:
         binned = 0
         for ev in run:
             binned += isinstance(ev, Binned)

@@ -13,8 +13,11 @@ from app.gui import core_scan_adapter
 from app.gui.demo import PAGES, DemoError, demo_plan, run_demo
 from app.gui.main_window import MainWindow
 from core import merl
+from core.hdr import read_exr
 from core.session import Session
 from devices.clock import FakeClock
+
+from .test_gui import nominal_calibration
 
 WAIT_MS = 60000
 
@@ -36,11 +39,26 @@ def test_the_demo_drives_every_page_and_exports_into_the_session(qapp, tmp_path,
     assert "demo finished: 6 screenshots" in out
     for page in PAGES:
         image_is_a_screenshot(shots / f"gui-{page}.png")
-    binaries = list((session / "reconstructions").glob("*.binary"))
+    out_dir = session / "reconstructions"
+    binaries = list(out_dir.glob("*.binary"))
     assert len(binaries) == 1 and str(binaries[0]) in out
     table = merl.load(binaries[0])
     assert np.all(np.isfinite(table.values[:, table.grid.valid]))
-    assert Session.open(session).state == "finished"
+    # EXR slices and the report, through the Export page's widgets.
+    stem = binaries[0].stem
+    exrs = sorted(out_dir.glob(f"{stem}*.exr"))
+    assert len(exrs) >= 4
+    radiance, _meta = read_exr(exrs[0])
+    assert radiance.shape[:2] == table.values.shape[1:3]
+    report = (out_dir / f"{stem}-report.html").read_text()
+    assert "relative" in report.lower()  # scored against the demo's reference
+    opened = Session.open(session)
+    assert opened.state == "finished"
+    # The calibration the demo ran and accepted on the Calibrate page is the session's: the
+    # scan did not calibrate again (no calibration photographs in the session).
+    cal = opened.rig_calibration
+    assert cal is not None and cal.rig == "sim" and "outline_px" in cal.residuals
+    assert not [p.name for p in (session / "raw").iterdir() if not p.name.startswith("a")]
     # The session is finished now: the demo will not scan into it again (one line, exit 2).
     assert cli_main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
@@ -66,7 +84,13 @@ def test_emergency_stop_stops_the_rig_a_scan_connected_itself(qtbot, tmp_path):
         plan = demo_plan()
         w.state.set_plan(plan)
         page = w.show_page("scan")
-        src = core_scan_adapter.source(plan, rig="sim", session=tmp_path / "s", clock=FakeClock())
+        src = core_scan_adapter.source(
+            plan,
+            rig="sim",
+            session=tmp_path / "s",
+            clock=FakeClock(),
+            calibration=nominal_calibration(),
+        )
         stops = []
         real_stop, real_events = src.stop, src.events
         src.stop = lambda: (stops.append(True), real_stop())

@@ -1,4 +1,5 @@
-"""Plan: pick what the scan measures — dense, CWB, 800-point, or our few-sample method."""
+"""Plan: pick what the scan measures — dense, CWB, 800-point, or our few-sample method — and
+see the arm angles the scan planner picks for it on the rig, with the estimated scan time."""
 
 from __future__ import annotations
 
@@ -23,6 +24,7 @@ from core import plans
 from core.grid import Grid
 from core.plans import Plan
 
+from ..arm_polar import ArmPolar, format_duration, schedule_for
 from ..images import SlicePane, theta_h_ticks
 from ..state import AppState
 from ..workers import WorkerPool
@@ -35,12 +37,19 @@ KNOWN_METHODS = {
     "cwb": "CWB (Common Wavelet Basis)",
     "lincomb": "Linear combination, 800 samples",
     "demo": "Demo: a small plan for the simulated rig",
+    "pca": "Our few-sample method (log-PCA)",
 }
+#: Methods of ours, listed as "our few-sample method" (any unknown method is one too).
+OUR_METHODS = ("pca",)
 DENSE = "<dense>"
 
 
 def method_label(method: str) -> str:
     return KNOWN_METHODS.get(method, f"Our few-sample method ({method})")
+
+
+def is_ours(method: str) -> bool:
+    return method in OUR_METHODS or method not in KNOWN_METHODS
 
 
 def plan_stats(plan: Plan) -> dict[str, Any]:
@@ -89,7 +98,7 @@ class PlanPage(Page):
         self.summary.setWordWrap(True)
         self.summary.setTextFormat(Qt.TextFormat.RichText)
         self.summary.setAlignment(Qt.AlignmentFlag.AlignTop)
-        self.bars = pg.PlotWidget()
+        self.bars = pg.PlotWidget(enableMenu=False)
         self.bars.setBackground("#202024")
         self.bars.setLabel("bottom", "θh")
         self.bars.setLabel("left", "bins")
@@ -97,19 +106,22 @@ class PlanPage(Page):
         self.bars.setMouseEnabled(False, False)
         self.bars.hideButtons()
         self.bar_item: pg.BarGraphItem | None = None
-        self.coverage = SlicePane("coverage: share of φd bins measured per (θh, θd)")
+        self.coverage = SlicePane("coverage (share of φd bins)")
+        self.polar = ArmPolar()
+        self.schedule_text = QLabel("Pick a plan to see the arm angles the scan would use.")
+        self.schedule_text.setWordWrap(True)
+        self.schedule_text.setTextFormat(Qt.TextFormat.RichText)
+        self.schedule_text.setAlignment(Qt.AlignmentFlag.AlignTop)
+        top = QHBoxLayout()
+        top.addWidget(self.summary, 1)
+        top.addWidget(self.schedule_text, 1)
         plots = QHBoxLayout()
-        plots.addWidget(self.bars, 3)
+        plots.addWidget(self.bars, 2)
         plots.addWidget(self.coverage, 2)
+        plots.addWidget(self.polar, 3)
         right = QVBoxLayout()
-        right.addWidget(self.summary)
+        right.addLayout(top)
         right.addLayout(plots, 1)
-        right.addWidget(
-            QLabel(
-                "Arm angles and scan time come from the scan planner with the calibrated "
-                "geometry, when the scan starts."
-            )
-        )
         right_w = QWidget()
         right_w.setLayout(right)
         split = QSplitter()
@@ -118,6 +130,12 @@ class PlanPage(Page):
         split.setSizes([260, 900])
         self.body.addWidget(split, 1)
         self.stats: dict[str, Any] | None = None
+        #: The scan planner's answer for the current plan on the current rig (a dict, see
+        #: :func:`app.gui.arm_polar.schedule_for`), and whether another is wanted.
+        self.schedule: dict[str, Any] | None = None
+        self._schedule_again = False
+        for sig in (state.rig_changed, state.calibration_changed):
+            sig.connect(self.plan_schedule)
         self.refresh()
 
     def refresh(self) -> None:
@@ -134,7 +152,7 @@ class PlanPage(Page):
                 self.error(err, "plan folder")
                 continue
             found.append((path, p))
-        ours = [(path, p) for path, p in found if p.method not in KNOWN_METHODS]
+        ours = [(path, p) for path, p in found if is_ours(p.method)]
         for path, p in found:
             self._add(str(path), f"{p.name} — {method_label(p.method)}, {p.n_samples:,} samples")
         if ours:
@@ -206,3 +224,65 @@ class PlanPage(Page):
             "Go on to <b>Scan</b>.",
             "done",
         )
+        self.plan_schedule()
+
+    # -- arm angles and scan time (core.scan_planner, in a worker) -------------------------
+    def plan_schedule(self) -> None:
+        """Plan the arm angles of the current plan on the rig (a worker; one at a time)."""
+        plan = self.state.plan
+        if plan is None:
+            return
+        if self.pool.busy("plan-schedule"):
+            self._schedule_again = True  # the plan or rig changed meanwhile: plan again after
+            return
+        self._schedule_again = False
+        rig = self.state.rig_config() or self.state.rig_source
+        self.schedule_text.setText(
+            f"Planning the arm angles of <b>{plan.name}</b> on the rig… "
+            f"({np.unique(plan.bins).size:,} bins)"
+        )
+        self.pool.start(
+            schedule_for,
+            rig,
+            plan,
+            calibration=self.state.calibration,
+            name="plan-schedule",
+            on_returned=self._scheduled,
+            on_errored=self._schedule_failed,
+            on_finished=self._schedule_finished,
+        )
+
+    def _scheduled(self, result: dict[str, Any]) -> None:
+        plan = self.state.plan
+        if plan is None or result["plan"] is not plan:
+            return  # an answer for a plan no longer chosen; another is on its way
+        self.schedule = result
+        sched = result["schedule"]
+        self.polar.show_schedule(sched.angles_deg, limits=result["limits"])
+        n = sched.bins.size
+        covered = int(np.sum(sched.expected >= sched.min_samples))
+        geometry = "calibrated" if result["calibrated"] else "nominal"
+        unreach = sched.unreachable.size
+        warn = " style='color:#fc6'" if unreach else ""
+        self.schedule_text.setText(
+            f"<b>Scan on rig {result['rig']}</b> ({geometry} geometry)<table>"
+            f"<tr><td>arm angles&nbsp;&nbsp;</td><td><b>{sched.angles_deg.size}</b></td></tr>"
+            f"<tr><td>estimated time</td><td><b>{format_duration(sched.estimated_s)}</b>"
+            f"</td></tr>"
+            f"<tr><td>arm travel</td><td>{sched.travel_deg:.0f}°</td></tr>"
+            f"<tr><td>covered (≥ {sched.min_samples} samples)</td>"
+            f"<td>{covered:,} of {n:,} bins</td></tr>"
+            f"<tr><td>under-sampled</td><td>{sched.undersampled.size:,}</td></tr>"
+            f"<tr{warn}><td>unreachable</td><td>{unreach:,} bins no arm angle sees</td></tr>"
+            "</table>"
+        )
+
+    def _schedule_failed(self, err: BaseException) -> None:
+        self.schedule = None
+        self.polar.show_schedule(np.empty(0))
+        self.schedule_text.setText(f"<span style='color:#f77'>Cannot plan the arm angles: {err}")
+        self.error(err, "scan planner")
+
+    def _schedule_finished(self) -> None:
+        if self._schedule_again:
+            self.plan_schedule()

@@ -186,6 +186,7 @@ class ReconstructPage(Page):
 
     def set_reference(self, table: TabulatedBrdf | None) -> None:
         self.reference = table
+        self.state.reference = table  # the Export page's report scores against it too
         if table is not None:
             self.metrics.setText(f"Reference: <b>{table.name or 'table'}</b> (metrics after a run)")
 

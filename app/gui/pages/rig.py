@@ -1,7 +1,8 @@
-"""Rig: choose the rig, connect, watch each axis, jog / home / move / stop it."""
+"""Rig: choose the rig, view and edit its file, connect, watch each axis, jog / home / stop it."""
 
 from __future__ import annotations
 
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -16,10 +17,15 @@ from PySide6.QtWidgets import (
     QLabel,
     QPlainTextEdit,
     QPushButton,
+    QSplitter,
+    QVBoxLayout,
     QWidget,
 )
 
+from devices.config import RigConfig
+
 from ...rig_link import RigLink
+from .. import rig_editor
 from ..state import AppState
 from ..workers import WorkerPool
 from .base import Page
@@ -49,7 +55,7 @@ class AxisPanel(QGroupBox):
         super().__init__(role.capitalize())
         self.page, self.role = page, role
         self.status = QLabel(f"{role}: not connected")
-        self.status.setMinimumWidth(380)
+        self.status.setMinimumWidth(300)
         self.step = QDoubleSpinBox(decimals=2, minimum=0.01, maximum=360.0, value=10.0)
         self.step.setToolTip("jog step")
         self.minus, self.plus = QPushButton("− Jog"), QPushButton("Jog +")
@@ -161,20 +167,29 @@ class RigPage(Page):
         self.body.addLayout(row)
         self.description = QLabel("")
         self.description.setWordWrap(True)
-        self.body.addWidget(self.description)
         self.panels = {role: AxisPanel(self, role) for role in ("turntable", "stage")}
-        for panel in self.panels.values():
-            self.body.addWidget(panel)
         self.camera = QLabel("Camera: not connected")
-        self.body.addWidget(self.camera)
-        self.config_view = QPlainTextEdit()
-        self.config_view.setReadOnly(True)
-        self.config_view.setPlaceholderText("the rig file appears here once loaded")
-        self.body.addWidget(QLabel("Rig file (read-only; edit the .toml and reconnect):"))
-        self.body.addWidget(self.config_view, 1)
+        devices = QWidget()
+        lay = QVBoxLayout(devices)
+        lay.setContentsMargins(0, 0, 0, 0)
+        lay.addWidget(self.description)
+        for panel in self.panels.values():
+            lay.addWidget(panel)
+        lay.addWidget(self.camera)
+        lay.addStretch(1)
+        split = QSplitter()
+        split.addWidget(devices)
+        split.addWidget(self._build_editor())
+        split.setSizes([560, 500])
+        self.body.addWidget(split, 1)
         self.thread_error.connect(self._thread_error)
         #: The rig being connected: set until the connect worker's answer reaches the page.
         self.pending: RigLink | None = None
+        #: The edited rig that Apply validated: Connect uses it until another rig is chosen.
+        self.applied: RigConfig | None = None
+        self._reconnect = False
+        self.choice.currentIndexChanged.connect(self._choice_changed)
+        self.load_text()
         self.timer = QTimer(self)
         self.timer.setInterval(POLL_MS)
         self.timer.timeout.connect(self.poll)
@@ -202,7 +217,7 @@ class RigPage(Page):
     def connect_rig(self) -> None:
         if self.state.rig is not None or self.pool.busy("connect"):
             return
-        link = RigLink(self.source(), clock=self.state.clock)
+        link = RigLink(self.source(), config=self.applied, clock=self.state.clock)
         self.pending = link
         self.connect_button.setEnabled(False)
         self.set_header(f"Connecting to <b>{link.source}</b>…", "busy")
@@ -228,25 +243,17 @@ class RigPage(Page):
                 panel.configure(axis)
         cam = link.camera
         self.camera.setText(f"Camera: {cfg.roles['camera'].driver} driver, connected ({cam.name})")
-        self._show_file(link)
         self.disconnect_button.setEnabled(True)
         self.timer.start()
         sim = " (simulators running in this program)" if link.simulated else ""
+        if self.applied is not None:
+            sim += " with the edited rig file"
         self.set_header(
             f"Connected to <b>{cfg.name}</b>{sim}. Jog or home the axes to check them, then go "
             "on to <b>Calibrate</b> or <b>Plan</b>. The red EMERGENCY STOP stops every axis.",
             "done",
         )
         self.message(f"connected to rig {cfg.name}")
-
-    def _show_file(self, link: RigLink) -> None:
-        try:
-            from devices.config import builtin_rig
-
-            path = builtin_rig("sim") if link.simulated else Path(link.source)
-            self.config_view.setPlainText(path.read_text(encoding="utf-8"))
-        except Exception as err:  # showing the file is a courtesy; the rig is connected
-            self.config_view.setPlainText(f"(cannot show the rig file: {err})")
 
     def _connect_failed(self, err: BaseException, link: RigLink) -> None:
         self.pending = None
@@ -258,9 +265,21 @@ class RigPage(Page):
         )
         self.error(err, "connect")
 
+    def _in_use(self) -> str | None:
+        """The job using the rig (a scan, a calibration), if one runs: it must end first."""
+        for name in ("scan", "calibrate"):
+            if self.pool.busy(name):
+                return name
+        return None
+
     def disconnect_rig(self) -> None:
         link = self.state.rig
         if link is None:
+            return
+        busy = self._in_use()
+        if busy is not None:
+            self.message(f"the {busy} uses the rig: abort it (or let it end) first", "warning")
+            self._reconnect = False
             return
         self.timer.stop()
         self.state.set_rig(None)
@@ -273,7 +292,159 @@ class RigPage(Page):
 
     def _disconnected(self) -> None:
         self.connect_button.setEnabled(True)
+        if self._reconnect:  # Apply: connect again with the edited rig
+            self._reconnect = False
+            self.connect_rig()
+            return
         self.set_header("Disconnected. Choose a rig and press <b>Connect</b>.")
+
+    # -- the rig file: view, edit, validate, save as, apply ---------------------------------
+    def _build_editor(self) -> QWidget:
+        self.editor = QPlainTextEdit()
+        self.editor.setPlaceholderText("the rig file's TOML")
+        self.editor.setLineWrapMode(QPlainTextEdit.LineWrapMode.NoWrap)
+        font = self.editor.font()
+        font.setFamily("monospace")
+        self.editor.setFont(font)
+        self._validations = 0
+        self._loaded_text = ""  # the file's text as read: edited means "differs from it"
+        self.editor.textChanged.connect(
+            lambda: self._modified(self.editor.toPlainText() != self._loaded_text)
+        )
+        self.file_label = QLabel("Rig file:")
+        self.file_label.setWordWrap(True)  # a long path must not widen the window
+        self.revert_button = QPushButton("Revert")
+        self.revert_button.setToolTip("reload the rig file, dropping the edits")
+        self.validate_button = QPushButton("Validate")
+        self.save_button = QPushButton("Save as…")
+        self.save_button.setToolTip("a shipped rig is never overwritten: save edits to a new file")
+        self.apply_button = QPushButton("Apply")
+        self.apply_button.setToolTip("validate the text and (re)connect the rig with it")
+        self.revert_button.clicked.connect(self.load_text)
+        self.validate_button.clicked.connect(self.validate)
+        self.save_button.clicked.connect(self._ask_save)
+        self.apply_button.clicked.connect(self.apply)
+        self.validation = QLabel("")
+        self.validation.setWordWrap(True)
+        bar = QHBoxLayout()
+        bar.addWidget(self.file_label, 1)
+        for b in (self.revert_button, self.validate_button, self.save_button, self.apply_button):
+            bar.addWidget(b)
+        box = QGroupBox("Rig file")
+        lay = QVBoxLayout(box)
+        lay.addLayout(bar)
+        lay.addWidget(self.editor, 1)
+        lay.addWidget(self.validation)
+        return box
+
+    def editing_name(self) -> str:
+        """The file name the editor's text belongs to (what errors name)."""
+        try:
+            return rig_editor.rig_file(self.source()).name
+        except Exception:  # a missing shipped rig: still a name to show
+            return "rig.toml"
+
+    def load_text(self) -> None:
+        """Show the chosen rig's file in the editor (a small local file: read here)."""
+        source = self.source()
+        try:
+            text = rig_editor.read_text(source)
+        except Exception as err:  # shown, not raised: the operator can still type a rig
+            text = ""
+            self._show_invalid(err)
+        else:
+            self.validation.setText("")
+        self._loaded_text = text
+        self.editor.setPlainText(text)
+        self._modified(False)
+
+    def _modified(self, modified: bool) -> None:
+        try:
+            path = rig_editor.rig_file(self.source())
+        except Exception:  # no such shipped rig: the choice is what there is to show
+            path = self.source()
+        shipped = " (shipped with brdflab: Save as… keeps edits)" if self.source() == "sim" else ""
+        mark = "  — edited, not saved" if modified else ""
+        self.file_label.setText(f"<b>{path}</b>{shipped}{mark}")
+        self.revert_button.setEnabled(modified)
+
+    def _choice_changed(self, _index: int) -> None:
+        self.applied = None
+        self.state.rig_source = self.source()
+        self.load_text()
+
+    def validate(self) -> None:
+        """Check the editor's text as a rig file (in a worker); the answer shows below it."""
+        self._run_validation(on_valid=self._show_valid)
+
+    def _run_validation(self, *, on_valid: Any) -> None:
+        # Every press validates the text as it is now; an older answer still on its way is
+        # dropped (the token), so the label always speaks of the latest text.
+        self._validations += 1
+        token = self._validations
+
+        def current(fn: Any) -> Any:
+            return lambda result: fn(result) if token == self._validations else None
+
+        self.validation.setText("validating…")
+        self.validation.setStyleSheet("")
+        self.pool.start(
+            partial(rig_editor.validate_text, self.editor.toPlainText(), name=self.editing_name()),
+            name="rig-validate",
+            on_returned=current(on_valid),
+            on_errored=current(self._show_invalid),
+        )
+
+    def _show_valid(self, cfg: RigConfig) -> None:
+        roles = ", ".join(f"{r} {rc.driver}" for r, rc in cfg.roles.items())
+        self.validation.setText(f"✓ valid: rig <b>{cfg.name}</b> — {roles}")
+        self.validation.setStyleSheet("color: #6c6")
+
+    def _show_invalid(self, err: BaseException) -> None:
+        self.validation.setText(f"✗ {err}")
+        self.validation.setStyleSheet("color: #f77")
+        self.error(err, "rig file")
+
+    def _ask_save(self) -> None:
+        start = str(rig_editor.user_rig_path(Path(self.editing_name()).stem + "-edited"))
+        path, _ = QFileDialog.getSaveFileName(self, "Save rig as", start, "Rig files (*.toml)")
+        if path:
+            self.save_as(path)
+
+    def save_as(self, path: str | Path) -> None:
+        """Validate the text and write it to ``path`` (never a shipped rig); then choose it."""
+        self.pool.start(
+            rig_editor.save_text,
+            self.editor.toPlainText(),
+            Path(path),
+            name="rig-save",
+            on_returned=self._saved,
+            on_errored=self._show_invalid,
+        )
+
+    def _saved(self, result: tuple[Path, RigConfig]) -> None:
+        path, cfg = result
+        self.choose(str(path))
+        self.load_text()  # the saved text back from disk: the editor is clean again
+        self._show_valid(cfg)
+        self.message(f"rig file saved: {path}")
+
+    def apply(self) -> None:
+        """Validate the text, then connect with it (reconnecting a connected rig)."""
+        self._run_validation(on_valid=self._apply_valid)
+
+    def _apply_valid(self, cfg: RigConfig) -> None:
+        self._show_valid(cfg)
+        self.applied = cfg
+        if self.pending is not None or self.pool.busy("connect"):
+            self.message("a connection is under way; Apply again once it is done", "warning")
+            return
+        self.message(f"applying the edited rig {cfg.name}: reconnecting")
+        if self.state.rig is not None:
+            self._reconnect = True
+            self.disconnect_rig()
+        else:
+            self.connect_rig()
 
     # -- status and motion ------------------------------------------------------------------
     def poll(self) -> None:

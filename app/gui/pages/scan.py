@@ -1,4 +1,5 @@
-"""Scan: start / pause / resume / abort; progress and ETA; a log; the table filling live."""
+"""Scan: start / pause / resume / abort; progress and ETA; a log; the current HDR frame; the
+table filling live (θh × θd slice and lit sphere)."""
 
 from __future__ import annotations
 
@@ -106,6 +107,7 @@ class ScanPage(Page):
         self.log.setMaximumBlockCount(2000)
         self.slice = SlicePane()
         self.sphere = ImagePane("lit sphere of the bins so far")
+        self.frame = ImagePane("current HDR frame (log tone-mapped)")
         log_box = QWidget()
         lay = QVBoxLayout(log_box)
         lay.setContentsMargins(0, 0, 0, 0)
@@ -115,7 +117,8 @@ class ScanPage(Page):
         split.addWidget(log_box)
         split.addWidget(self.slice)
         split.addWidget(self.sphere)
-        split.setSizes([360, 420, 300])
+        split.addWidget(self.frame)
+        split.setSizes([280, 330, 240, 260])
         self.body.addWidget(split, 1)
 
         self.worker: Worker | None = None
@@ -129,10 +132,12 @@ class ScanPage(Page):
         self._paused_at: float | None = None
         self._paused_total = 0.0
         self.previews = 0  # renders shown, for tests and the curious
+        self.frames = 0  # HDR frames shown
         self.preview_timer = QTimer(self)
         self.preview_timer.setInterval(PREVIEW_MS)
         self.preview_timer.timeout.connect(self._maybe_render)
         state.plan_changed.connect(self.on_shown)
+        state.calibration_changed.connect(self.on_shown)
         self._buttons("idle")
         self.on_shown()
 
@@ -159,7 +164,13 @@ class ScanPage(Page):
                 "core.reconstruct.sample, no camera or motion."
             )
         else:
-            self.source_label.setText(src.label)
+            cal = self.state.calibration
+            note = (
+                f"; the accepted calibration of rig {cal.rig or '(this rig)'}"
+                if cal is not None
+                else "; no calibration accepted: the scan calibrates first"
+            )
+            self.source_label.setText(src.label + note)
         self.start_button.setEnabled(True)
         if self.values is None:
             self.set_header(f"Plan <b>{plan.name}</b>: press <b>Start</b> to scan.")
@@ -189,6 +200,7 @@ class ScanPage(Page):
             session=Path(folder) if folder else None,
             plans_folder=self.state.plan_folder,
             clock=self.state.clock,
+            calibration=self.state.calibration,
         )
         self.start_source(src)
 
@@ -219,6 +231,8 @@ class ScanPage(Page):
         self._started = time.monotonic()
         self._paused_total, self._paused_at = 0.0, None
         self.progress.setRange(0, 0)
+        self.frame.set_image(None)
+        self.frames = 0
         self.log.clear()
         self._log(src.label)
         stops = [self.state.rig.stop_all] if self.state.rig is not None else []
@@ -290,6 +304,11 @@ class ScanPage(Page):
             self.filled = int(np.count_nonzero(np.any(np.isfinite(flat), axis=0)))
             self._dirty = True
             self._log(f"{ev.message}  ({self.filled:,} bins filled)")
+        if ev.kind == "binned" and "hdr_rgb8" in ev.extra:
+            self.frame.set_image(ev.extra["hdr_rgb8"])
+            name = Path(ev.extra["hdr_path"]).name
+            self.frame.title.setText(f"<b>HDR {name}, arm {ev.arm_angle:.1f}°</b>")
+            self.frames += 1
         if ev.kind == "finished" and "measured" in ev.extra:
             # The session's trimmed means (the paper's final values), not the running means.
             self.measured = ev.extra["measured"]
@@ -358,4 +377,9 @@ class ScanPage(Page):
         self.preview_timer.stop()
 
     def status(self) -> dict[str, Any]:
-        return {"running": self.running, "filled": self.filled, "previews": self.previews}
+        return {
+            "running": self.running,
+            "filled": self.filled,
+            "previews": self.previews,
+            "frames": self.frames,
+        }
