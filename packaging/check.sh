@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Run the built bundle (packaging/dist/brdflab) offscreen and check that it works frozen:
-# --version, synth + info on a synthesized MERL file, the devices' built-in drivers, and the
+# --version, synth + info on a synthesized MERL file, the devices' built-in drivers, the
 # whole GUI demo on the simulated rig (Modbus turntable, Zaber stage, DNG camera), which must
-# exit 0 and leave a screenshot of every page and the exported BRDF in the session.
+# exit 0 and leave a screenshot of every page and the exported BRDF in the session, and that
+# session re-binned and reconstructed by pca from a freshly built corpus.
 #
 #   packaging/check.sh [BUNDLE_DIR]        (default packaging/dist/brdflab; build.sh first)
 set -euo pipefail
@@ -57,5 +58,12 @@ n=$(find "$shots" -name '*.png' -size +1k | wc -l)
 [ "$n" -ge 6 ] || fail "expected 6 screenshots, found $n"
 find "$session" -name '*.binary' | grep -q . || fail "the demo exported no .binary into $session"
 ls "$shots"
+
+step "the demo's session re-binned, and reconstructed by pca from a corpus (frozen core.rebin, core.corpus)"
+"$BIN" corpus build --source synthetic:6 --grid 16x16x32 --out "$WORK/corpus" || fail "corpus build exited $?"
+"$BIN" rebin "$session" --calibration "$session" --out "$WORK/rebinned" || fail "rebin exited $?"
+"$BIN" reconstruct "$WORK/rebinned" --method pca --corpus "$WORK/corpus" --out "$WORK/pca.binary" \
+    || fail "reconstruct --method pca exited $?"
+"$BIN" info "$WORK/pca.binary" > /dev/null || fail "the pca reconstruction does not read back"
 
 echo "check: OK ($BUNDLE, $(du -sh "$BUNDLE" | cut -f1))"

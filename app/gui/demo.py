@@ -11,8 +11,8 @@ local event loop. A screenshot of the window is taken on every page, and the exp
 file is read back.
 
 The simulated rig runs on a :class:`devices.clock.FakeClock` (as ``brdflab scan
---instant``), so motion takes no wall time, and the plan is a small one
-(:func:`demo_plan`) on a 16×16×32 grid, so the whole demo takes seconds.
+--instant``), so motion takes no wall time, and the plan is the Plan page's quick
+first-measurement plan (:mod:`app.gui.quick_plan`, 16×16×32), so the whole demo takes seconds.
 """
 
 from __future__ import annotations
@@ -23,19 +23,17 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 from PySide6.QtCore import QEventLoop, QSettings, Qt, QTimer
 from PySide6.QtTest import QTest
 from PySide6.QtWidgets import QApplication, QPushButton
 
 from core import merl, plans
 from core.errors import BrdflabError
-from core.grid import Grid
+
+from .quick_plan import QUICK_GRID, quick_plan
 
 #: The demo plan's grid: small enough that every step takes well under a second.
-DEMO_GRID = Grid(16, 16, 32)
-#: Arm angles (degrees) whose well-seen bins make the demo plan.
-DEMO_ANGLES = (20.0, 45.0, 70.0, 95.0, 120.0)
+DEMO_GRID = QUICK_GRID
 #: Window size of the screenshots.
 SHOT_SIZE = (1280, 820)
 #: The whole demo must end within this (seconds); each wait checks it.
@@ -48,24 +46,8 @@ class DemoError(BrdflabError):
 
 
 def demo_plan(rig: str = "sim") -> plans.Plan:
-    """A small plan the simulated rig measures in a few arm angles.
-
-    Every 4th of the bins that each of :data:`DEMO_ANGLES` sees with at least 15 pixels,
-    on :data:`DEMO_GRID` (about 150 bins; the scan planner picks five arm angles).
-    """
-    from core.binning import SphereGeometry, map_pixels
-    from core.hdr import binned_camera
-    from core.rig import Bench
-    from devices.config import load_rig
-
-    bench = load_rig(rig).geometry.bench()
-    geo = SphereGeometry(Bench(binned_camera(bench.camera), bench.sphere, bench.arm))
-    picked = []
-    for angle in DEMO_ANGLES:
-        mapped = map_pixels(geo, bench.arm.light_position(angle), DEMO_GRID)
-        u, n = np.unique(mapped.bins, return_counts=True)
-        picked.append(u[n >= 15][::4])
-    return plans.Plan("demo", "demo", DEMO_GRID, np.unique(np.concatenate(picked)))
+    """The Plan page's quick plan (:func:`app.gui.quick_plan.quick_plan`), named ``demo``."""
+    return quick_plan(rig, name="demo")
 
 
 class Demo:
@@ -81,7 +63,7 @@ class Demo:
         New (absent or empty) folder the scan records into; the export lands in its
         ``reconstructions``.
     work
-        Scratch folder (the demo plan's folder, the reference table).
+        Scratch folder (the calibration, an empty plan folder).
     timeout_s
         For the whole demo.
     log
@@ -246,22 +228,21 @@ class Demo:
         self.shoot("calibrate")
 
     def plan(self) -> None:
-        folder = self.work / "plans"
-        folder.mkdir(parents=True, exist_ok=True)
-        demo_plan(self.w.state.rig_source).save(folder / "demo.npz")
+        # As a new operator does: the quick first-measurement plan the page builds itself
+        # (the plan folder is empty), never a plan file written behind the page's back.
+        from .pages.plan import QUICK
+
         page = self.go("plan")
-        button(page, "Refresh").click()  # the plan folder was just written
-        key = str(folder / "demo.npz")
         listed = page.keys()
-        if key not in listed:
-            raise DemoError(f"demo: the plan page does not list {key}")
-        page.list.setCurrentRow(listed.index(key))
+        if QUICK not in listed:
+            raise DemoError("demo: the plan page offers no quick first-measurement plan")
+        page.list.setCurrentRow(listed.index(QUICK))
         self.wait(
-            "the demo plan to load",
+            "the quick plan to load",
             lambda: (
                 page.header_state == "done"
                 and self.w.state.plan is not None
-                and self.w.state.plan.name == "demo"
+                and self.w.state.plan.grid == DEMO_GRID
             ),
             fail=self.page_error("plan"),
         )
@@ -298,15 +279,13 @@ class Demo:
 
     def reconstruct(self) -> None:
         page = self.go("reconstruct")
-        # The simulated camera's material, tabulated, as the reference for the metrics.
-        truth = _truth(self.w.pages["scan"].material.text(), DEMO_GRID)
-        ref = merl.save(truth, self.work / "reference.binary")
         from .pages.reconstruct import FROM_SCAN
 
         page.source.setCurrentText(FROM_SCAN)
-        page.reference_file.setText(str(ref))
-        page.reference_file.setFocus()
-        QTest.keyClick(page.reference_file, Qt.Key.Key_Return)  # editingFinished: load it
+        # The simulated camera's material, tabulated, as the reference for the metrics.
+        if not page.truth_button.isEnabled():
+            raise DemoError("demo: the session names no simulated material to compare with")
+        page.truth_button.click()
         self.wait(
             "the reference to load",
             lambda: page.reference is not None,
@@ -361,13 +340,6 @@ def button(page: Any, text: str) -> QPushButton:
         if b.text() == text:
             return b
     raise DemoError(f"demo: no {text!r} button on the {page.title} page")
-
-
-def _truth(spec: str, grid: Grid):
-    from core.models.registry import parse_spec
-    from core.tabulate import tabulate
-
-    return tabulate(parse_spec(spec).eval, grid, name=spec)
 
 
 def check_session_folder(session: Path) -> None:

@@ -18,6 +18,8 @@ from core.brdf import TabulatedBrdf
 UNMEASURED = np.array([70, 70, 78], dtype=np.uint8)
 #: θh ticks (degrees) of slice and plan plots; the axis is the table's √ index space.
 THETA_H_TICKS = (0.5, 2, 5, 10, 20, 30, 45, 60, 90)
+#: Fewer θh labels for narrow axes: roughly evenly spaced in the √-index space.
+THETA_H_TICKS_SPARSE = (0, 5, 20, 45, 90)
 #: HDR frames show this fraction of their bright end and above (three decades).
 HDR_DECADES_FLOOR = 1e-3
 
@@ -74,9 +76,13 @@ def hdr_rgb8(radiance: np.ndarray) -> np.ndarray:
     return preview.to_srgb8(preview.log_compress(img))
 
 
-def theta_h_ticks(n_th: int) -> list[tuple[float, str]]:
-    """Ticks in the θh √-index space labelled in degrees (θh = 90°·(i/n)²)."""
-    return [(np.sqrt(d / 90.0) * n_th, f"{d:g}°") for d in THETA_H_TICKS]
+def theta_h_ticks(n_th: int, *, sparse: bool = False) -> list[tuple[float, str]]:
+    """Ticks in the θh √-index space labelled in degrees (θh = 90°·(i/n)²).
+
+    ``sparse``: :data:`THETA_H_TICKS_SPARSE`, at least 0.22·n_th apart (for narrow axes).
+    """
+    degrees = THETA_H_TICKS_SPARSE if sparse else THETA_H_TICKS
+    return [(np.sqrt(d / 90.0) * n_th, f"{d:g}°") for d in degrees]
 
 
 class ImagePane(QWidget):
@@ -126,6 +132,8 @@ class SlicePane(QWidget):
         self.plot.setLabel("left", "θh")
         self.plot.setMouseEnabled(False, False)
         self.plot.hideButtons()
+        # Room above the plot: the 90° label sits on its top edge and was cut in half.
+        self.plot.getPlotItem().setContentsMargins(0, 8, 4, 0)
         self.item = pg.ImageItem(axisOrder="row-major")
         self.plot.addItem(self.item)
         lay = QVBoxLayout(self)

@@ -172,6 +172,8 @@ class MainWindow(QMainWindow):
         self.statusBar().addPermanentWidget(self.rig_status)
         self.state.message.connect(self._on_message)
         self.state.rig_changed.connect(self._on_rig)
+        # A session the Scan page made is as recent as one opened: File → Recent finds it.
+        self.state.session_changed.connect(self._session_changed)
         self.estop_done.connect(self._estop_done)
 
         self.steps.setCurrentRow(0)
@@ -299,12 +301,7 @@ class MainWindow(QMainWindow):
         if not path.is_dir():
             self.state.say(f"{path}: no such session folder", "error")
             return False
-        self.state.set_session(path, {})
-        recent = [p for p in self._recent() if p != str(path)]
-        self.settings.setValue("recentSessions", [str(path), *recent][:MAX_RECENT])
-        self.settings.setValue("lastSession", str(path))
-        self._fill_recent()
-        self.setWindowTitle(f"brdflab — {path.name}")
+        self.state.set_session(path, {})  # remembered as recent (_session_changed)
         self.state.say(f"opening session {path}…")
         self.pool.start(
             load_session,
@@ -344,6 +341,22 @@ class MainWindow(QMainWindow):
             return None
         page = self.show_page("scan")
         return page.resume_session(self.state.session, **kw)
+
+    def _session_changed(self) -> None:
+        path = self.state.session
+        if path is not None:
+            self.remember_session(Path(path))
+
+    def remember_session(self, path: Path) -> None:
+        """Put ``path`` first in File → Recent Sessions (kept in the settings)."""
+        current = self._recent()
+        if current[:1] != [str(path)]:  # set_session fires often for the same folder
+            recent = [p for p in current if p != str(path)]
+            self.settings.setValue("recentSessions", [str(path), *recent][:MAX_RECENT])
+            self.settings.setValue("lastSession", str(path))
+            self.settings.sync()  # a crash must not lose the session it just made
+            self._fill_recent()
+        self.setWindowTitle(f"brdflab — {path.name}")
 
     def _recent(self) -> list[str]:
         value = self.settings.value("recentSessions", [])

@@ -12,7 +12,7 @@ from PySide6.QtCore import QSettings, QTimer
 
 from app.gui import core_scan_adapter
 from app.gui.main_window import MainWindow
-from app.gui.pages.plan import DENSE, method_label
+from app.gui.pages.plan import DENSE, QUICK, method_label
 from app.gui.scan_source import DemoScan
 from app.scan_runner import open_scan
 from core import merl, plans
@@ -148,7 +148,7 @@ def test_plan_page_lists_dense_and_our_method(window, qtbot, tmp_path):
     ours.save(folder / "few.npz")
     page = window.pages["plan"]
     page.refresh()
-    assert page.keys()[0] == DENSE
+    assert page.keys()[:2] == [QUICK, DENSE]  # the built-in plans, then the folder's
     assert "Our few-sample method" in page.header.text()
     assert method_label("fewshot").startswith("Our few-sample method")
     page.select(str(folder / "few.npz"))

@@ -13,6 +13,7 @@ from app.gui import core_scan_adapter
 from app.gui.demo import PAGES, DemoError, demo_plan, run_demo
 from app.gui.main_window import MainWindow
 from core import merl
+from core.grid import Grid
 from core.hdr import read_exr
 from core.session import Session
 from devices.clock import FakeClock
@@ -20,6 +21,7 @@ from devices.clock import FakeClock
 from .test_gui import nominal_calibration
 
 WAIT_MS = 60000
+SMALL_VALID = Grid(16, 16, 32).valid
 
 
 def image_is_a_screenshot(path) -> None:
@@ -31,7 +33,7 @@ def image_is_a_screenshot(path) -> None:
     assert np.unique(px).size > 50, f"{path} is nearly one colour"
 
 
-def test_the_demo_drives_every_page_and_exports_into_the_session(qapp, tmp_path, capsys):
+def test_the_demo_drives_every_page_and_exports_into_the_session(qapp, qtbot, tmp_path, capsys):
     shots, session = tmp_path / "shots", tmp_path / "session"
     argv = ["gui", "--demo", "--screenshots", str(shots), "--session", str(session)]
     assert cli_main(argv) == 0
@@ -63,6 +65,56 @@ def test_the_demo_drives_every_page_and_exports_into_the_session(qapp, tmp_path,
     assert cli_main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "not empty" in err[0]
+    reopen_and_reconstruct_with_pca(qtbot, tmp_path, session, truth=_reference(table.grid))
+
+
+def _reference(grid):
+    from app.gui.scan_source import DEFAULT_MATERIAL
+    from core.models.registry import parse_spec
+    from core.tabulate import tabulate
+
+    return tabulate(parse_spec(DEFAULT_MATERIAL).eval, grid, name="truth")
+
+
+def reopen_and_reconstruct_with_pca(qtbot, tmp_path, session, *, truth) -> None:
+    """The operator's next day: File → Open Session, then File → Recent in a new window,
+    a second method (pca, with a corpus built from the Reconstruct page), the metrics."""
+    settings = QSettings(str(tmp_path / "operator.ini"), QSettings.Format.IniFormat)
+    first = MainWindow(settings=settings, plan_folder=str(tmp_path / "plans"))
+    qtbot.addWidget(first)
+    first.open_session(session)  # what File → Open Session… does with the chosen folder
+    qtbot.waitUntil(lambda: first.loaded_session is not None, timeout=WAIT_MS)
+    first.close()
+    w = MainWindow(settings=settings, plan_folder=str(tmp_path / "plans"))
+    qtbot.addWidget(w)
+    w.show()
+    try:
+        recent = w.recent_menu.actions()
+        assert [a.text() for a in recent] == [str(session)]
+        recent[0].trigger()
+        page = w.pages["reconstruct"]
+        qtbot.waitUntil(page.isVisible, timeout=WAIT_MS)  # a finished session opens there
+        assert w.state.measured is not None and "measured" in page.header.text()
+        page.corpus_source = "synthetic"
+        page.corpus_root = tmp_path / "corpora"
+        page.method.setCurrentText("pca")
+        page.corpus_build.click()
+        qtbot.waitUntil(lambda: bool(page.corpus.text()), timeout=WAIT_MS)
+        page.truth_button.click()  # the simulated sample, tabulated, as the reference
+        qtbot.waitUntil(lambda: page.reference is not None, timeout=WAIT_MS)
+        assert page.reference.name.startswith("simulated ggx")
+        page.run_button.click()
+        qtbot.waitUntil(lambda: page.result is not None, timeout=WAIT_MS)
+        assert page.header_state == "done", page.header.text()
+        assert page.result["result"].meta["method"] == "pca"
+        m = page.result["metrics"]
+        # Scored over every valid bin; the quick plan is no pca plan, so the error is large
+        # (see the report: 0.9 with the Neural-BRDF corpus, 3.9 with the synthetic one).
+        assert m["bins"] > 1000 and np.isfinite(m["relative_rms"])
+        assert np.all(np.isfinite(w.state.reconstruction.values[:, SMALL_VALID]))
+        assert "relative RMS" in page.metrics.text()
+    finally:
+        w.close()
 
 
 def test_the_demo_refuses_what_it_cannot_do(qapp, tmp_path, capsys):

@@ -52,6 +52,9 @@ from ..state import AppState
 from ..workers import Worker, WorkerPool
 from .base import Page
 
+#: The progress bar before a calibration ran (or after one stopped without a result).
+IDLE_FORMAT = "no views yet"
+
 
 @dataclass
 class View:
@@ -222,7 +225,7 @@ class CalibratePage(Page):
         self.load_button.setToolTip("a calibration file, or a session folder's calibration")
         self.load_button.clicked.connect(self._ask_load)
         self.progress = QProgressBar()
-        self.progress.setFormat("%v / %m views")
+        self.progress.setFormat(IDLE_FORMAT)  # not "0 / 1 views" before anything ran
         self.progress.setRange(0, 1)
         self.progress.setValue(0)
         self.step_text = QLabel("")
@@ -418,6 +421,7 @@ class CalibratePage(Page):
             self.views.setCurrentRow(self.views.count() - 1)  # shows it
         elif kind == "progress":
             done, total, message = payload
+            self.progress.setFormat("%v / %m views")
             self.progress.setRange(0, max(total, 1))
             self.progress.setValue(done)
             self.step_text.setText(message)
@@ -449,6 +453,7 @@ class CalibratePage(Page):
         if self.result is not None:
             self.progress.setValue(self.progress.maximum())
         else:
+            self.progress.setFormat(IDLE_FORMAT)
             self.progress.setRange(0, 1)
             self.progress.setValue(0)
         if worker is not None and worker.aborted:

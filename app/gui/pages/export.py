@@ -305,7 +305,14 @@ class ExportPage(Page):
     def _written(self, paths: list[Path]) -> None:
         self.written += paths
         folders = sorted({str(Path(p).parent) for p in paths})
-        self.set_header(f"Written {len(paths)} file(s) to {', '.join(folders)}", "done")
+        report = [p for p in paths if Path(p).suffix == ".html"]
+        see = f"Open {Path(report[0]).name} for the one-page report. " if report else ""
+        self.set_header(
+            f"Written {len(paths)} file(s) to {', '.join(folders)}. {see}To reconstruct the "
+            "session another way, go back to <b>Reconstruct</b> (or later: File → Open "
+            "Session / Recent Sessions).",
+            "done",
+        )
         for p in paths:
             item = QListWidgetItem(f"{KINDS.get(Path(p).suffix, 'file')}: {Path(p).name}")
             item.setToolTip(str(p))

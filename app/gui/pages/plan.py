@@ -26,6 +26,7 @@ from core.plans import Plan
 
 from ..arm_polar import ArmPolar, format_duration, schedule_for
 from ..images import SlicePane, theta_h_ticks
+from ..quick_plan import QUICK_GRID, quick_plan
 from ..state import AppState
 from ..workers import WorkerPool
 from .base import Page
@@ -36,12 +37,14 @@ KNOWN_METHODS = {
     "dense": "Dense: every valid bin",
     "cwb": "CWB (Common Wavelet Basis)",
     "lincomb": "Linear combination, 800 samples",
-    "demo": "Demo: a small plan for the simulated rig",
+    "demo": "Quick: a small first-measurement plan",
     "pca": "Our few-sample method (log-PCA)",
 }
 #: Methods of ours, listed as "our few-sample method" (any unknown method is one too).
 OUR_METHODS = ("pca",)
 DENSE = "<dense>"
+#: The list key of the quick first-measurement plan, built on the spot for the rig.
+QUICK = "<quick>"
 
 
 def method_label(method: str) -> str:
@@ -62,8 +65,16 @@ def plan_stats(plan: Plan) -> dict[str, Any]:
     return {"summary": plan.summary(), "per_theta_h": per_th, "coverage": cover}
 
 
-def load_entry(key: str, grid: Grid = MERL_GRID) -> tuple[Plan, dict[str, Any]]:
-    plan = plans.dense(grid) if key == DENSE else plans.load(key)
+def load_entry(
+    key: str, grid: Grid = MERL_GRID, *, rig: Any = "sim"
+) -> tuple[Plan, dict[str, Any]]:
+    """The plan a list entry names (worker): dense, the quick plan for ``rig``, or a file."""
+    if key == DENSE:
+        plan = plans.dense(grid)
+    elif key == QUICK:
+        plan = quick_plan(rig)
+    else:
+        plan = plans.load(key)
     return plan, plan_stats(plan)
 
 
@@ -143,7 +154,15 @@ class PlanPage(Page):
         folder = plans.plan_folder(self.state.plan_folder)
         self.folder.setText(f"Plan folder: {folder}")
         self.list.clear()
-        self._add(DENSE, "dense — every valid bin (built now)")
+        g = QUICK_GRID
+        self._add(
+            QUICK,
+            f"quick first measurement — about 150 bins on {g.n_th}×{g.n_td}×{g.n_pd}, "
+            "a few arm angles (built now)",
+        )
+        self._add(
+            DENSE, "dense — every valid bin at MERL resolution (built now; hundreds of arm angles)"
+        )
         found = []
         for path in plans.list_plans(folder):
             try:
@@ -162,8 +181,10 @@ class PlanPage(Page):
             )
         elif not found:
             self.set_header(
-                "Pick a plan. Only <b>dense</b> is available: no plan files in the plan folder "
-                "(make CWB and 800-point plans with <tt>brdflab analyze</tt>)."
+                "Pick a plan. No plan files in the plan folder yet: for a first measurement "
+                "pick <b>quick first measurement</b> (a few arm angles); <b>dense</b> at MERL "
+                "resolution needs hundreds. Make CWB, 800-point and few-sample plans with "
+                "<tt>brdflab analyze</tt>."
             )
         else:
             self.set_header("Pick a plan to see what it measures.")
@@ -187,6 +208,7 @@ class PlanPage(Page):
         self.pool.start(
             load_entry,
             key,
+            rig=self.state.rig_config() or self.state.rig_source,
             name="plan-load",
             on_returned=self._loaded,
             on_errored=lambda err: (self.set_header(f"Cannot use this plan: {err}", "error"),),
@@ -216,7 +238,8 @@ class PlanPage(Page):
             x=np.arange(per.size) + 0.5, height=per, width=0.9, brush="#6f9be0"
         )
         self.bars.addItem(self.bar_item)
-        self.bars.getAxis("bottom").setTicks([theta_h_ticks(per.size)])
+        # A narrow plot: the sparse labels (the dense ones overlap below 10°).
+        self.bars.getAxis("bottom").setTicks([theta_h_ticks(per.size, sparse=True)])
         self.bars.setXRange(0, per.size, padding=0)
         self.coverage.set_image(coverage_rgb8(stats["coverage"]))
         self.set_header(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -25,6 +26,7 @@ from PySide6.QtWidgets import (
 from core import corpus as corpora
 from core import merl, metrics
 from core.brdf import TabulatedBrdf
+from core.grid import MERL_GRID, Grid
 from core.plans import Plan
 from core.reconstruct import METHODS, load_methods, reconstruct, sample
 
@@ -36,6 +38,50 @@ from .base import Page
 #: Methods that fit a database of measured BRDFs; the page asks for a corpus for these.
 CORPUS_METHODS = ("lincomb", "pca")
 FROM_SCAN, FROM_FILE = "the scan's measured bins", "a MERL .binary file"
+
+
+def corpus_folder(root: Path, source: str, grid: Grid) -> Path:
+    """Where the page keeps the corpus it builds from ``source`` on ``grid``."""
+    kind = source.split(":", 1)[0]
+    return Path(root) / f"{kind}-{grid.n_th}x{grid.n_td}x{grid.n_pd}"
+
+
+def simulated_material(info: dict[str, Any]) -> str | None:
+    """The simulated camera's material spec a session recorded, else None (a real sample)."""
+    material = info.get("material") if isinstance(info, dict) else None
+    spec = material.get("spec") if isinstance(material, dict) else None
+    return str(spec) if spec else None
+
+
+def tabulate_spec(spec: str, grid: Grid) -> TabulatedBrdf:
+    """A :mod:`core.models` spec tabulated on ``grid`` (worker): the simulated sample's truth."""
+    from core.models.registry import parse_spec
+    from core.tabulate import tabulate
+
+    return tabulate(parse_spec(spec).eval, grid, name=f"simulated {spec}")
+
+
+def build_corpus_job(*, source: str, folder: Path, grid: Grid, worker: Any) -> Path:
+    """Build (or reuse) the corpus in ``folder`` (worker); its folder.
+
+    A corpus already there on the same grid is reused: building takes seconds on a small
+    grid but minutes at MERL resolution.
+    """
+    try:
+        existing = corpora.load(folder)
+    except Exception:  # none yet, or a broken one: build it again
+        existing = None
+    if existing is not None and existing.grid == grid:
+        worker.report(f"using the corpus in {folder}")
+        return folder
+
+    def progress(done: int, total: int, name: str) -> None:
+        worker.check()  # abort between materials
+        worker.report(f"corpus: {done} of {total} materials ({name})")
+
+    worker.report(f"building a corpus from {source} on {grid}…")
+    corpora.build(source, folder, grid=grid, progress=progress)
+    return folder
 
 
 def reconstruct_job(
@@ -107,10 +153,25 @@ class ReconstructPage(Page):
         self.corpus.setPlaceholderText(f"corpus folder (needed by {', '.join(CORPUS_METHODS)})")
         corpus_button = QPushButton("Browse…")
         corpus_button.clicked.connect(self._browse_corpus)
+        self.corpus_build = QPushButton("Build corpus")
+        self.corpus_build.setToolTip(
+            "tabulate a corpus of BRDFs on the measured table's grid (seconds on a small "
+            "grid); brdflab corpus build makes others"
+        )
+        self.corpus_build.clicked.connect(self.build_corpus)
+        #: What Build corpus tabulates, and where it keeps the corpora it builds.
+        self.corpus_source = corpora.default_source()
+        self.corpus_root = _user_corpora()
         self.reference_file = QLineEdit()
         self.reference_file.setPlaceholderText("reference MERL .binary for metrics (optional)")
         ref_button = QPushButton("Browse…")
         ref_button.clicked.connect(lambda: self._browse_file(self.reference_file))
+        self.truth_button = QPushButton("Simulated sample")
+        self.truth_button.setToolTip(
+            "compare with the material the simulated camera photographed (tabulated on the "
+            "measured grid): the truth of a simulated session"
+        )
+        self.truth_button.clicked.connect(self.use_simulated_truth)
         self.reference: TabulatedBrdf | None = None
         self.reference_file.editingFinished.connect(self._load_reference)
 
@@ -119,8 +180,9 @@ class ReconstructPage(Page):
         form.addRow("File:", _row(self.file, file_button))
         form.addRow("", _row(self.sample_it, self.noise))
         form.addRow("Method:", self.method)
-        form.addRow("Corpus:", _row(self.corpus, corpus_button))
-        form.addRow("Reference:", _row(self.reference_file, ref_button))
+        form.addRow("Corpus:", _row(self.corpus, corpus_button, self.corpus_build))
+        form.addRow("Reference:", _row(self.reference_file, ref_button, self.truth_button))
+        self.file_row = (self.file, file_button, self.sample_it, self.noise)
         self.body.addLayout(form)
 
         self.run_button = QPushButton("Reconstruct")
@@ -159,6 +221,10 @@ class ReconstructPage(Page):
         self.clock.timeout.connect(self._tick)
         self.method.currentTextChanged.connect(self._method_changed)
         state.measured_changed.connect(self.on_shown)
+        state.session_changed.connect(self._session_changed)
+        self.source.currentTextChanged.connect(self._source_changed)
+        self._source_changed(self.source.currentText())
+        self._session_changed()
         self._method_changed(self.method.currentText())
         self.on_shown()
 
@@ -180,9 +246,91 @@ class ReconstructPage(Page):
     def _method_changed(self, name: str) -> None:
         needs = name in CORPUS_METHODS
         self.corpus.setEnabled(needs)
+        self.corpus_build.setEnabled(needs and not self._building())
         fn = METHODS.get(name)
         doc = (fn.__doc__ or "").strip().splitlines()[0] if fn and fn.__doc__ else name
         self.method.setToolTip(doc)
+        if needs and not self.corpus.text().strip() and not self._running():
+            self.set_header(
+                f"<b>{name}</b> fits a corpus of measured BRDFs: <b>Browse…</b> to a corpus "
+                "folder (<tt>brdflab corpus build</tt>), or press <b>Build corpus</b> to make "
+                "one on this grid, then <b>Reconstruct</b>."
+            )
+        elif not self._running():
+            self.on_shown()
+
+    def _running(self) -> bool:
+        return self.worker is not None and not self.worker.done
+
+    def _building(self) -> bool:
+        return self.pool.busy("build-corpus")
+
+    def _grid(self) -> Grid:
+        """The grid a corpus must have: the measured table's, else the plan's, else MERL's."""
+        if self.state.measured is not None:
+            return self.state.measured.grid
+        if self.state.plan is not None:
+            return self.state.plan.grid
+        return MERL_GRID
+
+    def build_corpus(self) -> None:
+        """Build (or reuse) a corpus on the current grid in a worker; then use it."""
+        if self._building():
+            return
+        grid = self._grid()
+        folder = corpus_folder(self.corpus_root, self.corpus_source, grid)
+        self.corpus_build.setEnabled(False)
+        self.set_header(f"Building a corpus on {grid} from {self.corpus_source}…", "busy")
+        self.pool.start(
+            build_corpus_job,
+            name="build-corpus",
+            source=self.corpus_source,
+            folder=folder,
+            grid=grid,
+            on_yielded=lambda text: self.progress_text.setText(str(text)),
+            on_returned=self._corpus_built,
+            on_errored=lambda err: (
+                self.set_header(f"Cannot build the corpus: {err}", "error"),
+                self.error(err, "corpus"),
+            ),
+            on_finished=self._corpus_finished,
+        )
+
+    def _corpus_built(self, folder: Path) -> None:
+        self.corpus.setText(str(folder))
+        self.set_header(
+            f"Corpus ready in {folder}. Press <b>Reconstruct</b> with "
+            f"<b>{self.method.currentText()}</b>.",
+            "todo",
+        )
+
+    def _corpus_finished(self) -> None:
+        self.progress_text.setText("")
+        self.corpus_build.setEnabled(self.method.currentText() in CORPUS_METHODS)
+
+    def _source_changed(self, text: str) -> None:
+        # The file and its sampling mean nothing for the scan's own bins.
+        for w in self.file_row:
+            w.setEnabled(text == FROM_FILE)
+
+    def _session_changed(self) -> None:
+        self.truth_button.setEnabled(simulated_material(self.state.session_info) is not None)
+
+    def use_simulated_truth(self) -> None:
+        """Use the session's simulated material, tabulated on the measured grid, as reference."""
+        spec = simulated_material(self.state.session_info)
+        if spec is None:
+            self.set_header("This session photographed a real sample: no simulated truth.", "error")
+            return
+        self.reference_file.clear()
+        self.pool.start(
+            tabulate_spec,
+            spec,
+            self._grid(),
+            name="load-reference",
+            on_returned=self.set_reference,
+            on_errored=lambda err: self.error(err, "reference"),
+        )
 
     def set_reference(self, table: TabulatedBrdf | None) -> None:
         self.reference = table
@@ -231,6 +379,13 @@ class ReconstructPage(Page):
             return
         method = self.method.currentText()
         corpus_dir = self.corpus.text().strip() if method in CORPUS_METHODS else None
+        if method in CORPUS_METHODS and not corpus_dir:
+            self.set_header(
+                f"<b>{method}</b> needs a corpus: <b>Browse…</b> to one, or press "
+                "<b>Build corpus</b>.",
+                "error",
+            )
+            return
         self._started = time.monotonic()
         self.progress.setRange(0, 0)  # busy: the methods report no fraction
         self.run_button.setEnabled(False)
@@ -298,6 +453,12 @@ class ReconstructPage(Page):
 
     def shutdown(self) -> None:
         self.clock.stop()
+
+
+def _user_corpora() -> Path:
+    import platformdirs
+
+    return Path(platformdirs.user_data_dir("brdflab")) / "corpora"
 
 
 def _row(*widgets: QWidget) -> QWidget:

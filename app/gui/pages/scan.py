@@ -57,6 +57,17 @@ def default_session_folder(plan_name: str) -> Path:
     return Path(platformdirs.user_data_dir("brdflab")) / "sessions" / f"{safe}-{stamp}"
 
 
+def _finished_session(folder: Path) -> bool:
+    """Whether ``folder`` holds a session whose scan finished (session.json says so)."""
+    import json
+
+    try:
+        info = json.loads((folder / "session.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return False
+    return isinstance(info, dict) and info.get("state") == "finished"
+
+
 class ScanPage(Page):
     title = "4 · Scan"
 
@@ -155,7 +166,9 @@ class ScanPage(Page):
         for w in (self.noise, self.pace):
             self.form.setRowVisible(w, src.demo)
         self.form.setRowVisible(self.session_dir, not src.demo)
-        if not src.demo and not self.session_dir.text().strip():
+        folder = self.session_dir.text().strip()
+        if not src.demo and (not folder or _finished_session(Path(folder))):
+            # A finished session would only skip every angle: offer a fresh folder.
             self.session_dir.setText(str(default_session_folder(plan.name)))
         if src.demo:
             self.source_label.setText(
@@ -323,7 +336,26 @@ class ScanPage(Page):
     def _failed(self, err: BaseException) -> None:
         self._log(f"ERROR: {err}")
         self.error(err, "scan")
-        self.set_header(f"The scan stopped on an error: {err}", "error")
+        folder = self._kept_session()
+        if folder is None:
+            self.set_header(f"The scan stopped on an error: {err}", "error")
+            return
+        # The session on disk keeps every finished arm angle: say how to go on.
+        self.state.set_session(folder, {})
+        self.set_header(
+            f"The scan stopped on an error: {err}<br>The session {folder.name} keeps what was "
+            "measured: check the device (Rig page), then press <b>Start</b> to resume from the "
+            "next arm angle, or reopen it later with File → Open Session.",
+            "error",
+        )
+
+    def _kept_session(self) -> Path | None:
+        """The session folder the current real scan records into, once it exists."""
+        src = self.scan_source
+        folder = getattr(src, "session", None) if src is not None and not src.demo else None
+        if folder is None or not (Path(folder) / "session.json").is_file():
+            return None
+        return Path(folder)
 
     def _finished(self) -> None:
         worker = self.worker
@@ -339,8 +371,12 @@ class ScanPage(Page):
             self.state.set_measured(TabulatedBrdf(self.values.copy(), name=name))
         if aborted:
             self._log("scan aborted")
+            kept = self._kept_session()
+            if kept is not None:
+                self.state.set_session(kept, {})
+            again = "Start resumes the session" if kept is not None else "Start again"
             self.set_header(
-                f"Scan aborted with {self.filled:,} bins filled. Start again, or reconstruct "
+                f"Scan aborted with {self.filled:,} bins filled. {again}, or reconstruct "
                 "from what was measured.",
                 "error",
             )
