@@ -25,7 +25,7 @@ import tempfile
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Self
 
 import numpy as np
 
@@ -44,7 +44,7 @@ from core.calibration import RigCalibration
 from core.errors import BrdflabError, ConfigError
 from core.grid import Grid
 from core.plans import Plan
-from core.scan import Event, ScanDevices, scan
+from core.scan import AUTO, Event, ScanDevices, check_exposures, scan
 from core.scan_planner import ScanSchedule, Timing, plan_scan
 from core.session import Session
 from devices.config import RigConfig, load_rig
@@ -56,7 +56,7 @@ from .rig_link import RigLink
 #: the lens (arm angle 0 puts the light in front of the camera).
 REFERENCE_ANGLE_DEG = 20.0
 #: ``exposures`` value that meters every arm angle (:func:`core.scan.scan`).
-AUTO_EXPOSURES = "auto"
+AUTO_EXPOSURES = AUTO
 #: The built-in plan that needs no file: every valid bin of the grid.
 DENSE = "dense"
 
@@ -113,8 +113,47 @@ def same_plan(a: Plan, b: Plan) -> bool:
 # The run
 
 
+class _RigRun:
+    """What a scan and a calibration run share: a generator of events on a rig's devices.
+
+    Subclasses are dataclasses with ``events``, ``link``, ``_owns_link`` and ``_closed``.
+    """
+
+    events: Iterator[Any]
+    link: RigLink
+    _owns_link: bool
+    _closed: bool
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def stop(self) -> None:
+        """Stop every axis now (any thread; for an abort while a move is under way)."""
+        self.link.stop_all()
+
+    def close(self) -> None:
+        """Close the generator (its clean-up runs: a scan marks its session ``paused``) and
+        release the rig: closed with its simulators if this run connected it, else only
+        stopped. Idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            close = getattr(self.events, "close", None)
+            if close is not None:
+                close()
+        finally:
+            if self._owns_link:
+                self.link.close()
+            else:
+                self.link.stop_all()
+
+
 @dataclass
-class ScanRun:
+class ScanRun(_RigRun):
     """A scan ready to iterate. Use it as a context manager, or call :meth:`close`.
 
     Attributes
@@ -145,38 +184,9 @@ class ScanRun:
     def __iter__(self) -> Iterator[Event]:
         return iter(self.events)
 
-    def __enter__(self) -> ScanRun:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
     @property
     def total(self) -> int:
         return len(self.session.angles_deg)
-
-    def stop(self) -> None:
-        """Stop every axis now (any thread; for an abort while a move is under way)."""
-        self.link.stop_all()
-
-    def close(self) -> None:
-        """Pause the scan (the generator's clean-up marks the session) and release the rig.
-
-        A rig this run connected is closed with its simulators; a rig the caller passed in
-        is only stopped. Idempotent.
-        """
-        if self._closed:
-            return
-        self._closed = True
-        try:
-            close = getattr(self.events, "close", None)
-            if close is not None:
-                close()
-        finally:
-            if self._owns_link:
-                self.link.close()
-            else:
-                self.link.stop_all()
 
     def summary(self) -> dict[str, Any]:
         """Where the session stands (JSON-able); read it after the iteration."""
@@ -215,6 +225,7 @@ def open_scan(
     grid: Grid | None = None,
     exposures: Sequence[float] | str | None = None,
     min_samples: int = 4,
+    min_gain: int = 1,
     calibration: RigCalibration | str | Path | None = None,
     clock: Clock | None = None,
     log: Callable[[str], None] | None = None,
@@ -247,6 +258,9 @@ def open_scan(
         planner's time estimate use the rig's ladder.
     min_samples : int, keyword-only
         Samples per bin the planner aims for.
+    min_gain : int, keyword-only
+        The planner stops adding arm angles once the best next one adds fewer bin-samples
+        (:func:`core.scan_planner.plan_scan`; 1, the default: the whole cover).
     calibration : RigCalibration or path, keyword-only
         Reuse this rig calibration (a ``calibration.json`` of ``brdflab calibrate``, or
         another session folder of the same rig): it is stored in the new session and
@@ -268,7 +282,10 @@ def open_scan(
     """
     say = log or (lambda _line: None)
     folder = Path(session_dir)
-    auto = _auto_exposures(exposures)
+    auto = exposures is not None and check_exposures(exposures)
+    for name, value in (("min_samples", min_samples), ("min_gain", min_gain)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ConfigError(f"{name} must be a whole number of at least 1, got {value!r}")
     existing = _existing_session(folder, resume=resume)
     given = None if calibration is None else read_calibration(calibration)
     if existing is not None:
@@ -280,6 +297,7 @@ def open_scan(
                     f"{folder}: plan {wanted.name} is not this session's plan "
                     f"{existing.plan.name}; resume without --plan or with the session's"
                 )
+        _check_bracket(existing, exposures, auto)
         if given is not None and existing.calibration is not None:
             before = existing.rig_calibration
             if before is None or before.to_dict() != given.to_dict():
@@ -304,19 +322,7 @@ def open_scan(
                 _check_rig(existing, config)
             if given is not None:
                 check_rig(given, config.name, where=_where(calibration))
-        if owns:
-            say(f"connecting rig {link.source}…")
-            link.connect()
-        elif not link.connected:
-            raise ConfigError("the rig is not connected; connect it first")
-        elif material is not None:
-            _use_material(link.camera, material)
-        config = link.config
-        if given is not None:
-            check_rig(given, config.name, where=_where(calibration))
-        devices = ScanDevices(
-            turntable=link.axes["turntable"], camera=link.camera, stage=link.axes.get("stage")
-        )
+        config, devices = _connect(link, owns, material, given, _where(calibration), say)
         schedule = None
         session = existing
         if session is None:
@@ -328,6 +334,7 @@ def open_scan(
                 material,
                 None if auto else exposures,
                 min_samples,
+                min_gain,
                 given,
                 say,
             )
@@ -369,30 +376,61 @@ def open_scan(
 # Steps of open_scan
 
 
+def _connect(
+    link: RigLink,
+    owns: bool,
+    material: str | None,
+    given: RigCalibration | None,
+    where: str,
+    say: Callable[[str], None],
+) -> tuple[RigConfig, ScanDevices]:
+    """Connect a rig this run owns (or check the caller's is connected and set its sample),
+    refuse a calibration of another rig, and name the devices the procedures drive."""
+    if owns:
+        say(f"connecting rig {link.source}…")
+        link.connect()
+    elif not link.connected:
+        raise ConfigError("the rig is not connected; connect it first")
+    elif material is not None:
+        _use_material(link.camera, material)
+    config = link.config
+    if given is not None:
+        check_rig(given, config.name, where=where)
+    devices = ScanDevices(
+        turntable=link.axes["turntable"], camera=link.camera, stage=link.axes.get("stage")
+    )
+    return config, devices
+
+
 def _where(source: object) -> str:
     """How an error names a calibration: its file or folder, or just "calibration"."""
     return "calibration" if isinstance(source, RigCalibration) else str(source)
 
 
-def _auto_exposures(exposures: Sequence[float] | str | None) -> bool:
-    """Whether ``exposures`` asks for metering; a bad value is a ConfigError."""
-    if isinstance(exposures, str):
-        if exposures != AUTO_EXPOSURES:
-            raise ConfigError(
-                f"exposures must be {AUTO_EXPOSURES!r} or a list of seconds, got {exposures!r}"
-            )
-        return True
-    if exposures is not None:
-        times = [float(t) for t in exposures]
-        if not times or not all(np.isfinite(t) and t > 0 for t in times):
-            raise ConfigError(f"a bracket needs positive exposure times, got {times}")
-    return False
+def _check_bracket(session: Session, exposures: Sequence[float] | str | None, auto: bool) -> None:
+    """A resumed session keeps its bracket; asking for another one is an error, not ignored."""
+    if exposures is None:
+        return
+    metered = session.info.get("exposure_mode") == AUTO_EXPOSURES
+    same = metered if auto else not metered and [float(t) for t in exposures] == session.exposures_s
+    if not same:
+        have = "auto" if metered else ",".join(f"{t:g}" for t in session.exposures_s) + " s"
+        raise ConfigError(
+            f"{session.folder}: a resumed session keeps its bracket ({have}); "
+            "resume without --exposures"
+        )
 
 
 def _existing_session(folder: Path, *, resume: bool) -> Session | None:
     """The session in ``folder`` if there is one and this request may go on with it."""
     if not (folder / "session.json").is_file():
         if resume:
+            if any(folder.parent.glob(f"{_staging_prefix(folder)}*")):
+                # Killed while calibrating: the session is created only after calibration.
+                raise SessionStateError(
+                    f"{folder}: no session to resume: the scan stopped while calibrating, "
+                    "before its first arm angle; start it again without --resume"
+                )
             raise SessionStateError(f"{folder}: no session to resume (no session.json)")
         return None
     session = Session.open(folder)
@@ -472,6 +510,7 @@ def _new_session(
     material: str | None,
     exposures: Sequence[float] | None,
     min_samples: int,
+    min_gain: int,
     given: RigCalibration | None,
     say: Callable[[str], None],
 ) -> tuple[Session, ScanSchedule]:
@@ -492,7 +531,8 @@ def _new_session(
             for line in residual_lines(cal):
                 say(f"  {line}")
         else:
-            staging = Path(tempfile.mkdtemp(prefix=f".{folder.name}.calibrating-", dir=parent))
+            _remove_stale_staging(folder)
+            staging = Path(tempfile.mkdtemp(prefix=_staging_prefix(folder), dir=parent))
             cal = _measure(config, devices, staging, bracket, say)
         bench = cal.bench(nominal)
         limits = geometry.limits["turntable"]
@@ -503,10 +543,16 @@ def _new_session(
             plan,
             limits_deg=(limits.low, limits.high),
             min_samples=min_samples,
+            min_gain=min_gain,
             start_deg=float(devices.turntable.position()),
             timing=Timing(speed_deg_s=speed, exposures_s=bracket),
         )
         if schedule.angles_deg.size == 0:
+            if min_gain > 1:
+                raise ConfigError(
+                    f"min_gain {min_gain}: no arm angle of rig {config.name} adds that many "
+                    f"bin-samples to plan {plan.name}; lower it"
+                )
             raise ConfigError(f"no arm angle of rig {config.name} sees a bin of plan {plan.name}")
         spec = material or config.roles["camera"].settings.get("material")
         notes: dict[str, Any] = {}
@@ -530,6 +576,22 @@ def _new_session(
         if staging is not None:
             shutil.rmtree(staging, ignore_errors=True)
     return session, schedule
+
+
+def _staging_prefix(folder: Path) -> str:
+    """Name prefix of the hidden sibling a new session's calibration is staged in."""
+    return f".{folder.name}.calibrating-"
+
+
+def _remove_stale_staging(folder: Path) -> None:
+    """Drop staging folders a killed calibration of this session left behind.
+
+    Only a kill leaves one (any other exit removes its own). A second run starting the same
+    new session at this moment would collide anyway: one of the two fails to create it.
+    """
+    for stale in folder.parent.glob(f"{_staging_prefix(folder)}*"):
+        if stale.is_dir():
+            shutil.rmtree(stale, ignore_errors=True)
 
 
 def _measure(
@@ -595,7 +657,7 @@ def _calibration_events(
 
 
 @dataclass
-class CalibrationRun:
+class CalibrationRun(_RigRun):
     """A calibration ready to iterate. Use it as a context manager, or call :meth:`close`.
 
     Attributes
@@ -622,32 +684,6 @@ class CalibrationRun:
             if isinstance(ev, Calibrated):
                 self.calibration = ev.calibration
             yield ev
-
-    def __enter__(self) -> CalibrationRun:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-    def stop(self) -> None:
-        """Stop every axis now (any thread)."""
-        self.link.stop_all()
-
-    def close(self) -> None:
-        """Stop the procedure and release the rig (closed if this run connected it, else
-        only stopped). Idempotent."""
-        if self._closed:
-            return
-        self._closed = True
-        try:
-            close = getattr(self.events, "close", None)
-            if close is not None:
-                close()
-        finally:
-            if self._owns_link:
-                self.link.close()
-            else:
-                self.link.stop_all()
 
 
 def open_calibration(
@@ -696,19 +732,7 @@ def open_calibration(
     try:
         if config is not None and given is not None:
             check_rig(given, config.name, where=_where(intrinsics))
-        if owns:
-            say(f"connecting rig {link.source}…")
-            link.connect()
-        elif not link.connected:
-            raise ConfigError("the rig is not connected; connect it first")
-        elif material is not None:
-            _use_material(link.camera, material)
-        config = link.config
-        if given is not None:
-            check_rig(given, config.name, where=_where(intrinsics))
-        devices = ScanDevices(
-            turntable=link.axes["turntable"], camera=link.camera, stage=link.axes.get("stage")
-        )
+        config, devices = _connect(link, owns, material, given, _where(intrinsics), say)
         folder.mkdir(parents=True, exist_ok=True)
         bracket = tuple(float(t) for t in (exposures or config.geometry.exposure_ladder_s))
         events = _calibration_events(

@@ -31,6 +31,7 @@ session folder can be the directory.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 from collections.abc import Iterator, Sequence
@@ -51,6 +52,7 @@ from .calibration import (
 )
 from .errors import BrdflabError, ConfigError, FormatError
 from .hdr import HdrImage, NoiseModel, binned_camera, hdr_from_raws, write_exr
+from .jsonfile import read_json_object
 from .radiometry import Calibration
 from .rig import Bench, LightArm, PinholeCamera
 from .scan import ScanDevices
@@ -327,13 +329,8 @@ def calibrate(
         residuals["uncalibrated"] = True
     yield CalibrationProgress(done, total, "calibrated")
     yield Calibrated(
-        RigCalibration(
-            intrinsics=geometry_only.intrinsics,
-            distortion=geometry_only.distortion,
-            sphere_centre_mm=geometry_only.sphere_centre_mm,
-            sphere_radius_mm=geometry_only.sphere_radius_mm,
-            arm_zero_offset_deg=geometry_only.arm_zero_offset_deg,
-            arm_tilt_deg=geometry_only.arm_tilt_deg,
+        dataclasses.replace(
+            geometry_only,
             radiometry=radiometry,
             residuals=residuals,
             rig=intrinsics.rig if intrinsics is not None else None,
@@ -392,15 +389,8 @@ def read_calibration(source: str | os.PathLike | RigCalibration) -> RigCalibrati
         return cal
     if not path.is_file():
         raise FormatError(f"{path}: no such calibration file or session folder")
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except json.JSONDecodeError as err:
-        raise FormatError(
-            f"{path}: not valid JSON (line {err.lineno}, column {err.colno}: {err.msg})"
-        ) from None
-    except UnicodeDecodeError:
-        raise FormatError(f"{path}: not UTF-8 text") from None
-    if isinstance(data, dict) and data.get("kind") == "brdflab-session":
+    data = read_json_object(path, what="a rig calibration")
+    if data.get("kind") == "brdflab-session":
         raise FormatError(f"{path}: a session file; give its folder instead")
     return RigCalibration.from_dict(data, where=str(path))
 

@@ -722,8 +722,12 @@ class RigCalibration:
                 residuals=dict(data.get("residuals", {})),
                 rig=None if data.get("rig") is None else str(data["rig"]),
             )
-        except (KeyError, TypeError, ValueError, AttributeError) as err:
-            raise FormatError(f"{where}: bad rig calibration ({err!r})") from None
+        except FormatError:
+            raise  # already names the file and the problem
+        except KeyError as err:
+            raise FormatError(f"{where}: bad rig calibration (missing key {err})") from None
+        except (TypeError, ValueError, AttributeError) as err:
+            raise FormatError(f"{where}: bad rig calibration ({err})") from None
 
 
 def _jsonable(value: Any) -> Any:

@@ -20,7 +20,10 @@ edge ``j/n_θd·90°``). ``STEM-table.exr`` puts the φd bins side by side: colu
 (:data:`core.hdr.EXR_META_KEY`) holds JSON metadata: grid, φd bin and angles, units, the
 tabulation positions, source and brdflab version (see :func:`exr_metadata`).
 
-Every file is written atomically (:mod:`core.atomic`); bad input is a one-line
+Every file is written atomically (:mod:`core.atomic`), and :func:`export_all` writes the whole
+set into a hidden staging folder inside the target first, moving it in by renames only once
+every file is written: a kill midway leaves earlier exports of the folder as they were and no
+partial new set (at worst the hidden staging folder). Bad input is a one-line
 :class:`core.errors.BrdflabError`.
 """
 
@@ -31,6 +34,8 @@ import datetime as _dt
 import html
 import math
 import os
+import shutil
+import tempfile
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -39,7 +44,7 @@ import cv2
 import numpy as np
 
 from . import merl, metrics, preview
-from .atomic import atomic_write
+from .atomic import atomic_write, fsync_dir
 from .brdf import TabulatedBrdf
 from .errors import BrdflabError, ConfigError
 from .hdr import write_exr
@@ -259,6 +264,36 @@ def _is_partial(table: TabulatedBrdf) -> bool:
     return not bool(table.measured()[table.grid.valid].all())
 
 
+def slice_rgb8(table: TabulatedBrdf | np.ndarray, *, phi_d: float = np.pi / 2) -> np.ndarray:
+    """The θh × θd slice at ``phi_d`` (radians), log-compressed, as uint8 RGB.
+
+    Parameters
+    ----------
+    table : TabulatedBrdf or ndarray (3, n_th, n_td, n_pd)
+        Values in 1/sr, NaN where unmeasured.
+    phi_d : float, keyword-only
+        Radians; the φd bin holding it.
+
+    Returns
+    -------
+    ndarray (n_th, n_td, 3) uint8
+        One exposure for all channels (keeps the colour); unmeasured bins
+        :data:`UNMEASURED_RGB`, so "no data" differs from a black material.
+    """
+    img = preview.slice_image(table, phi_d=phi_d).astype(np.float64)
+    missing = ~np.all(np.isfinite(img), axis=-1)
+    out = np.empty((*img.shape[:2], 3), dtype=np.uint8)
+    out[:] = UNMEASURED_RGB
+    if missing.all():
+        return out
+    comp = preview.log_compress(img)
+    top = float(np.nanmax(comp)) or 1.0
+    # The log already spreads the decades; an sRGB curve on top would wash them out.
+    lit = np.round(np.clip(np.nan_to_num(comp / top, nan=0.0), 0.0, 1.0) * 255).astype(np.uint8)
+    out[~missing] = lit[~missing]
+    return out
+
+
 def preview_images(table: TabulatedBrdf) -> dict[str, np.ndarray]:
     """The three previews as sRGB uint8 images, keyed ``sphere``, ``slice``, ``polar``.
 
@@ -273,13 +308,7 @@ def preview_images(table: TabulatedBrdf) -> dict[str, np.ndarray]:
     """
     interpolation = "nearest" if _is_partial(table) else "trilinear"
     sphere = preview.to_srgb8(preview.sphere(table, size=256, interpolation=interpolation))
-    img = preview.slice_image(table, phi_d=np.radians(PREVIEW_PHI_D_DEG)).astype(np.float64)
-    missing = ~np.all(np.isfinite(img), axis=-1)
-    comp = preview.log_compress(img)
-    top = float(np.nanmax(comp)) if not missing.all() else 1.0
-    # The log already spreads the decades; an sRGB curve on top would wash them out.
-    slice8 = np.round(np.clip(np.nan_to_num(comp / (top or 1.0)), 0.0, 1.0) * 255).astype(np.uint8)
-    slice8[missing] = UNMEASURED_RGB
+    slice8 = slice_rgb8(table, phi_d=np.radians(PREVIEW_PHI_D_DEG))
     k = max(1, 256 // max(slice8.shape[:2]))
     slice8 = np.repeat(np.repeat(slice8, k, axis=0), k, axis=1)
     polar = preview.polar(
@@ -722,24 +751,33 @@ def export_all(
     session = _session(session)  # a folder that is not a session fails here, before writing
     folder = _folder(folder)
     say = progress or (lambda _message: None)
-    say(f"writing {stem}.binary")
-    written = [merl.save(table, folder / f"{stem}.binary")]
-    say("writing the EXR slices")
-    written += exr_slices(table, folder, stem=stem, phi_d_deg=phi_d_deg)
-    say("rendering the previews")
-    images = preview_images(table)
-    for key in ("sphere", "slice", "polar"):
-        written.append(preview.write_png(folder / f"{stem}-{key}.png", images[key]))
-    say("writing the report")
-    written.append(
-        write_report(
-            table,
-            folder / f"{stem}-report.html",
-            session=session,
-            reference=reference,
-            title=title,
-            images=images,
+    staging = Path(tempfile.mkdtemp(prefix=f".{stem}.export-", dir=folder))
+    try:
+        say(f"writing {stem}.binary")
+        written = [merl.save(table, staging / f"{stem}.binary")]
+        say("writing the EXR slices")
+        written += exr_slices(table, staging, stem=stem, phi_d_deg=phi_d_deg)
+        say("rendering the previews")
+        images = preview_images(table)
+        for key in ("sphere", "slice", "polar"):
+            written.append(preview.write_png(staging / f"{stem}-{key}.png", images[key]))
+        say("writing the report")
+        written.append(
+            write_report(
+                table,
+                staging / f"{stem}-report.html",
+                session=session,
+                reference=reference,
+                title=title,
+                images=images,
+            )
         )
-    )
-    say(f"exported {len(written)} files to {folder}")
-    return written
+        # Every file is complete: move the set in (renames within one folder).
+        final = []
+        for path in written:
+            final.append(path.replace(folder / path.name))
+        fsync_dir(folder)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    say(f"exported {len(final)} files to {folder}")
+    return final

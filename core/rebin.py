@@ -24,7 +24,7 @@ from pathlib import Path
 
 from .atomic import fsync_dir, fsync_file
 from .binning import SphereGeometry, brdf_samples
-from .calibrate import check_rig
+from .calibrate import check_rig, read_calibration
 from .calibration import RigCalibration
 from .errors import BrdflabError
 from .hdr import binned_camera, read_exr
@@ -45,7 +45,7 @@ def _link_or_copy(src: Path, dst: Path) -> str:
 
 def rebin(
     session: Session | str | os.PathLike,
-    calibration: RigCalibration,
+    calibration: RigCalibration | str | os.PathLike,
     *,
     out: str | os.PathLike,
     progress: Callable[[int, int], None] | None = None,
@@ -56,9 +56,10 @@ def rebin(
     ----------
     session : Session or path
         The source session (only read); its journal's finished arm angles are re-binned.
-    calibration : RigCalibration
-        The calibration to bin with (same rig: another rig's is refused). Its radiometric
-        scale is used when it has one; otherwise the source session's.
+    calibration : RigCalibration or path-like
+        The calibration to bin with (same rig: another rig's is refused), or the
+        ``calibration.json`` or session folder holding it (:func:`core.calibrate.read_calibration`).
+        Its radiometric scale is used when it has one; otherwise the source session's.
     out : path-like, keyword-only
         The new session folder: must not exist (or be an empty folder).
     progress : callable, keyword-only
@@ -77,6 +78,8 @@ def rebin(
     FormatError
         A broken source session (a journal naming a missing or foreign EXR).
     """
+    where = "calibration" if isinstance(calibration, RigCalibration) else str(calibration)
+    calibration = read_calibration(calibration)
     src = session if isinstance(session, Session) else Session.open(session)
     target = Path(out)
     if target.exists() and (not target.is_dir() or any(target.iterdir())):
@@ -86,7 +89,7 @@ def rebin(
         raise BrdflabError(f"{target}: lies inside the source session {src.folder}")
     rig_name = src.info.get("rig", {}).get("name")
     if rig_name:
-        check_rig(calibration, str(rig_name), where="rebin")
+        check_rig(calibration, str(rig_name), where=where)
     entries = sorted(src.finished().values(), key=lambda e: e["index"])
     if not entries:
         raise BrdflabError(f"{src.folder}: no finished arm angle to re-bin")

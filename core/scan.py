@@ -27,6 +27,7 @@ the whole scan would clip or starve some angles.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
@@ -375,7 +376,7 @@ def scan(
     )
     noise = noise or NoiseModel.from_metadata(devices.camera.metadata())
     keep = None if plan.method == "dense" else plan.bin_mask().ravel()
-    metering = _check_exposures(exposures)
+    metering = check_exposures(exposures)
     fixed = [] if metering else [float(t) for t in exposures]
     sphere = _sphere_mask(geometry) if metering else None
     bounds = session.info.get("exposure_bounds_s") if metering else None
@@ -476,14 +477,24 @@ def scan(
         session.update(state="finished" if finished else "paused")
 
 
-def _check_exposures(exposures: Sequence[float] | str) -> bool:
-    """Whether ``exposures`` asks for auto-bracketing; a bad bracket is a ConfigError."""
+def check_exposures(exposures: Sequence[float] | str) -> bool:
+    """Whether ``exposures`` asks for auto-bracketing (``"auto"``) rather than a fixed bracket.
+
+    Raises
+    ------
+    ConfigError
+        Another string, an empty bracket, or a time that is not a positive finite number of
+        seconds.
+    """
     if isinstance(exposures, str):
         if exposures != AUTO:
             raise ConfigError(f"exposures must be {AUTO!r} or a list of seconds, got {exposures!r}")
         return True
-    times = [float(t) for t in exposures]
-    if not times or not all(t > 0 for t in times):
+    try:
+        times = [float(t) for t in exposures]
+    except (TypeError, ValueError):
+        raise ConfigError(f"a bracket needs exposure times in seconds, got {exposures!r}") from None
+    if not times or not all(math.isfinite(t) and t > 0 for t in times):
         raise ConfigError(f"a bracket needs positive exposure times, got {times}")
     return False
 
@@ -516,7 +527,7 @@ def measure_reference(
     bracket lands in ``raw/reference_*`` and ``hdr/reference.exr``. ``exposures="auto"``
     meters the white sphere first (:func:`auto_bracket`, ``raw/reference_mK.dng``).
     """
-    metering = _check_exposures(exposures)
+    metering = check_exposures(exposures)
     noise = noise or NoiseModel.from_metadata(devices.camera.metadata())
     geometry = SphereGeometry(
         Bench(binned_camera(bench.camera), bench.sphere, bench.arm),

@@ -48,6 +48,7 @@ from .brdf import TabulatedBrdf
 from .calibration import RigCalibration
 from .errors import BrdflabError, FormatError
 from .grid import Grid
+from .jsonfile import mapping, numbers, read_json_object
 from .plans import Plan
 from .radiometry import Calibration
 from .rig import Bench, LightArm, PinholeCamera, Sphere
@@ -215,15 +216,8 @@ class Session:
         path = folder / "session.json"
         if not path.is_file():
             raise FormatError(f"{folder}: not a brdflab session (no session.json)")
-        try:
-            info = json.loads(path.read_text(encoding="utf-8"))
-        except json.JSONDecodeError as err:
-            raise FormatError(
-                f"{path}: not valid JSON (line {err.lineno}, column {err.colno}: {err.msg})"
-            ) from None
-        except UnicodeDecodeError:
-            raise FormatError(f"{path}: not UTF-8 text") from None
-        if not isinstance(info, dict) or info.get("kind") != KIND:
+        info = read_json_object(path, what="a brdflab session file")
+        if info.get("kind") != KIND:
             raise FormatError(f"{path}: not a brdflab session file")
         if info.get("schema") != SCHEMA:
             raise FormatError(
@@ -238,10 +232,14 @@ class Session:
             raise FormatError(f"{path}: missing {', '.join(missing)}")
         if info["state"] not in STATES:
             raise FormatError(f"{path}: unknown state {info['state']!r}")
+        _check_fields(info, where=str(path))
         session = cls(folder, info)
-        session.bench  # noqa: B018  (validates the geometry now, not mid-scan)
+        # Validate everything a scan, a re-binning or an export will read now, not midway:
+        # the geometry, the calibration, the grid and the plan copy (on that grid).
+        session.bench  # noqa: B018
         session.calibration  # noqa: B018
         session.grid  # noqa: B018
+        session.plan  # noqa: B018
         return session
 
     # -- what it holds ----------------------------------------------------------------------
@@ -408,14 +406,15 @@ class Session:
         lines = data.split(b"\n")
         torn = lines[-1]  # empty when the file ends with a newline
         entries = []
+        n_angles = len(self.info["angles_deg"])
         for n, raw in enumerate(lines[:-1], start=1):
             if not raw.strip():
                 continue
             try:
                 entry = json.loads(raw)
-                index = int(entry["index"])
-            except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError, ValueError):
+            except (json.JSONDecodeError, UnicodeDecodeError):
                 raise FormatError(f"{path}: line {n} is not a journal entry") from None
+            index = _check_entry(entry, n_angles=n_angles, where=f"{path}: line {n}")
             for rel in _named_files(entry):
                 if not self._inside(rel).is_file():
                     raise FormatError(f"{path}: line {n} names {rel}, which is missing")
@@ -432,7 +431,8 @@ class Session:
         """The samples a journal entry names."""
         path = self._inside(entry["samples"])
         try:
-            with np.load(path, allow_pickle=False) as z:
+            # Our own handle: np.load leaks the one it opens when the zip is broken.
+            with open(path, "rb") as f, np.load(f, allow_pickle=False) as z:
                 bins, values = z["bins"], z["values"]
         except (OSError, ValueError, KeyError, zipfile.BadZipFile) as err:
             raise FormatError(f"{path}: not a samples file ({err})") from None
@@ -475,6 +475,39 @@ class Session:
 def _is_rig_calibration(data: Any) -> bool:
     # A RigCalibration dict carries its schema; the older radiometry-only dict does not.
     return isinstance(data, Mapping) and "schema" in data
+
+
+def _check_fields(info: Mapping[str, Any], *, where: str) -> None:
+    """Types of the ``session.json`` fields a hand edit can break (FormatError names the key)."""
+    mapping(info["plan"], where=f"{where}: plan")
+    for key in ("rig", "material", "binning"):
+        if info.get(key) is not None:
+            mapping(info[key], where=f"{where}: {key}")
+    numbers(info["angles_deg"], where=f"{where}: angles_deg")
+    numbers(info["exposures_s"], where=f"{where}: exposures_s", positive=True, empty=False)
+    binning = info.get("binning") or {}
+    for key in ("min_cos", "light_radius_mm"):
+        if key in binning:
+            numbers([binning[key]], where=f"{where}: binning.{key}")
+
+
+def _check_entry(entry: Any, *, n_angles: int, where: str) -> int:
+    """A journal entry's arm-angle index (in range) after checking the fields binning reads."""
+    if not isinstance(entry, dict):
+        raise FormatError(f"{where}: not a journal entry")
+    index = entry.get("index")
+    if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index < n_angles:
+        raise FormatError(
+            f"{where}: arm-angle index {index!r} is not one of the session's 0..{n_angles - 1}"
+        )
+    if "actual_deg" in entry:
+        numbers([entry["actual_deg"]], where=f"{where}: actual_deg")
+    for key in ("hdr", "samples"):
+        if key in entry and entry[key] is not None and not isinstance(entry[key], str):
+            raise FormatError(f"{where}: {key} must be a file name")
+    if not isinstance(entry.get("raw", []), list):
+        raise FormatError(f"{where}: raw must be a list of file names")
+    return index
 
 
 def _named_files(entry: Mapping[str, Any]) -> list[str]:

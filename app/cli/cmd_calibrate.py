@@ -15,6 +15,7 @@ from core.calibrate import CalibrationProgress, residual_lines, write_calibratio
 from core.errors import ConfigError
 
 from ..scan_runner import open_calibration
+from .cmd_scan import add_instant_argument, add_rig_argument, instant_clock
 
 
 def register(sub):
@@ -25,7 +26,7 @@ def register(sub):
         "the specular highlight at several arm angles (arm zero and tilt) and the white "
         "reference (radiometric scale); write the calibration as JSON and print residuals.",
     )
-    p.add_argument("--rig", default="sim", help="rig file, or 'sim' (simulators in-process)")
+    add_rig_argument(p)
     p.add_argument("--out", required=True, metavar="CAL.json", help="calibration file to write")
     p.add_argument(
         "--work",
@@ -42,11 +43,7 @@ def register(sub):
         metavar="CAL.json",
         help="take the intrinsics from this calibration (file or session folder)",
     )
-    p.add_argument(
-        "--instant",
-        action="store_true",
-        help="simulated rig: motion takes no wall time (simulators on a fake clock)",
-    )
+    add_instant_argument(p)
     p.set_defaults(func=run)
     return p
 
@@ -57,11 +54,7 @@ def run(args, out) -> dict:
         raise ConfigError(f"{target}: is a folder; --out names the calibration file to write")
     if not target.parent.is_dir():
         raise ConfigError(f"{target.parent}: no such folder for --out")
-    clock = None
-    if args.instant:
-        from devices.clock import FakeClock
-
-        clock = FakeClock()
+    clock = instant_clock(args)
     started = time.monotonic()
     with tempfile.TemporaryDirectory(prefix="brdflab-calibrate-") as tmp:
         work = Path(args.work) if args.work else Path(tmp)

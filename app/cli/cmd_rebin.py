@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from core.calibrate import read_calibration, residual_lines
+from core.calibrate import residual_lines
 from core.rebin import rebin
 
 
@@ -38,15 +38,16 @@ def register(sub):
 
 def run(args, out) -> dict:
     started = time.monotonic()
-    cal = read_calibration(args.calibration)
-    for line in residual_lines(cal):
-        out.say(f"calibration: {line}")
     new = rebin(
         Path(args.session),
-        cal,
+        Path(args.calibration),
         out=Path(args.out),
         progress=lambda done, total: out.progress(done, total, "re-binning", started=started),
     )
+    cal = new.rig_calibration  # as stored: the given geometry, with its radiometry
+    assert cal is not None
+    for line in residual_lines(cal):
+        out.say(f"calibration: {line}")
     with np.load(new.folder / "bins.npz", allow_pickle=False) as z:
         measured = int(z["bins"].size)
     angles = len(new.finished())

@@ -29,7 +29,7 @@ def register(sub):
         "and bin one arm angle at a time into a session folder. "
         "Ctrl-C pauses; --resume goes on from the session's journal.",
     )
-    p.add_argument("--rig", default="sim", help="rig file, or 'sim' (simulators in-process)")
+    add_rig_argument(p)
     p.add_argument(
         "--plan", help="plan name or .npz path; 'dense' is built in (not needed with --resume)"
     )
@@ -45,6 +45,14 @@ def register(sub):
     p.add_argument("--grid", help="grid of the built-in dense plan, e.g. 16x16x32")
     p.add_argument("--min-samples", type=int, default=4, help="samples per bin to plan for")
     p.add_argument(
+        "--min-gain",
+        type=int,
+        default=1,
+        metavar="N",
+        help="stop planning arm angles once the next one adds fewer than N needed "
+        "bin-samples (saves time on sparse plans, leaves a few bins short; default 1: none)",
+    )
+    p.add_argument(
         "--exposures",
         default="ladder",
         metavar="auto|ladder|T1,T2,...",
@@ -57,13 +65,32 @@ def register(sub):
         help="reuse this rig calibration (brdflab calibrate --out, or another session of the "
         "same rig) instead of calibrating before the scan",
     )
+    add_instant_argument(p)
+    p.set_defaults(func=run)
+    return p
+
+
+def add_rig_argument(p) -> None:
+    """``--rig`` as ``scan`` and ``calibrate`` take it."""
+    p.add_argument("--rig", default="sim", help="rig file, or 'sim' (simulators in-process)")
+
+
+def add_instant_argument(p) -> None:
+    """``--instant``: the simulators on a fake clock (see :func:`instant_clock`)."""
     p.add_argument(
         "--instant",
         action="store_true",
         help="simulated rig: motion takes no wall time (simulators on a fake clock)",
     )
-    p.set_defaults(func=run)
-    return p
+
+
+def instant_clock(args):
+    """A :class:`devices.clock.FakeClock` with ``--instant``, else None (the real clock)."""
+    if not args.instant:
+        return None
+    from devices.clock import FakeClock
+
+    return FakeClock()
 
 
 def resume_command(args) -> str:
@@ -77,11 +104,7 @@ def resume_command(args) -> str:
 
 
 def run(args, out) -> dict:
-    clock = None
-    if args.instant:
-        from devices.clock import FakeClock
-
-        clock = FakeClock()
+    clock = instant_clock(args)
 
     def log(line: str) -> None:
         # Setup steps go to stderr: with --json, stdout holds the summary only.
@@ -94,6 +117,12 @@ def run(args, out) -> dict:
         # During setup (the white reference): a session folder may exist; say how to go on.
         if (Path(args.session) / "session.json").is_file():
             _say_paused(args, out, "before the first arm angle")
+        elif not args.resume:
+            print(
+                "\nbrdflab: scan stopped while setting up (calibrating), before the session "
+                "was created; nothing was measured: run the same command again",
+                file=out.err,
+            )
         raise
     with run_:
         s = run_.session
@@ -105,6 +134,7 @@ def run(args, out) -> dict:
                 f"session {s.folder}: plan {s.plan.name}, {total} arm angles, "
                 f"{est['covered']:,} of {est['plan_bins']:,} bins covered, "
                 f"estimated {est['estimated_s']:.0f} s"
+                + (f"; {est['short']:,} bins short of --min-samples" if est.get("short") else "")
             )
         else:
             out.say(f"session {s.folder}: resuming, {run_.done_before} of {total} angles done")
@@ -153,6 +183,7 @@ def _open(args, clock, log):
         plans_folder=args.plans,
         grid=parse_grid(args.grid) if args.grid else None,
         min_samples=args.min_samples,
+        min_gain=args.min_gain,
         exposures=parse_exposures(args.exposures),
         calibration=args.calibration,
         clock=clock,

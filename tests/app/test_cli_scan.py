@@ -214,3 +214,18 @@ def test_an_unfinished_session_needs_resume(tiny_plan, tmp_path, capsys):
     )
     err = one_line_error(capsys, scan_args(tiny_plan, folder))
     assert "add --resume" in err
+
+
+def test_min_gain_stops_the_plan_early_and_says_what_is_short(tiny_plan, tmp_path, capsys):
+    code, res, err = run_json(capsys, scan_args(tiny_plan, tmp_path / "s", "--min-gain", "60"))
+    assert code == 0, err
+    est = res["schedule"]
+    assert est["min_gain"] == 60 and 1 <= res["angles"] < 5  # the full cover takes five
+    assert est["short"] > 0 and res["done"] == res["angles"]
+
+
+def test_bad_planner_options_are_refused_before_the_rig_is_used(tiny_plan, tmp_path, capsys):
+    for option in ("--min-gain", "--min-samples"):
+        err = one_line_error(capsys, scan_args(tiny_plan, tmp_path / "s", option, "0"))
+        assert f"{option[2:].replace('-', '_')} must be a whole number of at least 1" in err
+        assert not (tmp_path / "s").exists()
