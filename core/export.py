@@ -60,7 +60,6 @@ KIND_TABLE = "brdflab-brdf-table"
 PREVIEW_PHI_D_DEG = 90.0
 PREVIEW_THETA_I_DEG = 45.0
 #: Colour of unmeasured bins in the slice preview: mid grey, unlike a black material.
-UNMEASURED_RGB = (70, 70, 78)
 #: θh ticks (degrees) of the slice plot; the axis is the table's square-root index space.
 THETA_H_TICKS_DEG = (2, 10, 20, 45, 90)
 
@@ -264,43 +263,13 @@ def _is_partial(table: TabulatedBrdf) -> bool:
     return not bool(table.measured()[table.grid.valid].all())
 
 
-def slice_rgb8(table: TabulatedBrdf | np.ndarray, *, phi_d: float = np.pi / 2) -> np.ndarray:
-    """The θh × θd slice at ``phi_d`` (radians), log-compressed, as uint8 RGB.
-
-    Parameters
-    ----------
-    table : TabulatedBrdf or ndarray (3, n_th, n_td, n_pd)
-        Values in 1/sr, NaN where unmeasured.
-    phi_d : float, keyword-only
-        Radians; the φd bin holding it.
-
-    Returns
-    -------
-    ndarray (n_th, n_td, 3) uint8
-        One exposure for all channels (keeps the colour); unmeasured bins
-        :data:`UNMEASURED_RGB`, so "no data" differs from a black material.
-    """
-    img = preview.slice_image(table, phi_d=phi_d).astype(np.float64)
-    missing = ~np.all(np.isfinite(img), axis=-1)
-    out = np.empty((*img.shape[:2], 3), dtype=np.uint8)
-    out[:] = UNMEASURED_RGB
-    if missing.all():
-        return out
-    comp = preview.log_compress(img)
-    top = float(np.nanmax(comp)) or 1.0
-    # The log already spreads the decades; an sRGB curve on top would wash them out.
-    lit = np.round(np.clip(np.nan_to_num(comp / top, nan=0.0), 0.0, 1.0) * 255).astype(np.uint8)
-    out[~missing] = lit[~missing]
-    return out
-
-
 def preview_images(table: TabulatedBrdf) -> dict[str, np.ndarray]:
     """The three previews as sRGB uint8 images, keyed ``sphere``, ``slice``, ``polar``.
 
     A partial table (measured bins only) renders its sphere with nearest-bin lookups:
     trilinear ones would spread every hole over its eight neighbours. The slice (at
     :data:`PREVIEW_PHI_D_DEG`) is log-compressed, one bin a block of whole pixels, unmeasured
-    bins grey (:data:`UNMEASURED_RGB`).
+    bins grey (:data:`core.preview.UNMEASURED_RGB`).
 
     Returns
     -------
@@ -308,7 +277,7 @@ def preview_images(table: TabulatedBrdf) -> dict[str, np.ndarray]:
     """
     interpolation = "nearest" if _is_partial(table) else "trilinear"
     sphere = preview.to_srgb8(preview.sphere(table, size=256, interpolation=interpolation))
-    slice8 = slice_rgb8(table, phi_d=np.radians(PREVIEW_PHI_D_DEG))
+    slice8 = preview.slice_rgb8(table, phi_d=np.radians(PREVIEW_PHI_D_DEG))
     k = max(1, 256 // max(slice8.shape[:2]))
     slice8 = np.repeat(np.repeat(slice8, k, axis=0), k, axis=1)
     polar = preview.polar(

@@ -33,6 +33,8 @@ SCALES = ("log", "linear")
 DEFAULT_LIGHT = (np.pi / 4, 3 * np.pi / 4)
 #: Pixels evaluated per call, to bound the memory of large renders.
 CHUNK = 1 << 18
+#: Colour of unmeasured bins in the uint8 previews: "no data" differs from a black material.
+UNMEASURED_RGB = (70, 70, 78)
 
 
 # -- evaluation ---------------------------------------------------------------------------------
@@ -211,6 +213,36 @@ class PolarPlot:
     values: np.ndarray
     scale: str
     image: np.ndarray
+
+
+def slice_rgb8(table: TabulatedBrdf | np.ndarray, *, phi_d: float = np.pi / 2) -> np.ndarray:
+    """The θh × θd slice at ``phi_d`` (radians), log-compressed, as uint8 RGB.
+
+    Parameters
+    ----------
+    table : TabulatedBrdf or ndarray (3, n_th, n_td, n_pd)
+        Values in 1/sr, NaN where unmeasured.
+    phi_d : float, keyword-only
+        Radians; the φd bin holding it.
+
+    Returns
+    -------
+    ndarray (n_th, n_td, 3) uint8
+        One exposure for all channels (keeps the colour); unmeasured bins
+        :data:`UNMEASURED_RGB`, so "no data" differs from a black material.
+    """
+    img = slice_image(table, phi_d=phi_d).astype(np.float64)
+    missing = ~np.all(np.isfinite(img), axis=-1)
+    out = np.empty((*img.shape[:2], 3), dtype=np.uint8)
+    out[:] = UNMEASURED_RGB
+    if missing.all():
+        return out
+    comp = log_compress(img)
+    top = float(np.nanmax(comp)) or 1.0
+    # The log already spreads the decades; an sRGB curve on top would wash them out.
+    lit = np.round(np.clip(np.nan_to_num(comp / top, nan=0.0), 0.0, 1.0) * 255).astype(np.uint8)
+    out[~missing] = lit[~missing]
+    return out
 
 
 def incidence_plane(theta_i: float, theta_o: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

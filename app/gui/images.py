@@ -14,34 +14,12 @@ from PySide6.QtWidgets import QLabel, QVBoxLayout, QWidget
 from core import preview
 from core.brdf import TabulatedBrdf
 
-#: Colour of bins not measured (yet): mid grey, so "no data" differs from "black material".
-UNMEASURED = np.array([70, 70, 78], dtype=np.uint8)
 #: θh ticks (degrees) of slice and plan plots; the axis is the table's √ index space.
 THETA_H_TICKS = (0.5, 2, 5, 10, 20, 30, 45, 60, 90)
 #: Fewer θh labels for narrow axes: roughly evenly spaced in the √-index space.
 THETA_H_TICKS_SPARSE = (0, 5, 20, 45, 90)
 #: HDR frames show this fraction of their bright end and above (three decades).
 HDR_DECADES_FLOOR = 1e-3
-
-
-def slice_rgb8(values: np.ndarray, *, phi_d: float = np.pi / 2) -> np.ndarray:
-    """The θh × θd table at ``phi_d``, log-compressed, sRGB uint8 (n_th, n_td, 3).
-
-    A specular slice spans decades, so :func:`core.preview.log_compress` comes first; one
-    exposure for all channels keeps the colour. Unmeasured bins show :data:`UNMEASURED`.
-    """
-    img = preview.slice_image(values, phi_d=phi_d).astype(np.float64)
-    missing = ~np.all(np.isfinite(img), axis=-1)
-    if np.all(missing):
-        out = np.empty((*img.shape[:2], 3), dtype=np.uint8)
-        out[:] = UNMEASURED
-        return out
-    comp = preview.log_compress(img)
-    top = float(np.nanmax(comp)) or 1.0
-    # The log already spreads the decades evenly; an sRGB curve on top would wash them out.
-    out = np.round(np.clip(np.nan_to_num(comp / top, nan=0.0), 0.0, 1.0) * 255).astype(np.uint8)
-    out[missing] = UNMEASURED
-    return out
 
 
 def sphere_rgb8(brdf: TabulatedBrdf, *, size: int = 192, partial: bool = False) -> np.ndarray:

@@ -23,7 +23,7 @@ from core import merl, preview
 from core.brdf import TabulatedBrdf
 from core.session import Session
 
-from ..images import ImagePane, polar_rgb8, slice_rgb8, sphere_rgb8
+from ..images import ImagePane, polar_rgb8, sphere_rgb8
 from .base import Page
 
 #: What the file list calls each kind of file.
@@ -50,7 +50,7 @@ def export_previews(table: TabulatedBrdf, folder: str | Path, stem: str) -> list
         preview.write_png(
             folder / f"{stem}-sphere.png", sphere_rgb8(table, size=512, partial=partial)
         ),
-        preview.write_png(folder / f"{stem}-slice.png", slice_rgb8(table.values)),
+        preview.write_png(folder / f"{stem}-slice.png", preview.slice_rgb8(table.values)),
         preview.write_png(folder / f"{stem}-polar.png", polar_rgb8(table, size=800)),
     ]
 

@@ -24,13 +24,13 @@ from PySide6.QtWidgets import (
 )
 
 from core import corpus as corpora
-from core import merl, metrics
+from core import merl, metrics, preview
 from core.brdf import TabulatedBrdf
 from core.grid import MERL_GRID, Grid
 from core.plans import Plan
 from core.reconstruct import METHODS, load_methods, reconstruct, sample
 
-from ..images import ImagePane, SlicePane, polar_rgb8, slice_rgb8, sphere_rgb8
+from ..images import ImagePane, SlicePane, polar_rgb8, sphere_rgb8
 from ..state import AppState
 from ..workers import WorkerPool
 from .base import Page
@@ -121,7 +121,7 @@ def reconstruct_job(
         "result": result,
         "seconds": seconds,
         "sphere": sphere_rgb8(result, size=256),
-        "slice": slice_rgb8(result.values),
+        "slice": preview.slice_rgb8(result.values),
         "polar": polar_rgb8(result),
         "metrics": None,
     }

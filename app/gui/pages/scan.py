@@ -23,9 +23,10 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
+from core import preview
 from core.brdf import TabulatedBrdf
 
-from ..images import ImagePane, SlicePane, slice_rgb8, sphere_rgb8
+from ..images import ImagePane, SlicePane, sphere_rgb8
 from ..scan_source import DEFAULT_MATERIAL, ScanEvent, ScanSource, make_source
 from ..state import AppState
 from ..workers import Worker, WorkerPool
@@ -38,7 +39,7 @@ PREVIEW_MS = 400
 def render_preview(values: np.ndarray, size: int = 192) -> tuple[np.ndarray, np.ndarray]:
     """Slice and lit sphere of a table still filling (worker-safe)."""
     table = TabulatedBrdf(values)
-    return slice_rgb8(values), sphere_rgb8(table, size=size, partial=True)
+    return preview.slice_rgb8(values), sphere_rgb8(table, size=size, partial=True)
 
 
 def format_eta(seconds: float | None) -> str:
