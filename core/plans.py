@@ -129,6 +129,9 @@ def load(path: str | os.PathLike) -> Plan:
     path = Path(path)
     if not path.is_file():
         raise FormatError(f"{path}: no such plan file")
+    if not zipfile.is_zipfile(path):
+        # np.load would take other bytes for a pickle and say so, which misleads.
+        raise FormatError(f"{path}: not a plan file (not an .npz archive)")
     try:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}

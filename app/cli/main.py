@@ -78,7 +78,11 @@ def _version() -> str:
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    parser = build_parser()
+    try:
+        parser = build_parser()  # imports every command: seconds on a loaded machine
+    except KeyboardInterrupt:
+        print("brdflab: interrupted", file=sys.stderr)
+        return 130
     if not argv:
         argv = ["gui"]
     try:

@@ -76,3 +76,14 @@ def test_atomic_write_replaces_whole_and_names_the_target(tmp_path):
 def test_grid_refuses_sizes_a_file_header_could_not_hold():
     with pytest.raises(ValueError, match=r"1\.\.4096"):
         Grid(5000, 1, 1)
+
+
+def test_ctrl_c_while_the_commands_load_is_one_line(monkeypatch, capsys):
+    from app.cli import main as cli
+
+    def interrupted():
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "build_parser", interrupted)
+    assert cli.main(["info", "x.binary"]) == 130
+    assert capsys.readouterr().err == "brdflab: interrupted\n"

@@ -37,7 +37,7 @@ def test_bad_plans_are_refused(tmp_path, small_grid):
         plans.Plan("x", "dense", small_grid, bins=[small_grid.size])
     junk = tmp_path / "junk.npz"
     junk.write_bytes(b"not a zip")
-    with pytest.raises(FormatError, match="not a plan file"):
+    with pytest.raises(FormatError, match=r"not a plan file \(not an \.npz archive\)"):
         plans.load(junk)
     np.savez(tmp_path / "other.npz", a=np.arange(3))
     with pytest.raises(FormatError, match="missing bins"):
