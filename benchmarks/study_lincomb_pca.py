@@ -1,9 +1,12 @@
 """Study: linear combination (Matusik et al. 2003 §7) and log-mapped PCA (Nielsen et al. 2015)
 on the paper's four held-out materials, against the number of samples and with noise.
 
-Builds (once) a full-resolution corpus of the shared Neural-BRDF zip without the four test
-materials, decodes the test materials, and for each method and sample count: builds a plan,
-samples each material at it (optionally with multiplicative noise), reconstructs and compares.
+Linear combination: the paper's model (``materials``) and the per-channel combination of all
+corpus tables (``tables``), each with the energy or the leverage draw, and both models' bounds
+(least squares over every row). Builds (once) a full-resolution corpus of the shared
+Neural-BRDF zip without the four test materials, decodes the test materials, and for each
+method and sample count: builds a plan, samples each material at it (optionally with
+multiplicative noise), reconstructs and compares.
 Prints a table; writes nothing unless ``--out FILE.json`` is given.
 
     .venv/bin/python benchmarks/study_lincomb_pca.py --corpus /tmp/corpus96
@@ -35,16 +38,49 @@ PAPER = {
 }  # linear combination from 800 samples, %
 
 
-def oracle(corp, truths) -> dict[str, float]:
-    """Best possible linear combination: least squares over every row (relative RMS)."""
-    A = np.asarray(corp.values).reshape(len(corp), -1)
-    G = A.astype(np.float64) @ A.T.astype(np.float64)
-    out = {}
-    for name, t in truths.items():
-        v = np.nan_to_num(t.values).reshape(-1)
-        c = np.linalg.lstsq(G, A @ v, rcond=None)[0]
-        est = t.with_values(np.where(t.grid.valid, lincomb.combine(corp, c), np.nan))
-        out[name] = metrics.relative_rms(est, t)
+def oracles(corp, truths, *, chunk: int = 1 << 16) -> dict[str, dict[str, float]]:
+    """Best possible fits, least squares over *every* row, of both models (relative RMS).
+
+    One chunked float64 pass gathers the Gram matrix G of the 3·M tables over the valid bins and
+    their products h with each truth channel; the error of coefficients W (3, 3·M) is then
+    Σ_o (W_o G W_o − 2 W_o h_o + ‖t_o‖²) without forming any table.
+    """
+    flat = corp.values.reshape(3 * len(corp), -1)
+    valid = corp.grid.valid.ravel()
+    T = {k: np.nan_to_num(t.values).reshape(3, -1) for k, t in truths.items()}
+    p = flat.shape[0]
+    G = np.zeros((p, p))
+    h = {k: np.zeros((3, p)) for k in T}
+    tt = {k: np.zeros(3) for k in T}
+    for s in range(0, flat.shape[1], chunk):
+        B = np.array(flat[:, s : s + chunk], dtype=np.float64)
+        B[:, ~valid[s : s + chunk]] = 0.0
+        G += B @ B.T
+        for k, t in T.items():
+            h[k] += t[:, s : s + chunk] @ B.T
+            tt[k] += np.sum(t[:, s : s + chunk] ** 2, axis=1)
+
+    def err(k, W):
+        e = sum(W[o] @ G @ W[o] - 2 * W[o] @ h[k][o] + tt[k][o] for o in range(3))
+        return float(np.sqrt(max(e, 0.0) / tt[k].sum()))
+
+    # Solved for unit-norm tables (materials), so the rcond cut does not depend on brightness.
+    nt = np.sqrt(np.diag(G))
+    nt = np.where(nt > 0, nt, 1.0)
+    Gn = G / np.outer(nt, nt)
+    Gm = sum(G[c::3, c::3] for c in range(3))  # shared coefficients: Σ_c of the channel Grams
+    nm = np.sqrt(np.diag(Gm))
+    nm = np.where(nm > 0, nm, 1.0)
+    out: dict[str, dict[str, float]] = {"materials": {}, "tables": {}}
+    for k in T:
+        rhs = sum(h[k][o][o::3] for o in range(3)) / nm
+        c = np.linalg.lstsq(Gm / np.outer(nm, nm), rhs, rcond=1e-12)[0] / nm
+        W = np.zeros((3, p))
+        for o in range(3):
+            W[o, o::3] = c
+        out["materials"][k] = err(k, W)
+        W = np.stack([np.linalg.lstsq(Gn, h[k][o] / nt, rcond=1e-12)[0] / nt for o in range(3)])
+        out["tables"][k] = err(k, W)
     return out
 
 
@@ -53,7 +89,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--zip", default=str(corpus_mod.SHARED_NBRDF_ZIP))
     ap.add_argument("--corpus", default="/tmp/corpus96", help="built here if missing")
     ap.add_argument("--lincomb-n", default="100,200,400,800")
-    ap.add_argument("--pca-n", default="20,50,100,200,400", help="bins (3 samples each)")
+    ap.add_argument(
+        "--lincomb-models",
+        default="materials:energy,materials:leverage,tables:leverage",
+        help="MODEL:SAMPLING pairs of the lincomb rows (core.lincomb.MODELS, SAMPLINGS)",
+    )
+    ap.add_argument(
+        "--pca-n", default="20,50,100,200,400", help="bins (3 samples each); empty: no PCA"
+    )
     ap.add_argument("--noise", default="0,0.02")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--out", type=Path, help="write the rows as JSON here")
@@ -88,28 +131,46 @@ def main(argv: list[str] | None = None) -> int:
             )
 
     noises = [float(x) for x in args.noise.split(",")]
-    timings = {}
-    best = oracle(corp, truths)
-    for name in TESTS:
-        rows.append(
-            {
-                "method": "lincomb-oracle",
-                "samples": 0,
-                "noise": 0.0,
-                "material": name,
-                "relative_rms": best[name],
-            }
-        )
-    for n in (int(x) for x in args.lincomb_n.split(",")):
-        t = time.perf_counter()
-        plan = lincomb.build_plan(corp, n, rng=np.random.default_rng(args.seed), name=f"lc{n}")
-        timings[f"lincomb plan n={n}"] = time.perf_counter() - t
-        for noise in noises:
-            evaluate("lincomb", plan, n, noise)
+    timings: dict[str, float] = {}
     t = time.perf_counter()
-    pca.basis(corp)
-    timings["pca basis"] = time.perf_counter() - t
-    for n in (int(x) for x in args.pca_n.split(",")):
+    best = oracles(corp, truths)
+    timings["oracles (one pass)"] = time.perf_counter() - t
+    for model, errs in best.items():
+        for name in TESTS:
+            rows.append(
+                {
+                    "method": f"oracle-{model}",
+                    "samples": 0,
+                    "noise": 0.0,
+                    "material": name,
+                    "relative_rms": errs[name],
+                }
+            )
+    for spec in args.lincomb_models.split(","):
+        model, sampling = spec.split(":")
+        # The energy draw from a 200,000-row pool reproduces the plans of the first study.
+        pool = 200_000 if (model, sampling) == ("materials", "energy") else None
+        for n in (int(x) for x in args.lincomb_n.split(",")):
+            t = time.perf_counter()
+            plan = lincomb.build_plan(
+                corp,
+                n,
+                model=model,
+                sampling=sampling,
+                pool=pool,
+                rng=np.random.default_rng(args.seed),
+                name=f"lc{n}",
+            )
+            timings[f"lincomb {model}/{sampling} plan n={n}"] = time.perf_counter() - t
+            for noise in noises:
+                # The default model and draw keep the label plot_study.py colours.
+                default = (model, sampling) == ("tables", "leverage")
+                evaluate("lincomb" if default else f"lincomb-{model}-{sampling}", plan, n, noise)
+    if args.pca_n:
+        t = time.perf_counter()
+        pca.basis(corp)
+        timings["pca basis"] = time.perf_counter() - t
+    for n in (int(x) for x in args.pca_n.split(",") if x):
         t = time.perf_counter()
         plan = pca.build_plan(corp, n, rng=np.random.default_rng(args.seed))
         timings[f"pca plan n={n} bins"] = time.perf_counter() - t
@@ -117,12 +178,12 @@ def main(argv: list[str] | None = None) -> int:
             evaluate("pca", plan, 3 * n, noise)
 
     print(
-        f"{'method':15s} {'samples':>7s} {'noise':>5s} "
+        f"{'method':26s} {'samples':>7s} {'noise':>5s} "
         + " ".join(f"{n[:14]:>14s}" for n in TESTS)
         + f" {'median':>7s}  (relative RMS %; cosine-weighted %; log RMSE)"
     )
     print(
-        f"{'paper lincomb':15s} {800:7d} {0:5.2f} "
+        f"{'paper lincomb':26s} {800:7d} {0:5.2f} "
         + " ".join(f"{PAPER[n]:14.2f}" for n in TESTS)
         + f" {np.median(list(PAPER.values())):7.2f}"
     )
@@ -132,7 +193,7 @@ def main(argv: list[str] | None = None) -> int:
     for key in keys:
         sel = {r["material"]: r for r in rows if (r["method"], r["samples"], r["noise"]) == key}
         rel = [sel[n]["relative_rms"] * 100 for n in TESTS]
-        line = f"{key[0]:15s} {key[1]:7d} {key[2]:5.2f} " + " ".join(f"{v:14.2f}" for v in rel)
+        line = f"{key[0]:26s} {key[1]:7d} {key[2]:5.2f} " + " ".join(f"{v:14.2f}" for v in rel)
         line += f" {np.median(rel):7.2f}"
         if "log_rmse" in sel[TESTS[0]]:
             cw = [sel[n]["cosine_weighted_rms"] * 100 for n in TESTS]
@@ -148,9 +209,9 @@ def main(argv: list[str] | None = None) -> int:
         **timings,
         **{f"{m} reconstruct (median)": np.median(t) for m, t in rec.items()},
     }.items():
-        print(f"{k:32s} {v:7.2f} s")
+        print(f"{k:40s} {v:7.2f} s")
     print(
-        f"peak memory (max RSS)            "
+        f"{'peak memory (max RSS)':40s} "
         f"{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6:7.2f} GB"
     )
     if args.out:

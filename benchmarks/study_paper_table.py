@@ -6,8 +6,9 @@ from the CWB plan's samples, and (when those methods exist) linear combination f
 800-point plan and our PCA method — in all three metrics, beside the paper's numbers.
 Then the error against the plan size (CWB precision 2-8 %), and with 1-3 % noise.
 
-Run: ``.venv/bin/python benchmarks/study_paper_table.py [--work DIR]`` (~15 min on 2 cores;
-the corpus, analyses and plans are cached in DIR, default /tmp/brdflab-study).
+Run: ``.venv/bin/python benchmarks/study_paper_table.py [--work DIR]`` (~15 min on 2 cores,
+plus ~15 min once for the corpus residuals of ``--outside prior``; the corpus, analyses,
+residuals and plans are cached in DIR, default /tmp/brdflab-study).
 Prints markdown tables; writes nothing into the repository.
 """
 
@@ -22,7 +23,7 @@ import numpy as np
 
 from core import corpus as corpora
 from core import cwb_solve, metrics, nbrdf, plans
-from core.cwb import CwbAnalysis, analyze_many, project
+from core.cwb import CwbAnalysis, analyze_many, project, residual_stats
 from core.reconstruct import reconstruct, sample
 
 ZIP = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "merl_nbrdf.zip"
@@ -36,9 +37,17 @@ PAPER = {  # % relative error, section 8: representation, CWB, pull-push, linear
 PRECISIONS = (0.02, 0.03, 0.05, 0.08)
 
 
-def cwb_plans(work: Path, c: corpora.Corpus) -> dict[float, tuple[CwbAnalysis, plans.Plan]]:
+def cwb_plans(
+    work: Path, c: corpora.Corpus, positions: str, outside: str, precisions: tuple[float, ...]
+) -> dict[float, tuple[CwbAnalysis, plans.Plan]]:
+    """The CWB analyses and plans at each precision, cached in ``work``.
+
+    ``cwb-P.npz``: the paper's plans (centre positions, no prior; they hold the analyses'
+    indices). ``score-P.npy`` / ``prior-P.npy``: the corpus residual energy and mean
+    (``core.cwb.residual_stats``); ``cwb-POSITIONS-OUTSIDE-P.npz`` the plans built with them.
+    """
     out = {}
-    missing = [p for p in PRECISIONS if not (work / f"cwb-{p:g}.npz").is_file()]
+    missing = [p for p in precisions if not (work / f"cwb-{p:g}.npz").is_file()]
     if missing:
         t = time.perf_counter()
         analyses = analyze_many(
@@ -55,7 +64,7 @@ def cwb_plans(work: Path, c: corpora.Corpus) -> dict[float, tuple[CwbAnalysis, p
             cwb_solve.build_plan(a, name=f"cwb-{a.precision:g}").save(
                 work / f"cwb-{a.precision:g}.npz"
             )
-    for p in PRECISIONS:
+    for p in precisions:
         plan = plans.load(work / f"cwb-{p:g}.npz")
         a = CwbAnalysis(
             plan.data["cwb_indices"],
@@ -68,6 +77,30 @@ def cwb_plans(work: Path, c: corpora.Corpus) -> dict[float, tuple[CwbAnalysis, p
             "haar",
         )
         out[p] = (a, plan)
+    if positions == "centre" and outside == "zero":
+        return out
+    missing = [p for p in precisions if not (work / f"prior-{p:g}.npy").is_file()]
+    if missing:
+        t = time.perf_counter()
+        stats = residual_stats(
+            ((n, c.values[i]) for i, n in enumerate(c.names)), [out[p][0] for p in missing]
+        )
+        print(f"  corpus residuals at {len(missing)} precisions: {time.perf_counter() - t:.0f} s")
+        for p, (energy, mean) in zip(missing, stats, strict=True):
+            np.save(work / f"score-{p:g}.npy", energy.astype(np.float32))
+            np.save(work / f"prior-{p:g}.npy", mean.astype(np.float32))
+    for p in precisions:
+        path = work / f"cwb-{positions}-{outside}-{p:g}.npz"
+        if not path.is_file():
+            score = np.load(work / f"score-{p:g}.npy").astype(np.float64)
+            prior = np.load(work / f"prior-{p:g}.npy").astype(np.float64)
+            cwb_solve.build_plan(
+                out[p][0],
+                name=path.stem,
+                score=score if positions == "corpus" else None,
+                prior=prior if outside == "prior" else None,
+            ).save(path)
+        out[p] = (out[p][0], plans.load(path))
     return out
 
 
@@ -79,13 +112,35 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--work", default="/tmp/brdflab-study", type=Path)
     ap.add_argument("--out", type=Path, help="also write the rows as JSON (for plot_study.py)")
+    ap.add_argument(
+        "--positions",
+        choices=("corpus", "centre"),
+        default="centre",
+        help="CWB sample positions: box centres (default) or the least corpus residual "
+        "energy (core.cwb.residual_energy)",
+    )
+    ap.add_argument(
+        "--outside",
+        choices=("prior", "zero"),
+        default="prior",
+        help="what the CWB solve assumes outside the CWB: the corpus's mean residual "
+        "(default; core.cwb.residual_mean) or 0 (the paper)",
+    )
+    ap.add_argument(
+        "--precisions",
+        default=",".join(f"{p:g}" for p in PRECISIONS),
+        help="CWB precisions to sweep, comma-separated (must include 0.03)",
+    )
     args = ap.parse_args()
     args.work.mkdir(parents=True, exist_ok=True)
     cdir = args.work / "corpus"
     if not (cdir / "corpus.json").is_file():
         corpora.build(f"nbrdf:{ZIP}", cdir, exclude=TEST)
     c = corpora.load(cdir)
-    cwb = cwb_plans(args.work, c)
+    precisions = tuple(float(p) for p in args.precisions.split(","))
+    if 0.03 not in precisions:
+        ap.error("--precisions must include 0.03 (the table's plan)")
+    cwb = cwb_plans(args.work, c, args.positions, args.outside, precisions)
     analysis, plan = cwb[0.03]
     truths = {net.name: nbrdf.decode(net) for net in nbrdf.iter_networks(ZIP, TEST)}
 

@@ -8,7 +8,7 @@ Common Wavelet Basis (CWB): a sorted array of flat coefficient indices.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -270,3 +270,108 @@ def project(values: np.ndarray, cwb: CwbAnalysis) -> np.ndarray:
         coeffs[~mask] = 0.0
         out[c] = transform.inverse(coeffs)[: grid.n_th, : grid.n_td, : grid.n_pd]
     return from_domain(out, grid, cwb.domain)
+
+
+def _residuals(
+    brdfs: Iterable[tuple[str, np.ndarray]], analyses: list[CwbAnalysis]
+) -> Iterator[tuple[int, np.ndarray, float]]:
+    """For every table (material, channel) and analysis k: (k, r = f − project(f), ‖f‖²).
+
+    One forward transform per table serves every analysis; all-zero tables are skipped.
+    """
+    first = analyses[0]
+    grid, n = first.grid, first.n
+    if any(
+        (a.grid, a.n, a.domain, a.wavelet) != (grid, n, first.domain, first.wavelet)
+        for a in analyses
+    ):
+        raise ValueError("the analyses must share one grid, domain and wavelet")
+    transform = Transform(n, first.wavelet)
+    masks = [a.mask() for a in analyses]
+    for _, values in brdfs:
+        for channel in to_domain(values, grid, first.domain):
+            energy = float(np.sum(channel.astype(np.float64) ** 2))
+            if energy == 0.0:
+                continue  # an all-zero table says nothing about the corpus's residual
+            coeffs = transform.forward(embed(channel, n))
+            for k, mask in enumerate(masks):
+                kept = np.where(mask, coeffs, np.float32(0.0))
+                approx = transform.inverse(kept)[: grid.n_th, : grid.n_td, : grid.n_pd]
+                yield k, (channel - approx).astype(np.float64), energy
+
+
+def residual_energy(brdfs: Iterable[tuple[str, np.ndarray]], cwb: CwbAnalysis) -> np.ndarray:
+    """Where the corpus has energy outside the CWB: ``Σ_m,c r_mc(x)² / ‖f_mc‖²``.
+
+    ``r_mc = f_mc − project(f_mc)`` is what the CWB cannot represent of material m,
+    channel c (in the analysis domain). A CWB plan that reads a box's mean off one bin
+    errs by ``r`` at that bin, so :func:`core.cwb_solve.select_rows` can sample where this
+    is least. Each table is normalised by its energy, as the relative error is.
+
+    Parameters
+    ----------
+    brdfs : iterable of (name, values)
+        ``values`` of shape (3, n_th, n_td, n_pd) in 1/sr on ``cwb.grid`` (NaN allowed).
+    cwb : CwbAnalysis
+
+    Returns
+    -------
+    ndarray of float64, shape ``cwb.grid.shape``; 0 at invalid bins.
+    """
+    return residual_stats(brdfs, [cwb])[0][0]
+
+
+def residual_mean(brdfs: Iterable[tuple[str, np.ndarray]], cwb: CwbAnalysis) -> np.ndarray:
+    """The corpus's mean part outside the CWB, per unit norm: ``mean_m,c r_mc / ‖f_mc‖``.
+
+    The CWB solve takes a material's part outside the CWB to be this prior, scaled to the
+    material, rather than 0 (:func:`core.cwb_solve.build_plan`, ``prior``). Parameters and
+    result as :func:`residual_energy`.
+
+    Projection onto the CWB is linear, so the mean residual is the residual of the mean
+    normalised table: one pass that only sums the corpus, then one transform (not one per
+    table, as :func:`residual_stats` needs for the energy).
+    """
+    grid, n = cwb.grid, cwb.n
+    total = np.zeros(grid.shape)
+    tables = 0
+    for _, values in brdfs:
+        for channel in to_domain(values, grid, cwb.domain):
+            channel = channel.astype(np.float64)
+            energy = float(np.sum(channel**2))
+            if energy == 0.0:
+                continue  # an all-zero table says nothing about the corpus's residual
+            total += channel / np.sqrt(energy)
+            tables += 1
+    mean = total / max(tables, 1)
+    transform = Transform(n, cwb.wavelet)
+    coeffs = transform.forward(embed(mean.astype(np.float32), n))
+    kept = np.where(cwb.mask(), coeffs, np.float32(0.0))
+    approx = transform.inverse(kept)[: grid.n_th, : grid.n_td, : grid.n_pd]
+    out = mean - approx.astype(np.float64)
+    out[~grid.valid] = 0.0
+    return out
+
+
+def residual_stats(
+    brdfs: Iterable[tuple[str, np.ndarray]], analyses: list[CwbAnalysis]
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(:func:`residual_energy`, :func:`residual_mean`) for each analysis, in one pass.
+
+    The analyses must share grid, domain and wavelet (e.g. :func:`analyze_many`'s).
+    """
+    grid = analyses[0].grid
+    energy = [np.zeros(grid.shape) for _ in analyses]
+    mean = [np.zeros(grid.shape) for _ in analyses]
+    tables = np.zeros(len(analyses))
+    for k, r, e in _residuals(brdfs, analyses):
+        energy[k] += r**2 / e
+        mean[k] += r / np.sqrt(e)
+        tables[k] += 1
+    out = []
+    for k in range(len(analyses)):
+        mean[k] /= max(tables[k], 1.0)
+        energy[k][~grid.valid] = 0.0
+        mean[k][~grid.valid] = 0.0
+        out.append((energy[k], mean[k]))
+    return out

@@ -24,9 +24,13 @@ Solving
 -------
 ``H`` has one row per point (a bin, or a box mean for the free rows) and one column
 per CWB coefficient; entries are Haar basis values, ~|levels|·7 per row at most.
-``scipy.sparse.linalg.splu`` factors it once for the three channels. Coefficients
-outside the CWB are zero; the inverse transform gives the full table. Optionally the
-coarsest levels (0–2) come from a 16³ collapse of the samples, as the paper does.
+``scipy.sparse.linalg.splu`` factors it once for the three channels. The paper takes the
+coefficients outside the CWB to be zero, so the samples' part outside the CWB aliases
+into the solved ones (that, not the sample positions, is most of the error above the
+representation's). By default the solve instead subtracts a corpus prior of that part
+(:func:`core.cwb.residual_mean`, scaled to the channel) from the samples and adds it to
+the result. The inverse transform gives the full table. Optionally the coarsest levels
+(0–2) come from a 16³ collapse of the samples, as the paper does.
 """
 
 from __future__ import annotations
@@ -149,15 +153,39 @@ def _pick(rows: np.ndarray, order: list[list[int]], r: int) -> list[int]:
     return chosen
 
 
-def _centre_sample(valid: np.ndarray, lev: int, pos: tuple[int, int, int], n: int) -> tuple:
-    """A valid bin inside box ``pos`` of level ``lev``, nearest its centre."""
+def _box_sample(
+    valid: np.ndarray, score: np.ndarray | None, lev: int, pos: tuple[int, int, int], n: int
+) -> tuple:
+    """The valid bin of box ``pos`` (level ``lev``) with the least ``score``, as a voxel triple.
+
+    ``score`` (n, n, n) or None (then every bin ties). Ties go to the bin nearest the box
+    centre, then to the first in C order, so the choice is deterministic.
+    """
     side = n >> lev
     lo = np.array(pos) * side
-    sub = valid[lo[0] : lo[0] + side, lo[1] : lo[1] + side, lo[2] : lo[2] + side]
-    centre = (side - 1) / 2.0
-    idx = np.argwhere(sub)
-    best = idx[np.argmin(np.sum((idx - centre) ** 2, axis=1))]
+    box = tuple(slice(a, a + side) for a in lo)
+    idx = np.argwhere(valid[box])
+    dist = np.sum((idx - (side - 1) / 2.0) ** 2, axis=1)
+    if score is None:
+        best = idx[np.argmin(dist)]
+    else:
+        s = score[box][tuple(idx.T)]
+        best = idx[np.lexsort((dist, s))[0]]
     return tuple(int(v) for v in lo + best)
+
+
+def _score_cube(score: np.ndarray | None, grid: Grid, n: int) -> np.ndarray | None:
+    """``score`` (grid.shape) placed in the corner of an (n, n, n) cube, or None."""
+    if score is None:
+        return None
+    score = np.asarray(score, dtype=np.float64)
+    if score.shape != grid.shape:
+        raise ConfigError(f"the sample score has shape {score.shape}, the grid {grid.shape}")
+    if not np.all(np.isfinite(score[grid.valid])):
+        raise ConfigError("the sample score must be finite at every valid bin")
+    cube = np.zeros((n, n, n))
+    cube[: grid.n_th, : grid.n_td, : grid.n_pd] = score
+    return cube
 
 
 def select_rows(
@@ -165,6 +193,7 @@ def select_rows(
     *,
     progress: Callable[[int], None] | None = None,
     measurable: np.ndarray | None = None,
+    score: np.ndarray | None = None,
 ) -> CwbRows:
     """Choose one independent equation per CWB coefficient (module notes).
 
@@ -176,6 +205,12 @@ def select_rows(
     measurable : ndarray of bool, shape ``grid.shape``, keyword-only
         Bins a rig can measure (default: every valid bin). Bins outside it are treated like
         invalid ones (known zeros), so use it with an analysis of tables that are 0 there.
+    score : ndarray, shape ``grid.shape``, keyword-only
+        Where to sample inside a box without CWB content: the valid bin of least score
+        (:func:`core.cwb.residual_energy`, the corpus's energy outside the CWB, puts it
+        where the box's mean is best read off one bin). Default: the bin nearest the box
+        centre. On the shared MERL set the two measured the same (1.36 % against 1.35 %;
+        docs/reconstruction.md), so the centre stays the default.
 
     Returns
     -------
@@ -191,6 +226,7 @@ def select_rows(
     boxes = _detail_boxes(indices, n)
     content = _content(boxes, levels)
     valid = _valid_pyramid(cwb.grid, n, levels, measurable)
+    score_cube = _score_cube(score, cwb.grid, n)
     rows_level: list[int] = []
     rows_pos: list[tuple[int, int, int]] = []
     rows_measured: list[bool] = []
@@ -228,7 +264,7 @@ def select_rows(
                     voxel = (
                         child
                         if child_lev == levels
-                        else _centre_sample(valid[levels], child_lev, child, n)
+                        else _box_sample(valid[levels], score_cube, child_lev, child, n)
                     )
                     rows_level.append(levels)
                     rows_pos.append(voxel)
@@ -292,13 +328,18 @@ def build_plan(
     name: str = "cwb",
     meta: dict | None = None,
     measurable: np.ndarray | None = None,
+    score: np.ndarray | None = None,
+    prior: np.ndarray | None = None,
 ) -> Plan:
     """A CWB plan: the measured rows' bins, plus what the solve needs in ``plan.data``.
 
-    ``measurable`` restricts the measured rows to the bins a rig reaches
-    (:func:`select_rows`).
+    ``measurable`` restricts the measured rows to the bins a rig reaches, and ``score``
+    (:func:`core.cwb.residual_energy`) places them where the corpus says a box is best read
+    off one bin; without it, at box centres (:func:`select_rows`). ``prior``
+    (:func:`core.cwb.residual_mean`, shape ``grid.shape``, analysis domain, per unit table
+    norm) is stored for the solve: what it assumes outside the CWB instead of 0.
     """
-    rows = select_rows(cwb, measurable=measurable)
+    rows = select_rows(cwb, measurable=measurable, score=score)
     n = cwb.n
     indices = np.union1d([0], cwb.indices)
     meas = rows.pos[rows.measured]
@@ -310,12 +351,19 @@ def build_plan(
         "row_pos": rows.pos,
         "row_measured": rows.measured,
     }
+    if prior is not None:
+        prior = np.asarray(prior, dtype=np.float32)
+        if prior.shape != cwb.grid.shape or not np.all(np.isfinite(prior)):
+            raise ConfigError(f"the CWB prior must be finite, of shape {cwb.grid.shape}")
+        data["prior"] = np.where(cwb.grid.valid, prior, np.float32(0.0))
     info = {
         "cwb_size": int(indices.size),
         "free_rows": int((~rows.measured).sum()),
         "domain": cwb.domain,
         "wavelet": cwb.wavelet,
         "precision": cwb.precision,
+        "positions": "centre" if score is None else "score",
+        "prior": prior is not None,
         "level_sizes": {str(k): v for k, v in cwb.level_sizes().items()},
         **(meta or {}),
     }
@@ -356,12 +404,21 @@ def collapse_low_levels(
     return coarse[:h, :h, :h] * float(cell) ** 1.5
 
 
+def _inverse(coeffs: np.ndarray, indices: np.ndarray, n: int) -> np.ndarray:
+    """The (n, n, n) table of CWB coefficients ``coeffs`` at flat ``indices`` (0 elsewhere)."""
+    cube = np.zeros(n**3, dtype=np.float32)
+    cube[indices] = coeffs
+    return ihaar3(cube.reshape((n,) * 3))
+
+
 @method("cwb")
 def cwb_method(
     measured: TabulatedBrdf,
     *,
     plan: Plan | None = None,
     low_levels: str = "solve",
+    outside: str = "prior",
+    prior_weight: float = 0.5,
     **_: Any,
 ) -> TabulatedBrdf:
     """Reconstruct from a CWB plan's measured bins by the sparse solve (module notes).
@@ -374,11 +431,24 @@ def cwb_method(
         A plan from :func:`build_plan`.
     low_levels : {"solve", "collapse"}, keyword-only
         Take levels 0–2 from the solve, or from a 16³ collapse of the samples (the paper).
+    outside : {"prior", "zero"}, keyword-only
+        What the coefficients outside the CWB are taken to be. ``prior``: the plan's corpus
+        prior (``plan.data["prior"]``, :func:`core.cwb.residual_mean`) scaled by each
+        channel's norm from a first solve; plans without one fall back to ``zero``, the
+        paper's choice.
+    prior_weight : float, keyword-only
+        Shrinks the prior toward 0. On the shared MERL set's 3 % plan, 0.5 lowers the median
+        relative RMS from 1.35 % to 1.21 % (1.0: 1.12 %) but raises the cosine-weighted RMS
+        from 3.50 % to 3.75 % (1.0: 5.70 %) and the log-RMSE (docs/reconstruction.md).
     """
     if plan is None:
         raise ConfigError("the cwb method needs its plan (--plan)")
     if low_levels not in ("solve", "collapse"):
         raise ConfigError(f"low_levels must be solve or collapse, got {low_levels!r}")
+    if outside not in ("prior", "zero"):
+        raise ConfigError(f"outside must be prior or zero, got {outside!r}")
+    if not 0.0 <= prior_weight <= 1.0:
+        raise ConfigError(f"prior_weight must be in [0, 1], got {prior_weight}")
     rows, indices, n, domain = _plan_parts(plan)
     grid = measured.grid
     if grid != plan.grid:
@@ -394,19 +464,33 @@ def cwb_method(
     out = np.empty((3, *grid.shape))
     rhs = np.zeros(rows.level.size)
     low = np.flatnonzero(np.max(np.unravel_index(indices, (n, n, n)), axis=0) < 8)
+    prior = plan.data.get("prior") if outside == "prior" else None
+    if prior is not None:
+        # The samples minus the prior's share of them: what the CWB part must explain.
+        rhs[rows.measured] = prior[meas[:, 0], meas[:, 1], meas[:, 2]]
+        prior_coeffs = lu.solve(rhs)
     for c in range(3):
         rhs[:] = 0.0
         rhs[rows.measured] = mapped[c]
         coeffs = lu.solve(rhs)
+        scale = 0.0
+        if prior is not None:
+            # The prior is per unit norm; the first solve gives this channel's norm.
+            first = _inverse(coeffs, indices, n)[: grid.n_th, : grid.n_td, : grid.n_pd]
+            scale = float(np.sqrt(np.sum(first[grid.valid].astype(np.float64) ** 2)))
+            scale *= prior_weight
+            coeffs = coeffs - scale * prior_coeffs
         if low_levels == "collapse":
             coarse = collapse_low_levels(mapped[c], rows, n, grid)
             li, lj, lk = np.unravel_index(indices[low], (n, n, n))
             coeffs[low] = coarse[li, lj, lk]
-        cube = np.zeros(n**3, dtype=np.float32)
-        cube[indices] = coeffs
-        full = ihaar3(cube.reshape((n,) * 3))
-        out[c] = full[: grid.n_th, : grid.n_td, : grid.n_pd]
+        out[c] = _inverse(coeffs, indices, n)[: grid.n_th, : grid.n_td, : grid.n_pd]
+        if prior is not None:
+            out[c] += scale * prior
     values = from_domain(out, grid, domain)
     if domain == "linear":
         values = np.maximum(values, 0.0)  # ringing below zero is not a reflectance
-    return TabulatedBrdf(values, name=measured.name, meta={"low_levels": low_levels})
+    meta = {"low_levels": low_levels, "outside": "prior" if prior is not None else "zero"}
+    if prior is not None:
+        meta["prior_weight"] = prior_weight
+    return TabulatedBrdf(values, name=measured.name, meta=meta)

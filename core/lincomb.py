@@ -1,17 +1,33 @@
 """A new BRDF as a linear combination of corpus BRDFs (Matusik et al. 2003, section 7).
 
-Rows of the corpus matrix P are constraints — one (bin, channel) each, numbered
-``row = channel · grid.size + bin`` — and columns are corpus materials. A plan picks ``n``
-rows X; the coefficients are the least-squares solution of X c ≈ b from the ``n`` measured
-values b, and the estimate is P c over the whole table. Rows are chosen by greedy swaps that
-lower the condition number (largest over smallest eigenvalue) of XᵀX.
+Rows are constraints — one (bin, channel) each, numbered ``row = channel · grid.size + bin``.
+A plan picks ``n`` rows; the coefficients are fitted to the ``n`` measured values and the
+estimate is the combination over the whole table. Two models (:data:`MODELS`, recorded in the
+plan's ``meta["model"]``, which ``evaluate`` and ``reconstruct`` follow):
 
-Row scaling matters (REFERENCE.md): on raw values the criterion chases the specular peak.
-:data:`SCALINGS` are the ways rows can be scaled before conditioning is judged; ``"unit"``
-(every row scaled to unit norm across the corpus, so a constraint counts by its *shape*
-across materials, not its magnitude) measured best on the held-out MERL materials
-(``docs/study-lincomb-pca.md``). The fit can use the same scaling (``weighting="unit"``):
-a row-weighted least squares in which the peak rows do not dominate.
+- ``"materials"`` (the paper's): one coefficient per corpus material, shared by R, G, B;
+  f_o = Σₘ cₘ Pₘ,ₒ, fitted by the pseudo-inverse (ridge optional). Bounded at 4.0 % median
+  relative RMS on the four held-out MERL materials even when fitted to every row.
+- ``"tables"`` (the default): every output channel is its own combination of all 3·M
+  (material, channel) tables Aₜ, f_o = Σₜ W_o,ₜ Aₜ, so a measured colour need not be a corpus
+  colour (bound 1.4 %). Each sample constrains one channel's 3·M unknowns only, so the fit is
+  a MAP solve under a Gaussian prior (:func:`fit_tables`): the unit-norm tables' coefficients
+  are i.i.d. — the prior whose covariance is the corpus's own spread of tables, the linear
+  analogue of ``core.pca``'s — and the three channels' coefficients correlated (ρ = 0.999), so
+  a red sample informs green and blue. 2.54 % median from 800 samples.
+
+Rows are drawn at random with probability p = ``mix`` · score + (1 − ``mix``) · uniform and each
+equation is weighted by 1/√p, which makes the fit a sketch of the full least-squares problem.
+The score (:data:`SAMPLINGS`) is the *ridge leverage* of the bin in the unit-norm tables,
+ℓ_b = a_bᵀ (Ĝ + λI)⁻¹ a_b (:func:`bin_leverage`), the statistically right sketch for least
+squares (the default), or the row's corpus *energy* Σₘ Pₘ[row]² (the first version). Leverage
+took the paper's model from 5.6 to 4.2 % at 800 samples.
+
+Greedy swaps that lower the condition number of XᵀX (:func:`select_rows`) remain available
+for the materials model. Row scaling matters there (REFERENCE.md): on raw values the criterion
+chases the specular peak; :data:`SCALINGS` are the ways rows can be scaled before conditioning
+is judged, ``"unit"`` measured best. They did not lower the held-out error
+(``docs/study-lincomb-pca.md``).
 """
 
 from __future__ import annotations
@@ -34,6 +50,21 @@ SCALINGS = {"raw": False, "unit": True, "cosine": False, "log": True}
 WEIGHTINGS = ("plan", "none", "unit")
 #: Most rows a plan-less fit gathers from a measured table (drawn at random beyond that).
 MAX_FIT_ROWS = 200_000
+#: Linear models of a new BRDF (see the module notes).
+MODELS = ("materials", "tables")
+#: Row scores of the plan's random draw: ridge leverage of the bin, or corpus energy of the row.
+SAMPLINGS = ("leverage", "energy")
+#: λ of the leverage scores, relative to the unit-norm tables' Gram diagonal (measured: 1e-3
+#: and 1e-2 gave 3.4 / 3.2 % at 800 samples; 1e-2 is the default).
+LEVERAGE_RIDGE = 1e-2
+#: Default relative ridge of the tables fit, and the prior correlation of the three channels'
+#: coefficients: chosen by leave-one-out over corpus materials (``docs/study-lincomb-pca.md``).
+TABLES_RIDGE = 1e-5
+CHANNEL_CORRELATION = 0.999
+#: Candidate pool drawn before greedy swaps (``swaps > 0``).
+SWAP_POOL = 200_000
+
+_LEVERAGE: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
 
 Progress = Callable[[int, int, float], None]
 
@@ -251,11 +282,166 @@ def row_energy(corpus: Any, *, chunk: int = 1 << 18) -> np.ndarray:
     return out
 
 
+# -- the tables model ------------------------------------------------------------------------------
+
+
+def table_rows(corpus: Any, bins: np.ndarray) -> np.ndarray:
+    """Every corpus table at the given bins: float64 (len(bins), 3·n_materials), in 1/sr.
+
+    Column ``3·m + c`` is material m's channel c, the order of ``corpus.values``.
+    """
+    bins = np.asarray(bins, dtype=np.int64)
+    flat = corpus.values.reshape(3 * len(corpus), -1)
+    order = np.argsort(bins)
+    out = np.empty((bins.size, flat.shape[0]), dtype=np.float64)
+    out[order] = flat[:, bins[order]].T  # sorted reads of the memory map
+    return out
+
+
+def bin_leverage(
+    corpus: Any, *, ridge: float = LEVERAGE_RIDGE, chunk: int = 1 << 16
+) -> tuple[np.ndarray, np.ndarray]:
+    """Ridge leverage of every bin in the corpus tables, and the tables' norms.
+
+    With Aₜ the 3·M tables scaled to unit norm over the valid bins and Ĝ their Gram matrix,
+    ℓ_b = a_bᵀ (Ĝ + ridge·I)⁻¹ a_b, a_b the scaled tables at bin b. Σ_b ℓ_b is the effective
+    number of table coefficients at that ridge. Two chunked float32 passes over the corpus
+    (minutes at MERL size); the result is kept in memory per (corpus identity, ridge).
+
+    Parameters
+    ----------
+    corpus : Corpus
+    ridge : float, keyword-only
+        λ relative to Ĝ's unit diagonal (> 0).
+    chunk : int, keyword-only
+        Bins per step (float32 temporaries ≈ 3·M · chunk · 4 bytes).
+
+    Returns
+    -------
+    leverage : ndarray of float64, shape (grid.size,)
+        Dimensionless, 0 at invalid bins.
+    norms : ndarray of float64, shape (3·n_materials,)
+        ‖Aₜ‖ over the valid bins, 1/sr (1 where a table is black).
+    """
+    if not ridge > 0:
+        raise ConfigError(f"leverage ridge must be > 0, got {ridge}")
+    key = (corpus.identity, float(ridge))
+    if key in _LEVERAGE:
+        return _LEVERAGE[key]
+    size = corpus.grid.size
+    valid = corpus.grid.valid.ravel()
+    flat = corpus.values.reshape(3 * len(corpus), -1)
+    gram = np.zeros((flat.shape[0], flat.shape[0]))
+
+    def blocks():
+        for s in range(0, size, chunk):
+            block = np.array(flat[:, s : s + chunk], dtype=np.float32)
+            block[:, ~valid[s : s + chunk]] = 0.0
+            yield s, block
+
+    for _, block in blocks():
+        gram += block @ block.T
+    norms = np.sqrt(np.diag(gram))
+    norms = np.where(norms > 0, norms, 1.0)
+    ev, vec = np.linalg.eigh(gram / np.outer(norms, norms))
+    # ‖L a‖² = aᵀ (Ĝ + λ)⁻¹ a for the unscaled a: L = diag(1/√(ev + λ)) Vᵀ diag(1/norms).
+    L = ((vec / np.sqrt(np.maximum(ev, 0.0) + ridge)).T / norms[None, :]).astype(np.float32)
+    lev = np.zeros(size)
+    for s, block in blocks():
+        y = L @ block
+        lev[s : s + block.shape[1]] = np.einsum("ij,ij->j", y, y)
+    _LEVERAGE.clear()  # one corpus at a time
+    _LEVERAGE[key] = (lev, norms)
+    return lev, norms
+
+
+def fit_tables(
+    A: np.ndarray,
+    b: np.ndarray,
+    channels: np.ndarray,
+    norms: np.ndarray,
+    *,
+    ridge: float = TABLES_RIDGE,
+    channel_correlation: float = CHANNEL_CORRELATION,
+) -> np.ndarray:
+    """Per-channel table coefficients W (3, 3·M) of the MAP fit f_o(row) ≈ W_o · a_row.
+
+    With u_o = W_o·norms (the coefficients of the unit-norm tables) the prior is Gaussian,
+    Cov(u_o, u_o') = τ²·C_oo' I with C = ρ·11ᵀ + (1 − ρ)·I: every channel is a combination of
+    all tables, and the three channels' combinations are alike (ρ = ``channel_correlation``),
+    so a sample of one channel informs the others. The MAP estimate minimises
+    Σ_o ‖X_o u_o − b_o‖² + λ Σ_oo' (C⁻¹)_oo' u_oᵀ u_o', X_o the rows of channel o with unit-norm
+    tables, λ = ``ridge`` × Σ‖X‖²_F / (3·3M) (the noise-to-prior ratio relative to the data's
+    scale). Solved in the dual (n × n kernel (X Xᵀ)∘C[o_i, o_j]) when there are fewer rows than
+    unknowns, else in the primal (3·3M unknowns).
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, 3·M)
+        Corpus tables at the rows' bins (already multiplied by any row weights), 1/sr.
+    b : ndarray, shape (n,)
+        Measured values (with the same row weights), 1/sr.
+    channels : ndarray of int, shape (n,)
+        Output channel of each row, 0–2.
+    norms : ndarray, shape (3·M,)
+        Table norms (:func:`bin_leverage`); the prior is on W·norms.
+    ridge : float, keyword-only
+        0 gives the least-squares (pseudo-inverse) solution of each channel on its own rows.
+    channel_correlation : float, keyword-only
+        ρ in [0, 1): 0 fits the channels independently.
+
+    Returns
+    -------
+    ndarray of float64, shape (3, 3·M). Without a prior (``ridge=0``) a channel without rows
+    gets zeros; with one it is predicted from the other channels' rows.
+    """
+    if not 0.0 <= channel_correlation < 1.0:
+        raise ConfigError(f"channel correlation must lie in [0, 1), got {channel_correlation}")
+    X = np.asarray(A, dtype=np.float64) / norms[None, :]
+    b = np.asarray(b, dtype=np.float64)
+    o = np.asarray(channels, dtype=np.intp)
+    n, p = X.shape
+    lam = ridge * float(np.sum(X**2)) / (3 * p)
+    U = np.zeros((3, p))
+    if lam <= 0:
+        for c in range(3):
+            if (sel := o == c).any():
+                U[c] = np.linalg.lstsq(X[sel], b[sel], rcond=None)[0]
+        return U / norms
+    C = np.full((3, 3), channel_correlation) + (1.0 - channel_correlation) * np.eye(3)
+    if n < 3 * p:
+        K = (X @ X.T) * C[o[:, None], o[None, :]]
+        alpha = np.linalg.solve(K + lam * np.eye(n), b)
+        for c in range(3):  # u_c = Σ_i α_i C[c, o_i] x_i
+            U[c] = (alpha * C[c, o]) @ X
+        return U / norms
+    Cinv = np.linalg.inv(C)
+    N = np.kron(lam * Cinv, np.eye(p))
+    rhs = np.zeros(3 * p)
+    for c in range(3):
+        sel = o == c
+        N[c * p : (c + 1) * p, c * p : (c + 1) * p] += X[sel].T @ X[sel]
+        rhs[c * p : (c + 1) * p] = X[sel].T @ b[sel]
+    return np.linalg.solve(N, rhs).reshape(3, p) / norms
+
+
+def combine_tables(corpus: Any, W: np.ndarray) -> np.ndarray:
+    """f_o = Σₜ W_o,ₜ Aₜ over the whole table: one float32 (3, 3M) × (3M, size) product.
+
+    Returns
+    -------
+    ndarray, shape (3, n_th, n_td, n_pd), float64, 1/sr (0 at invalid bins).
+    """
+    flat = corpus.values.reshape(3 * len(corpus), -1)
+    out = np.asarray(W, dtype=np.float32) @ flat
+    return out.astype(np.float64).reshape(3, *corpus.grid.shape)
+
+
 # -- plan and method -------------------------------------------------------------------------------
 
 
 def row_probabilities(corpus: Any, *, mix: float) -> tuple[np.ndarray, np.ndarray]:
-    """The valid rows and a sampling distribution over them.
+    """The valid rows and an energy-based sampling distribution over them.
 
     ``p = mix · energy/Σ energy + (1 − mix) · uniform``, energy = Σₘ Pₘ[row]²
     (:func:`row_energy`). Drawing rows ∝ energy and weighting each equation by 1/√p makes
@@ -276,41 +462,83 @@ def row_probabilities(corpus: Any, *, mix: float) -> tuple[np.ndarray, np.ndarra
     return rows, p / p.sum()
 
 
+def leverage_probabilities(
+    corpus: Any, *, mix: float, ridge: float = LEVERAGE_RIDGE
+) -> tuple[np.ndarray, np.ndarray]:
+    """The valid rows and a leverage-based sampling distribution over them.
+
+    ``p = mix · ℓ/Σ ℓ + (1 − mix) · uniform`` with ℓ the bin's ridge leverage
+    (:func:`bin_leverage`), the same for the bin's three channels.
+
+    Returns
+    -------
+    rows : ndarray of int64, shape (3·n_valid,)
+    p : ndarray of float64, same shape, sums to 1
+    """
+    if not 0.0 <= mix <= 1.0:
+        raise ValueError(f"mix must lie in [0, 1], got {mix}")
+    rows = valid_rows(corpus.grid)
+    lev = bin_leverage(corpus, ridge=ridge)[0][rows % corpus.grid.size]
+    p = (1.0 - mix) / rows.size + mix * lev / lev.sum()
+    return rows, p / p.sum()
+
+
 def build_plan(
     corpus: Any,
     n: int = 800,
     *,
+    model: str = "tables",
+    sampling: str = "leverage",
     scaling: str = "unit",
-    mix: float = 0.5,
+    mix: float | None = None,
+    leverage_ridge: float = LEVERAGE_RIDGE,
+    ridge: float | None = None,
+    channel_correlation: float = CHANNEL_CORRELATION,
     swaps: int = 0,
     candidates: int = 64,
     screen: int = 1024,
-    pool: int = 200_000,
+    pool: int | None = None,
     rng: np.random.Generator,
     progress: Progress | None = None,
     name: str = "lincomb-800",
 ) -> Plan:
     """A plan of ``n`` (bin, channel) constraints for the linear-combination method.
 
-    A candidate pool of valid rows is drawn by :func:`row_probabilities`; every candidate
-    gets the fit weight 1/√p (mean 1). The weighted rows are scaled (``scaling``) and ``n``
-    of them chosen by greedy swaps (:func:`select_rows`).
+    Rows are drawn without replacement with probability p (``sampling``, ``mix``) and get
+    the fit weight 1/√(p·N) (mean 1). With ``swaps > 0`` (materials model only) a candidate
+    pool is drawn instead, the weighted rows are scaled (``scaling``) and ``n`` of them chosen
+    by greedy swaps (:func:`select_rows`).
 
     Parameters
     ----------
     corpus : Corpus
     n : int
-        Scalar measurements (paper: 800); at least ``len(corpus)``.
+        Scalar measurements (paper: 800); at least ``len(corpus)`` for the materials model.
+    model : {"tables", "materials"}, keyword-only
+        Recorded in the plan; the reconstruction fits it (see the module notes).
+    sampling : {"leverage", "energy"}, keyword-only
+        Score of the draw: the bin's ridge leverage (:func:`leverage_probabilities`) or the
+        row's corpus energy (:func:`row_probabilities`).
     scaling : str, keyword-only
-        A key of :data:`SCALINGS`, applied to the weighted rows.
+        A key of :data:`SCALINGS`, applied to the weighted rows for the swap criterion.
     mix : float, keyword-only
-        Energy share of the sampling distribution: 0 uniform over valid rows, 1 ∝ energy.
+        Score share of the sampling distribution: 0 uniform over valid rows, 1 ∝ score.
+        None: 0.9 for ``leverage``, 0.5 for ``energy`` (the values measured best).
+    leverage_ridge : float, keyword-only
+        λ of the leverage scores.
+    ridge : float or None, keyword-only
+        Relative ridge the reconstruction uses by default (recorded in ``meta``); None:
+        :data:`TABLES_RIDGE` for the tables model, 0 (pseudo-inverse) for the materials model.
+    channel_correlation : float, keyword-only
+        Prior correlation of the channels' table coefficients the tables fit uses by default
+        (recorded in ``meta``; see :func:`fit_tables`).
     swaps, candidates, screen : int, keyword-only
         Passed to :func:`select_rows`; ``swaps=0`` (the default) keeps the random draw:
         on the MERL corpus 1,000 swaps cut cond(XᵀX) of the unit rows 30-fold but did not
         lower the held-out error, and took minutes (``docs/study-lincomb-pca.md``).
-    pool : int, keyword-only
-        Candidate rows drawn (without replacement) from the 3·n_valid valid rows.
+    pool : int or None, keyword-only
+        Candidate rows drawn before choosing ``n`` of them at random or by swaps; None draws
+        the ``n`` rows directly (no swaps) or :data:`SWAP_POOL` candidates (swaps).
     rng : numpy Generator, keyword-only
     progress : callable(done, total, condition), keyword-only
     name : str, keyword-only
@@ -319,18 +547,62 @@ def build_plan(
     -------
     Plan
         method ``"lincomb"``, one channel per row, ``data["weights"]`` (n,) the fit weight of
-        each row in plan order (sorted rows ``channel · size + bin``); ``meta`` holds the corpus
-        identity and names, n, the options and the final condition numbers of the scaled
-        rows (``condition``) and of the weighted rows the fit solves (``condition_fit``).
+        each row in plan order (sorted rows ``channel · size + bin``) and, for the tables model,
+        ``data["table_norms"]`` (3·M,); ``meta`` holds the corpus identity and names, n, model,
+        the options, the fit's ``ridge``, and for the materials model the condition numbers
+        of the scaled rows (``condition``) and of the weighted rows the fit solves
+        (``condition_fit``), for the tables model the effective number of coefficients per
+        channel at the leverage ridge (``leverage_dof``).
+
+    Raises
+    ------
+    ConfigError
+        Unknown model, sampling or scaling; swaps asked for with the tables model.
     """
+    if model not in MODELS:
+        raise ConfigError(f"unknown model {model!r}; choose from {', '.join(MODELS)}")
+    if sampling not in SAMPLINGS:
+        raise ConfigError(f"unknown sampling {sampling!r}; choose from {', '.join(SAMPLINGS)}")
+    if scaling not in SCALINGS:
+        raise ConfigError(f"unknown scaling {scaling!r}; choose from {', '.join(SCALINGS)}")
+    if model == "tables" and swaps:
+        raise ConfigError("swaps apply to the materials model only")
     grid = corpus.grid
-    every, p = row_probabilities(corpus, mix=mix)
-    pick = rng.choice(every.size, size=min(pool, every.size), replace=False, p=p)
+    if mix is None:
+        mix = 0.9 if sampling == "leverage" else 0.5
+    if sampling == "leverage":
+        every, p = leverage_probabilities(corpus, mix=mix, ridge=leverage_ridge)
+    else:
+        every, p = row_probabilities(corpus, mix=mix)
+    if pool is None:
+        pool = SWAP_POOL if swaps else n
+    pick = rng.choice(every.size, size=min(max(pool, n), every.size), replace=False, p=p)
     pick = pick[np.argsort(every[pick])]
     cand, weights = every[pick], 1.0 / np.sqrt(p[pick] * every.size)
+    meta: dict[str, Any] = {
+        "corpus": corpus.identity,
+        "corpus_names": list(corpus.names),
+        "n": int(n),
+        "model": model,
+        "sampling": sampling,
+        "mix": float(mix),
+        "ridge": float(ridge if ridge is not None else TABLES_RIDGE if model == "tables" else 0),
+    }
+    if sampling == "leverage":
+        meta["leverage_ridge"] = float(leverage_ridge)
+    if model == "tables":
+        meta["channel_correlation"] = float(channel_correlation)
+        if cand.size > n:
+            cand, weights = _subset(cand, weights, n, rng)
+        lev, norms = bin_leverage(corpus, ridge=leverage_ridge)
+        meta["leverage_dof"] = float(lev.sum())
+        bins, channels = rows_to_plan_arrays(cand, grid.size)
+        data = {"weights": weights, "table_norms": norms}
+        return Plan(name, "lincomb", grid, bins, channels, data=data, meta=meta)
     X = corpus_rows(corpus, cand) * weights[:, None]
     keep = np.linalg.norm(X, axis=1) > 0
-    cand, weights, X = cand[keep], weights[keep], X[keep]
+    if keep.sum() >= n:  # drop rows black in every material, unless the draw is the plan
+        cand, weights, X = cand[keep], weights[keep], X[keep]
     S = scale_rows(X, cand, grid, scaling)
     picked = select_rows(
         S,
@@ -344,21 +616,25 @@ def build_plan(
     )
     bins, channels = rows_to_plan_arrays(cand[picked], grid.size)
     scaled = _unit_rows(S[picked]) if SCALINGS[scaling] else S[picked]
-    meta = {
-        "corpus": corpus.identity,
-        "corpus_names": list(corpus.names),
-        "n": int(n),
-        "scaling": scaling,
-        "mix": float(mix),
-        "swaps": int(swaps),
-        "candidates": int(candidates),
-        "screen": int(screen),
-        "pool": int(cand.size),
-        "condition": condition(scaled),
-        "condition_fit": condition(X[picked]),
-    }
+    meta.update(
+        scaling=scaling,
+        swaps=int(swaps),
+        candidates=int(candidates),
+        screen=int(screen),
+        pool=int(cand.size),
+        condition=condition(scaled),
+        condition_fit=condition(X[picked]),
+    )
     data = {"weights": weights[picked]}
     return Plan(name, "lincomb", grid, bins, channels, data=data, meta=meta)
+
+
+def _subset(
+    rows: np.ndarray, weights: np.ndarray, n: int, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` of the sorted rows at random (with their weights), still sorted."""
+    keep = np.sort(rng.choice(rows.size, size=n, replace=False))
+    return rows[keep], weights[keep]
 
 
 def _measured_rows(
@@ -411,12 +687,14 @@ def lincomb_method(
     *,
     plan: Plan | None = None,
     corpus: Any = None,
-    ridge: float = 0.0,
+    model: str | None = None,
+    ridge: float | None = None,
+    channel_correlation: float | None = None,
     weighting: str = "plan",
     rng: np.random.Generator | None = None,
     **_: Any,
 ) -> TabulatedBrdf:
-    """Fit the measured rows as a combination of the corpus BRDFs and return P c everywhere.
+    """Fit the measured rows with a linear model of the corpus and return it everywhere.
 
     Parameters
     ----------
@@ -427,8 +705,16 @@ def lincomb_method(
         (at most :data:`MAX_FIT_ROWS`, drawn with ``rng``).
     corpus : Corpus, keyword-only
         Required; must be the plan's corpus.
-    ridge : float, keyword-only
-        0 for the pseudo-inverse (paper), > 0 for ridge (see :func:`fit`).
+    model : {"materials", "tables"} or None, keyword-only
+        None: the plan's ``meta["model"]``; ``"materials"`` for plans made before there was a
+        choice and for plan-less fits.
+    ridge : float or None, keyword-only
+        Relative ridge; None: the plan's ``meta["ridge"]``, else :data:`TABLES_RIDGE` for the
+        tables model and 0 (the paper's pseudo-inverse) for the materials model
+        (see :func:`fit` and :func:`fit_tables`).
+    channel_correlation : float or None, keyword-only
+        Tables model: prior correlation of the channels' coefficients; None: the plan's
+        ``meta["channel_correlation"]``, else :data:`CHANNEL_CORRELATION`.
     weighting : {"plan", "none", "unit"}, keyword-only
         ``plan`` multiplies each equation by the plan's weight for its row (1/√p of the
         draw, :func:`build_plan`; none without a plan or weights); ``none`` fits raw values,
@@ -438,19 +724,44 @@ def lincomb_method(
     Returns
     -------
     TabulatedBrdf
-        Full table (3, n_th, n_td, n_pd) in 1/sr; ``meta`` holds the coefficients.
+        Full table (3, n_th, n_td, n_pd) in 1/sr; ``meta`` holds the model, the coefficients
+        (materials: (M,); tables: (3, 3·M)), the rows fitted and the ridge.
     """
     check_corpus(corpus, plan, measured.grid)
     if weighting not in WEIGHTINGS:
         raise ConfigError(f"unknown weighting {weighting!r}; choose from {', '.join(WEIGHTINGS)}")
+    pm = plan.meta if plan is not None else {}
+    model = model or pm.get("model", "materials")
+    if model not in MODELS:
+        raise ConfigError(f"unknown model {model!r}; choose from {', '.join(MODELS)}")
+    if ridge is None:
+        ridge = float(pm.get("ridge", TABLES_RIDGE if model == "tables" else 0.0))
     rows = _measured_rows(measured, plan, rng)
     if rows.size < 1:
         raise ConfigError("nothing measured to fit")
-    X = corpus_rows(corpus, rows)
     b = measured.values.reshape(-1)[rows]
+    size = measured.grid.size
+    X = table_rows(corpus, rows % size) if model == "tables" else corpus_rows(corpus, rows)
     scale = _row_weights(rows, X, plan, weighting)
     if scale is not None:
         X, b = X * scale[:, None], b * scale
-    c = fit(X, b, ridge=ridge)
-    meta = {"coefficients": c.tolist(), "rows": int(rows.size), "ridge": ridge}
-    return TabulatedBrdf(combine(corpus, c), name=measured.name, meta=meta)
+    meta: dict[str, Any] = {"model": model, "rows": int(rows.size), "ridge": ridge}
+    if model == "tables":
+        if plan is not None and "table_norms" in plan.data:
+            norms = np.asarray(plan.data["table_norms"], dtype=np.float64)
+        else:  # the tables' norms over the fitted rows stand in for the whole table's
+            norms = np.linalg.norm(X, axis=0)
+            norms = np.where(norms > 0, norms, 1.0)
+        if channel_correlation is None:
+            channel_correlation = float(pm.get("channel_correlation", CHANNEL_CORRELATION))
+        W = fit_tables(
+            X, b, rows // size, norms, ridge=ridge, channel_correlation=channel_correlation
+        )
+        meta["channel_correlation"] = channel_correlation
+        meta["coefficients"] = W.tolist()
+        values = combine_tables(corpus, W)
+    else:
+        c = fit(X, b, ridge=ridge)
+        meta["coefficients"] = c.tolist()
+        values = combine(corpus, c)
+    return TabulatedBrdf(values, name=measured.name, meta=meta)

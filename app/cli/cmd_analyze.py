@@ -9,7 +9,7 @@ import numpy as np
 
 from core import corpus as corpora
 from core import cwb_solve, lincomb
-from core.cwb import DOMAINS, analyze
+from core.cwb import DOMAINS, analyze, residual_mean
 
 
 def register(sub):
@@ -24,7 +24,21 @@ def register(sub):
     p.add_argument("--out", required=True, metavar="DIR", help="plan folder to write into")
     p.add_argument("--precision", type=float, default=0.03, help="per-BRDF precision (0.03)")
     p.add_argument("--domain", choices=DOMAINS, default="linear", help="analysis domain")
+    p.add_argument(
+        "--cwb-outside",
+        choices=("prior", "zero"),
+        default="prior",
+        help="what the cwb solve assumes outside the CWB: the corpus's mean residual "
+        "(default; ~10 s more for 96 materials) or 0 (the paper)",
+    )
     p.add_argument("--lincomb-n", type=int, default=800, help="lincomb constraints (800)")
+    p.add_argument(
+        "--lincomb-model",
+        choices=lincomb.MODELS,
+        default="tables",
+        help="lincomb model: tables (each channel from all corpus tables; default) or "
+        "materials (the paper's one coefficient per material)",
+    )
     p.add_argument("--seed", type=int, default=0, help="random seed of the lincomb selection")
     p.set_defaults(func=run)
     return p
@@ -45,7 +59,11 @@ def run(args, out) -> dict:
     )
     t_analysis = time.monotonic() - started
     ident = {"corpus": str(c.path), "corpus_identity": c.identity, "materials": len(c)}
-    plan = cwb_solve.build_plan(cwb, name="cwb", meta=ident)
+    prior = None
+    if args.cwb_outside == "prior":
+        materials = ((name, c.values[i]) for i, name in enumerate(c.names))
+        prior = residual_mean(materials, cwb)
+    plan = cwb_solve.build_plan(cwb, name="cwb", meta=ident, prior=prior)
     cwb_path = plan.save(dest / "cwb.npz")
     out.say(
         f"cwb: {plan.meta['cwb_size']:,} coefficients (median {np.median(cwb.counts):,.0f} per "
@@ -60,8 +78,14 @@ def run(args, out) -> dict:
     }
     if args.lincomb_n > 0:
         name = f"lincomb-{args.lincomb_n}"
-        lc = lincomb.build_plan(c, args.lincomb_n, rng=np.random.default_rng(args.seed), name=name)
+        lc = lincomb.build_plan(
+            c,
+            args.lincomb_n,
+            model=args.lincomb_model,
+            rng=np.random.default_rng(args.seed),
+            name=name,
+        )
         lc_path = lc.save(dest / f"{name}.npz")
-        out.say(f"{name}: {lc.n_samples} samples -> {lc_path}")
+        out.say(f"{name}: {lc.n_samples} samples, {args.lincomb_model} model -> {lc_path}")
         result["lincomb"] = {**lc.summary(), "file": str(lc_path)}
     return result

@@ -8,7 +8,7 @@ import scipy.sparse.linalg as spla
 
 from core import cwb_solve, plans
 from core.brdf import TabulatedBrdf
-from core.cwb import analyze
+from core.cwb import analyze, residual_energy, residual_mean, residual_stats
 from core.errors import ConfigError
 from core.reconstruct import reconstruct, sample
 from core.wavelets import ihaar3
@@ -107,3 +107,127 @@ def test_missing_plan_bins_and_wrong_plans_are_clear_errors(analysis, small_grid
         reconstruct("cwb", measured)
     with pytest.raises(ConfigError, match="unknown method"):
         reconstruct("nope", measured)
+
+
+@pytest.fixture
+def score(analysis, small_grid, rng):
+    return residual_energy(list(_corpus(small_grid, rng)), analysis)
+
+
+def test_residual_energy_is_the_corpus_share_outside_the_cwb(analysis, small_grid, score):
+    assert score.shape == small_grid.shape
+    assert (score >= 0).all() and (score[~small_grid.valid] == 0).all()
+    # Each of the 6 × 3 tables leaves at most precision² of its energy outside the CWB.
+    assert 0 < score.sum() <= 18 * 0.03**2
+
+
+def test_scored_positions_keep_the_system_square_well_conditioned_and_exact(analysis, score, rng):
+    rows = cwb_solve.select_rows(analysis, score=score)
+    indices = np.union1d([0], analysis.indices)
+    H = cwb_solve.design_matrix(rows, indices, analysis.n)
+    assert H.shape == (indices.size, indices.size)
+    assert np.linalg.cond(H.toarray()) < 1e3
+    meas = rows.pos[rows.measured]
+    assert np.unique(meas, axis=0).shape[0] == meas.shape[0]
+    assert analysis.grid.valid[tuple(meas.T)].all()
+    # A table inside the CWB span is recovered exactly from its values at the scored bins.
+    n = analysis.n
+    c = rng.normal(size=indices.size)
+    cube = np.zeros(n**3)
+    cube[indices] = c
+    f = ihaar3(cube.reshape(n, n, n)).astype(np.float64)
+    np.testing.assert_allclose(spla.splu(H.tocsc()).solve(_box_means(f, rows, n)), c, atol=1e-4)
+
+
+def test_scored_positions_take_the_least_score_in_the_same_boxes(analysis, small_grid, rng):
+    centre = cwb_solve.select_rows(analysis)
+    noise = rng.uniform(size=small_grid.shape)
+    scored = cwb_solve.select_rows(analysis, score=noise)
+    # The tree walk does not depend on the score, so row i stands for the same box in both;
+    # the scored row takes that box's least-score bin, the centre row some bin of it.
+    np.testing.assert_array_equal(scored.level, centre.level)
+    np.testing.assert_array_equal(scored.measured, centre.measured)
+    a, b = scored.pos[scored.measured], centre.pos[centre.measured]
+    assert (noise[tuple(a.T)] <= noise[tuple(b.T)]).all()
+    assert (a != b).any(axis=1).sum() > 50  # most rows are single bins, the rest move
+    # Deterministic, and a constant score ties everywhere: the centre rule.
+    again = cwb_solve.select_rows(analysis, score=noise)
+    np.testing.assert_array_equal(again.pos, scored.pos)
+    flat = cwb_solve.select_rows(analysis, score=np.ones(small_grid.shape))
+    np.testing.assert_array_equal(flat.pos, centre.pos)
+
+
+def test_scored_positions_stay_inside_the_measurable_bins(analysis, small_grid, score):
+    measurable = small_grid.valid.copy()
+    measurable[:, :, small_grid.n_pd // 2 :] = False  # a rig that reaches half of φd
+    plan = cwb_solve.build_plan(analysis, measurable=measurable, score=score)
+    i, j, k = small_grid.unravel(plan.bins)
+    assert measurable[i, j, k].all()
+    assert plan.meta["positions"] == "score"
+    assert plan.bins.size + plan.meta["free_rows"] == plan.meta["cwb_size"]
+
+
+def test_a_score_of_the_wrong_shape_or_with_nan_is_a_clear_error(analysis, small_grid):
+    with pytest.raises(ConfigError, match="sample score has shape"):
+        cwb_solve.select_rows(analysis, score=np.zeros((2, 2, 2)))
+    bad = np.zeros(small_grid.shape)
+    bad[small_grid.valid] = np.nan
+    with pytest.raises(ConfigError, match="finite"):
+        cwb_solve.select_rows(analysis, score=bad)
+
+
+@pytest.fixture
+def prior(analysis, small_grid, rng):
+    return residual_mean(list(_corpus(small_grid, rng)), analysis)
+
+
+def test_the_mean_residual_is_the_per_table_mean_of_residuals(analysis, small_grid, rng):
+    # residual_mean uses linearity (one transform); residual_stats does it table by table.
+    corpus = list(_corpus(small_grid, rng))
+    slow = residual_stats(corpus, [analysis])[0][1]
+    fast = residual_mean(corpus, analysis)
+    # Both sides run float32 transforms; the tolerance is their rounding, far below the values.
+    np.testing.assert_allclose(fast, slow, rtol=0, atol=1e-4 * np.abs(slow).max())
+    assert np.abs(slow).max() > 0
+
+
+def _rel(out, truth, grid):
+    v = grid.valid
+    return np.linalg.norm(out.values[:, v] - truth.values[:, v]) / np.linalg.norm(
+        truth.values[:, v]
+    )
+
+
+def test_a_corpus_prior_outside_the_cwb_lowers_the_error_of_a_held_out_material(
+    analysis, small_grid, prior, tmp_path
+):
+    assert prior.shape == small_grid.shape and (prior[~small_grid.valid] == 0).all()
+    plain = cwb_solve.build_plan(analysis)
+    plan = plans.load(cwb_solve.build_plan(analysis, prior=prior).save(tmp_path / "cwb.npz"))
+    assert plan.meta["prior"] and not plain.meta["prior"]
+    np.testing.assert_array_equal(plan.bins, plain.bins)  # the same samples
+    errs = {}
+    for seed in (5, 6, 7):
+        truth = TabulatedBrdf(next(_corpus(small_grid, np.random.default_rng(seed)))[1])
+        measured = sample(truth, plan)
+        with_prior = reconstruct("cwb", measured, plan=plan)
+        zero = reconstruct("cwb", measured, plan=plan, outside="zero")
+        assert with_prior.meta["outside"] == "prior" and zero.meta["outside"] == "zero"
+        # outside="zero" is the paper's solve, identical to a plan without a prior.
+        np.testing.assert_array_equal(zero.values, reconstruct("cwb", measured, plan=plain).values)
+        errs[seed] = (_rel(with_prior, truth, small_grid), _rel(zero, truth, small_grid))
+        # The weight shrinks the prior toward the paper's 0.
+        none = reconstruct("cwb", measured, plan=plan, prior_weight=0.0)
+        np.testing.assert_allclose(none.values, zero.values, atol=1e-6, equal_nan=True)
+    assert all(p < z for p, z in errs.values()), errs
+
+
+def test_a_bad_prior_or_outside_option_is_a_clear_error(analysis, small_grid):
+    with pytest.raises(ConfigError, match="prior must be finite"):
+        cwb_solve.build_plan(analysis, prior=np.zeros((2, 2, 2)))
+    plan = cwb_solve.build_plan(analysis)
+    truth = TabulatedBrdf(next(_corpus(small_grid, np.random.default_rng(5)))[1])
+    with pytest.raises(ConfigError, match="outside must be prior or zero"):
+        reconstruct("cwb", sample(truth, plan), plan=plan, outside="mean")
+    with pytest.raises(ConfigError, match="prior_weight must be in"):
+        reconstruct("cwb", sample(truth, plan), plan=plan, prior_weight=2.0)

@@ -1,10 +1,13 @@
-"""Linear combination of corpus BRDFs: row selection and fitting."""
+"""Linear combination of corpus BRDFs: row selection, the two models, plans and fitting."""
 
 from __future__ import annotations
+
+import json
 
 import numpy as np
 import pytest
 
+from app.cli.main import main
 from core import corpus, lincomb, metrics, plans
 from core.brdf import TabulatedBrdf
 from core.errors import ConfigError
@@ -69,7 +72,9 @@ def _combination(corp, c: np.ndarray) -> TabulatedBrdf:
 
 
 def test_exact_combination_is_recovered_from_its_plan(small_corpus, rng):
-    plan = lincomb.build_plan(small_corpus, 60, swaps=30, pool=5000, rng=rng, name="lc60")
+    plan = lincomb.build_plan(
+        small_corpus, 60, model="materials", swaps=30, pool=5000, rng=rng, name="lc60"
+    )
     assert plan.n_samples == 60 and plan.method == "lincomb"
     assert plan.grid.valid.ravel()[plan.bins].all()
     assert plan.meta["corpus"] == small_corpus.identity and plan.meta["n"] == 60
@@ -83,9 +88,10 @@ def test_exact_combination_is_recovered_from_its_plan(small_corpus, rng):
 
 
 def test_swaps_lower_the_plan_condition(small_corpus):
-    none = lincomb.build_plan(small_corpus, 40, pool=5000, rng=np.random.default_rng(3))
+    opts = {"model": "materials", "sampling": "energy", "pool": 5000}
+    none = lincomb.build_plan(small_corpus, 40, **opts, rng=np.random.default_rng(3))
     some = lincomb.build_plan(
-        small_corpus, 40, swaps=60, screen=256, pool=5000, rng=np.random.default_rng(3)
+        small_corpus, 40, **opts, swaps=60, screen=256, rng=np.random.default_rng(3)
     )
     assert some.meta["condition"] < none.meta["condition"]
 
@@ -99,7 +105,7 @@ def test_plan_round_trip_keeps_rows_and_weights(small_corpus, rng, tmp_path):
 
 
 def test_noise_raises_error_gracefully_and_ridge_shrinks(small_corpus, rng):
-    plan = lincomb.build_plan(small_corpus, 80, pool=5000, rng=rng)
+    plan = lincomb.build_plan(small_corpus, 80, model="materials", pool=5000, rng=rng)
     truth = _combination(small_corpus, rng.uniform(0.0, 0.3, len(small_corpus)))
     errs = []
     for noise in (0.0, 0.01, 0.03):
@@ -120,7 +126,7 @@ def test_without_a_plan_fits_every_measured_row(small_corpus, rng):
 
 
 def test_corpus_mismatch_and_bad_options_are_config_errors(small_corpus, rng):
-    plan = lincomb.build_plan(small_corpus, 20, pool=2000, rng=rng)
+    plan = lincomb.build_plan(small_corpus, 20, model="materials", pool=2000, rng=rng)
     plan.meta["corpus"] = "0" * 64
     truth = small_corpus.brdf(0)
     with pytest.raises(ConfigError, match="made from corpus"):
@@ -131,3 +137,175 @@ def test_corpus_mismatch_and_bad_options_are_config_errors(small_corpus, rng):
         lincomb.lincomb_method(truth, corpus=small_corpus, weighting="bogus")
     with pytest.raises(ConfigError, match="scaling"):
         lincomb.build_plan(small_corpus, 20, scaling="bogus", rng=rng)
+
+
+# -- the tables model: each output channel a combination of all 3·M corpus tables ------------------
+
+
+def _table_mix(corp, W: np.ndarray) -> TabulatedBrdf:
+    flat = np.asarray(corp.values, dtype=np.float64).reshape(3 * len(corp), -1)
+    values = (W @ flat).reshape(3, *corp.grid.shape)
+    return TabulatedBrdf(np.where(corp.grid.valid, values, np.nan), name="tables-mix")
+
+
+@pytest.fixture
+def cross_channel_truth(small_corpus, rng):
+    # Red from one material's blue table, green from two others' red and green, blue from a
+    # fourth: a colour no corpus material has, so no shared-coefficient fit can reproduce it.
+    W = np.zeros((3, 3 * len(small_corpus)))
+    W[0, 3 * 2 + 2] = 0.8
+    W[1, 3 * 5 + 0], W[1, 3 * 7 + 1] = 0.4, 0.5
+    W[2, 3 * 9 + 1] = 0.3
+    W += rng.uniform(0.0, 0.02, W.shape)
+    return _table_mix(small_corpus, W)
+
+
+def test_leverage_is_an_effective_dimension(small_corpus):
+    lev, norms = lincomb.bin_leverage(small_corpus, ridge=1e-2)
+    p = 3 * len(small_corpus)
+    assert lev.shape == (SMALL.size,) and norms.shape == (p,)
+    assert (lev[~SMALL.valid.ravel()] == 0).all() and (lev >= 0).all()
+    assert 1.0 < lev.sum() < p  # ridge leverage sums to the effective number of coefficients
+    assert lincomb.bin_leverage(small_corpus, ridge=1e-2)[0] is lev  # cached per process
+    assert lincomb.bin_leverage(small_corpus, ridge=1e-1)[0].sum() < lev.sum()
+    flat = np.asarray(small_corpus.values, dtype=np.float64).reshape(p, -1)
+    np.testing.assert_allclose(norms, np.linalg.norm(flat, axis=1), rtol=1e-5)
+
+
+def test_tables_model_reproduces_a_combination_of_corpus_tables(
+    small_corpus, cross_channel_truth, rng
+):
+    truth = cross_channel_truth
+    plan = lincomb.build_plan(small_corpus, 300, ridge=0.0, rng=rng, name="lc300")
+    assert plan.meta["model"] == "tables" and plan.meta["sampling"] == "leverage"
+    assert plan.n_samples == 300 and plan.grid.valid.ravel()[plan.bins].all()
+    assert plan.data["weights"].shape == (300,)
+    assert 0 < plan.meta["leverage_dof"] < 3 * len(small_corpus)
+    est = reconstruct("lincomb", sample(truth, plan), plan=plan, corpus=small_corpus)
+    assert est.meta["model"] == "tables"
+    assert metrics.relative_rms(est, truth) < 1e-5  # exact up to the float32 corpus product
+    assert np.isnan(est.values[:, ~SMALL.valid]).all()
+    # The paper's model, one coefficient per material shared by R, G, B, cannot: even fitted
+    # to every row it misses the colour.
+    dense = lincomb.lincomb_method(truth, corpus=small_corpus, model="materials")
+    assert metrics.relative_rms(dense, truth) > 0.05
+
+
+def test_tables_model_noise_degrades_gracefully_and_the_prior_shrinks(
+    small_corpus, cross_channel_truth, rng
+):
+    truth = cross_channel_truth
+    plan = lincomb.build_plan(small_corpus, 200, rng=rng)
+    errs = []
+    for noise in (0.0, 0.01, 0.03):
+        m = sample(truth, plan, noise=noise, rng=np.random.default_rng(1))
+        errs.append(
+            metrics.relative_rms(lincomb.lincomb_method(m, plan=plan, corpus=small_corpus), truth)
+        )
+    # The prior (channels alike) biases this deliberately off-colour truth by ~1 %.
+    assert errs[0] < 0.03 and errs[0] < errs[1] < errs[2] < 0.2
+    m = sample(truth, plan, noise=0.03, rng=np.random.default_rng(1))
+    loose = lincomb.lincomb_method(m, plan=plan, corpus=small_corpus, ridge=1e-8)
+    tight = lincomb.lincomb_method(m, plan=plan, corpus=small_corpus, ridge=1e-1)
+    norms = plan.data["table_norms"]
+    assert np.linalg.norm(np.asarray(tight.meta["coefficients"]) * norms) < np.linalg.norm(
+        np.asarray(loose.meta["coefficients"]) * norms
+    )
+
+
+def test_tables_plan_round_trip_picks_the_model_from_metadata(
+    small_corpus, cross_channel_truth, rng, tmp_path
+):
+    truth = cross_channel_truth
+    plan = lincomb.build_plan(small_corpus, 150, rng=rng, name="lc150")
+    back = plans.load(plan.save(tmp_path / "lc150.npz"))
+    assert back.method == "lincomb"
+    keys = ("model", "sampling", "ridge", "channel_correlation", "mix", "leverage_ridge", "corpus")
+    for key in keys:
+        assert back.meta[key] == plan.meta[key]
+    np.testing.assert_array_equal(lincomb.plan_rows(back), lincomb.plan_rows(plan))
+    for key in ("weights", "table_norms"):
+        np.testing.assert_array_equal(back.data[key], plan.data[key])
+    measured = sample(truth, back)
+    est = reconstruct("lincomb", measured, plan=back, corpus=small_corpus)
+    ref = lincomb.lincomb_method(measured, plan=plan, corpus=small_corpus)
+    assert est.meta["model"] == "tables" and est.meta["ridge"] == lincomb.TABLES_RIDGE
+    np.testing.assert_allclose(est.meta["coefficients"], ref.meta["coefficients"])
+    # A plan from before the choice (no "model") is fitted with the paper's model.
+    del back.meta["model"], back.meta["ridge"]
+    old = reconstruct("lincomb", measured, plan=back, corpus=small_corpus)
+    assert old.meta["model"] == "materials" and old.meta["ridge"] == 0.0
+    assert np.asarray(old.meta["coefficients"]).shape == (len(small_corpus),)
+
+
+def test_fit_tables_is_per_channel_and_leaves_unmeasured_channels_zero(rng):
+    A = rng.lognormal(size=(120, 9))
+    W_true = rng.uniform(size=(3, 9))
+    channels = np.repeat([0, 1], 60)
+    b = np.einsum("ij,ij->i", A, W_true[channels])
+    W = lincomb.fit_tables(A, b, channels, np.linalg.norm(A, axis=0), ridge=0.0)
+    np.testing.assert_allclose(W[:2], W_true[:2], rtol=1e-8)
+    assert (W[2] == 0).all()
+
+
+def test_tables_model_bad_options_are_config_errors(small_corpus, rng):
+    with pytest.raises(ConfigError, match="unknown model"):
+        lincomb.build_plan(small_corpus, 50, model="bogus", rng=rng)
+    with pytest.raises(ConfigError, match="unknown sampling"):
+        lincomb.build_plan(small_corpus, 50, sampling="bogus", rng=rng)
+    with pytest.raises(ConfigError, match="materials model only"):
+        lincomb.build_plan(small_corpus, 50, swaps=5, rng=rng)
+    with pytest.raises(ConfigError, match="unknown model"):
+        lincomb.lincomb_method(small_corpus.brdf(0), corpus=small_corpus, model="bogus")
+    with pytest.raises(ConfigError, match="leverage ridge"):
+        lincomb.bin_leverage(small_corpus, ridge=0.0)
+    with pytest.raises(ConfigError, match="channel correlation"):
+        lincomb.fit_tables(
+            np.ones((3, 2)), np.ones(3), np.zeros(3), np.ones(2), channel_correlation=1
+        )
+
+
+def test_channel_correlation_lets_measured_channels_inform_an_unmeasured_one(small_corpus, rng):
+    # Grey: the same combination of tables in every channel. Measure R and G only.
+    W = np.tile(rng.uniform(0.0, 0.05, 3 * len(small_corpus)), (3, 1))
+    truth = _table_mix(small_corpus, W)
+    plan = lincomb.build_plan(small_corpus, 200, rng=rng)
+    keep = plan.channels != 2
+    rg = plans.Plan(
+        "rg",
+        "lincomb",
+        SMALL,
+        plan.bins[keep],
+        plan.channels[keep],
+        data={"weights": plan.data["weights"][keep], "table_norms": plan.data["table_norms"]},
+        meta=plan.meta,
+    )
+    m = sample(truth, rg)
+    errs = [
+        metrics.relative_rms(
+            lincomb.lincomb_method(m, plan=rg, corpus=small_corpus, channel_correlation=rho),
+            truth,
+            per_channel=True,
+        )[2]
+        for rho in (0.0, 0.999)
+    ]
+    assert errs[1] < 0.05 < 0.5 < errs[0]  # independent channels know nothing of blue
+
+
+def test_analyze_writes_the_tables_plan_that_evaluate_fits(small_corpus, tmp_path, capsys):
+    out = tmp_path / "plans"
+    args = ["analyze", "--corpus", str(small_corpus.path), "--out", str(out), "--json"]
+    capsys.readouterr()
+    assert main([*args, "--lincomb-n", "150"]) == 0
+    summary = json.loads(capsys.readouterr().out)["lincomb"]
+    assert summary["model"] == "tables" and summary["samples"] == 150
+    plan = plans.load(out / "lincomb-150.npz")
+    assert plan.meta["model"] == "tables" and plan.data["table_norms"].size == 36
+    truth = tmp_path / "truth.binary"
+    assert main(["synth", "ggx", "--grid", "16x16x32", "--out", str(truth)]) == 0
+    capsys.readouterr()
+    evaluate = ["evaluate", "--truth", str(truth), "--plan", str(out / "lincomb-150.npz")]
+    code = main([*evaluate, "--method", "lincomb", "--corpus", str(small_corpus.path), "--json"])
+    assert code == 0 and 0 <= json.loads(capsys.readouterr().out)["relative_rms"] < 1.0
+    assert main([*args, "--lincomb-n", "120", "--lincomb-model", "materials"]) == 0
+    assert plans.load(out / "lincomb-120.npz").meta["model"] == "materials"
