@@ -1,14 +1,21 @@
+# ruff: noqa: E402  (BLAS is held to one thread before numpy is imported)
 """Throughput of bin filling: sphere pixels → (θh, θd, φd) bins and BRDF values → accumulators.
 
 Run: ``.venv/bin/python benchmarks/bench_binning.py [SPHERE_PX]``. A camera whose binned
 image shows the sphere ``SPHERE_PX`` pixels across (default 1600, a 24 MP raw binned 2×2),
-one thread (``OMP_NUM_THREADS``/BLAS do not matter: this is elementwise numpy). Prints
-pixels per second for mapping alone, samples (mapping + f = L/(E·k)), accumulation
-alone, and all together on the MERL grid; the target is ≥ 20 M px/s per core. Asserts
+one thread (BLAS is held to one: the mapping's dot products are two small matrix
+products). Prints pixels per second for mapping alone, samples (mapping + f = L/(E·k)),
+accumulation alone, and the whole chain (samples + accumulation) on the MERL grid, best
+of 7, with the machine's load average; the target is ≥ 20 M px/s per core. Asserts
 nothing.
 """
 
 from __future__ import annotations
+
+import os
+
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")  # before numpy loads its BLAS
 
 import sys
 import time
@@ -52,19 +59,22 @@ def main() -> None:
     mapped = map_pixels(geo, light, grid)
     samples = brdf_samples(image, geo, light, grid, cal)
     lit = len(mapped.bins)
-    t_map = best_of(lambda: map_pixels(geo, light, grid))
-    t_samples = best_of(lambda: brdf_samples(image, geo, light, grid, cal))
-    t_acc = best_of(lambda: acc.add(samples))
-    t_all = best_of(lambda: acc.add(brdf_samples(image, geo, light, grid, cal)))
+    load = os.getloadavg()
+    t_map = best_of(lambda: map_pixels(geo, light, grid), repeat=7)
+    t_samples = best_of(lambda: brdf_samples(image, geo, light, grid, cal), repeat=7)
+    t_acc = best_of(lambda: acc.add(samples), repeat=7)
+    t_all = best_of(lambda: acc.add(brdf_samples(image, geo, light, grid, cal)), repeat=7)
+    load_after = os.getloadavg()
     print(f"arm angle 40°: {lit:,} of {n:,} pixels lit")
+    print(f"load average {load[0]:.2f} before, {load_after[0]:.2f} after ({os.cpu_count()} CPUs)")
     for what, secs in (
         ("mapping (bins + irradiance)", t_map),
         ("samples (mapping + f = L/(E·k))", t_samples),
         ("accumulation (count, sum, sum²)", t_acc),
-        ("mapping + accumulation", t_all),
+        ("whole chain (samples + accumulation)", t_all),
     ):
         print(
-            f"{what:34s} {secs * 1e3:8.1f} ms  {n / secs / 1e6:6.1f} M px/s (sphere)"
+            f"{what:38s} {secs * 1e3:8.1f} ms  {n / secs / 1e6:6.1f} M px/s (sphere)"
             f"  {lit / secs / 1e6:6.1f} M px/s (lit)"
         )
 

@@ -2,23 +2,29 @@
 
 Mapping
 -------
-Every pixel whose ray hits the sphere has a fixed surface point, normal ``n`` and view
-direction ``wo``; only the light moves. Per arm angle the half/diff angles follow from
-dot products in world coordinates, with no per-pixel tangent frame:
+Every pixel whose ray hits the sphere has a fixed surface point ``P = R n`` (sphere centre at
+the origin), normal ``n`` and view direction ``wo``; only the light ``L`` moves. Everything
+that depends on the pixel alone (n, wo, m = n × wo, cos θo) is stored once per session in
+float32; per arm angle the mapping needs only the dot products of ``L`` with n, wo, m and
+the components of ``n × L`` (two small matrix products), then, with ``d = |L − P|``:
 
-- ``c = wi·wo``; ``θd = arccos(sqrt((1 + c)/2))`` (half the angle between wi and wo);
-- ``s = wi + wo``; ``θh = atan2(|n × s|, n·s)`` (accurate near the specular peak, where
-  the first MERL θh bin is only 0.01° wide);
-- ``φd = atan2(wi·(n × wo), cos θd·(n·wo − n·wi))``, the azimuth of wi about the half
-  vector measured from the plane of n and h, which is what MERL's rotations give
-  (Binet–Cauchy turns the triple products into these dot products; both arguments carry
-  the same positive factor ``1/(|s| sin θh)``).
+- ``d² = |L|² + R² − 2R (L·n)``; ``cos θi = (L·n − R)/d``; ``wi·wo = (L·wo − R cos θo)/d``;
+- ``θd = arccos(sqrt((1 + wi·wo)/2))`` (half the angle between wi and wo);
+- ``θh = atan2(|n × wi + m|, cos θi + cos θo)`` with ``n × wi = (n × L)/d``: accurate near
+  the specular peak, where the first MERL θh bin is only 0.01° wide;
+- ``φd = atan2(wi·m, cos θd·(cos θo − cos θi))`` with ``wi·m = (L·m)/d``, the azimuth of wi
+  about the half vector measured from the plane of n and h, which is what MERL's rotations
+  give (Binet–Cauchy turns the triple products into these dot products; both arguments
+  carry the same positive factor ``1/(|s| sin θh)``). Reciprocity's fold onto [0, π) is
+  ``atan2(|y|, sgn(y)·x)``.
 
-The bins equal :func:`core.coords.half_diff`'s except within rounding of a bin edge
-(float32 arithmetic) and at θh = 0 exactly, where φd is undefined and the reference
-reader's choice depends on the tangent frame. BRDF value: ``f = L / (E·k)`` with the
+The bins equal :func:`core.coords.half_diff`'s except within float32 rounding (~1e-6 rad)
+of a bin edge, and where θh or θd is 0, where φd is undefined and the reference reader's
+choice depends on the tangent frame (tests/core/test_binning.py checks exactly this on
+random benches and on pixels placed on edges). BRDF value: ``f = L / (E·k)`` with the
 near-field irradiance ``E = cos θi/d²`` (unit intensity) and the scale ``k`` from
-:mod:`core.radiometry`.
+:mod:`core.radiometry`. The work goes a cache-sized chunk of pixels at a time, every
+temporary in a preallocated buffer.
 
 Pixels used: light and view both more than ``min_cos`` above the horizon (grazing pixels
 mix sphere and background and carry the largest errors), not hidden by the light's housing,
@@ -34,6 +40,7 @@ Sessions keep every sample (bin, RGB) per arm angle so this is exact, and the ru
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -45,6 +52,9 @@ from .rig import Bench, sphere_pixels
 
 #: Pixels processed at a time: keeps the float32 temporaries in the CPU's cache.
 CHUNK = 32768
+
+#: Samples added to the accumulators at a time (their float64 copies stay in cache).
+ACC_CHUNK = 32768
 
 #: The paper's trimming: drop this fraction of samples at each end of a bin.
 TRIM = 0.25
@@ -101,17 +111,25 @@ class SphereGeometry:
         keep = cos_o > self.options.min_cos
         self.pixels = hits.pixels[keep]
         self.flat = self.pixels[:, 1].astype(np.int64) * cam.width + self.pixels[:, 0]
-        n = hits.normals[keep]
-        wo = wo[keep]
-        f32 = np.float32
-        # Structure of arrays, relative to the sphere centre: small numbers keep float32 exact
-        # to ~1e-6 mm, far below a pixel's footprint.
-        self._p = np.ascontiguousarray((hits.points[keep] - centre).T, dtype=f32)
-        self._n = np.ascontiguousarray(n.T, dtype=f32)
-        self._wo = np.ascontiguousarray(wo.T, dtype=f32)
-        self._m = np.ascontiguousarray(np.cross(n, wo).T, dtype=f32)
-        self._cos_o = cos_o[keep].astype(f32)
+        self._p = np.ascontiguousarray((hits.points[keep] - centre).T, dtype=np.float32)
+        self._set_directions(hits.normals[keep], wo[keep])
         self._eye = cam.centre - centre
+
+    def _set_directions(self, n: np.ndarray, wo: np.ndarray) -> None:
+        """The per-pixel arrays the mapping reads, from unit normals and view directions (N, 3).
+
+        Structure of arrays (one row per component), float32: everything here is fixed for
+        a session; per light only dot products with L change. (Points are relative to the
+        sphere centre, ``_p``: small numbers keep float32 exact to ~1e-6 mm.)
+        """
+        f32 = np.float32
+        cos_o = np.sum(wo * n, axis=1)
+        self._n = np.ascontiguousarray(n.T, dtype=f32)
+        # wo and m = n × wo stacked, so one (2, 6) @ (6, N) product gives L·wo and L·m.
+        self._wm = np.ascontiguousarray(np.concatenate([wo.T, np.cross(n, wo).T]), dtype=f32)
+        self._cos_o = cos_o.astype(f32)
+        # R·cos θo / 2: the surface point is R·n, so (L − P)·wo = L·wo − R cos θo.
+        self._rco_half = (0.5 * self.bench.sphere.radius * cos_o).astype(f32)
 
     def __len__(self) -> int:
         return len(self.flat)
@@ -158,6 +176,182 @@ class PixelBins(NamedTuple):
     irradiance: np.ndarray
 
 
+class _Chunk(NamedTuple):
+    """One chunk of mapped pixels (views into scratch buffers, valid until the next chunk).
+
+    ``bins``, ``cos_i`` (float32) and ``d2`` (float32, squared distance to the light, mm²)
+    hold either every pixel of the chunk (``picked`` False; garbage where unlit) or only
+    the lit ones (``picked`` True).
+    """
+
+    start: int  # first geometry pixel of the chunk
+    size: int  # pixels in the chunk
+    lit: np.ndarray | None  # lit pixels, indices within the chunk; None: all of them
+    picked: bool
+    bins: np.ndarray
+    cos_i: np.ndarray
+    d2: np.ndarray
+
+    def pick(self, a: np.ndarray) -> np.ndarray:
+        """``a`` (one of the chunk's arrays) at the lit pixels only."""
+        return a if self.picked or self.lit is None else a[self.lit]
+
+    def pick_full(self, a: np.ndarray) -> np.ndarray:
+        """``a`` (one value per pixel of the chunk) at the lit pixels only."""
+        return a if self.lit is None else a[self.lit]
+
+    def pixels(self) -> np.ndarray:
+        """Indices into the geometry of the lit pixels, int64."""
+        if self.lit is None:
+            return np.arange(self.start, self.start + self.bins.size, dtype=np.int64)
+        return self.lit + self.start
+
+
+def _mapped_chunks(
+    geometry: SphereGeometry, light_position: np.ndarray, grid: Grid, *, chunk: int = CHUNK
+) -> Iterator[_Chunk]:
+    """The mapping kernel: bins, cos θi and d² of every pixel, a cache-sized chunk at a time.
+
+    All per-light work is two small matrix products (the dot products of ``L`` with n, n × ·,
+    wo and m) and ~45 elementwise float32 passes, each into a preallocated buffer.
+    """
+    sphere = geometry.bench.sphere
+    L = np.asarray(light_position, dtype=np.float64) - sphere.centre
+    hidden = geometry.hidden_by_light(light_position)
+    f32 = np.float32
+    radius = float(sphere.radius)
+    # Rows: L·n and the three components of n × L (linear in n).
+    lx, ly, lz = L
+    a4 = np.array([[lx, ly, lz], [0.0, lz, -ly], [-lz, 0.0, lx], [ly, -lx, 0.0]], dtype=f32)
+    # Rows: (L·wo)/2 and L·m.
+    a2 = np.zeros((2, 6), dtype=f32)
+    a2[0, :3] = 0.5 * L
+    a2[1, 3:] = L
+    # d² = |L − R n|² = |L|² + R² − 2R (L·n).
+    c0 = f32(L @ L + radius * radius)
+    m2r, rad = f32(-2.0 * radius), f32(radius)
+    min_cos = f32(geometry.options.min_cos)
+    # Scales a hair below the exact ones (see _safe_scale) keep θd ≤ π/2 and φd ≤ π inside
+    # their ranges without a clamp, and θh ≤ π/2 too: min_cos > 0 keeps both directions
+    # above the horizon. Otherwise every index is clamped, as core.grid does.
+    clamp = not geometry.options.min_cos > 0.0
+    k_th = _safe_scale(grid.n_th * grid.n_th / HALF_PI, HALF_PI, grid.n_th, root=True)
+    k_td = _safe_scale(grid.n_td / HALF_PI, HALF_PI, grid.n_td)
+    k_pd = _safe_scale(grid.n_pd / np.pi, np.pi, grid.n_pd)
+    one, half = f32(1.0), f32(0.5)
+    sign_bit = np.int32(-(2**31))
+    itype = np.int32 if grid.size < 2**31 else np.int64  # int32 arithmetic is faster
+    n_th1, n_td1, n_pd1 = itype(grid.n_th - 1), itype(grid.n_td - 1), itype(grid.n_pd - 1)
+    n_td, n_pd = itype(grid.n_td), itype(grid.n_pd)
+    n_all = len(geometry)
+    width = min(chunk, max(n_all, 1))
+    q4 = np.empty((4, width), dtype=f32)
+    q2 = np.empty((2, width), dtype=f32)
+    buf = np.empty((6, width), dtype=f32)
+    ibuf = np.empty((3, width), dtype=itype)
+    bbuf = np.empty(width, dtype=bool)
+    sbuf = np.empty(width, dtype=np.int32)
+    for lo in range(0, n_all, chunk):
+        sl = slice(lo, lo + chunk)
+        m = min(chunk, n_all - lo)
+        a, kx, ky, kz = q4c = q4[:, :m]
+        np.matmul(a4, geometry._n[:, sl], out=q4c)
+        d2, inv_d, cos_i, t0, t1, t2 = (b[:m] for b in buf)
+        np.multiply(a, m2r, out=d2)
+        d2 += c0
+        np.sqrt(d2, out=inv_d)
+        np.reciprocal(inv_d, out=inv_d)
+        np.subtract(a, rad, out=cos_i)
+        cos_i *= inv_d
+        use = np.greater(cos_i, min_cos, out=bbuf[:m])
+        if hidden is not None:
+            use &= ~hidden[sl]
+        lit = np.flatnonzero(use)
+        k = lit.size
+        if k == 0:
+            continue
+        q2c = q2[:, :m]
+        np.matmul(a2, geometry._wm[:, sl], out=q2c)
+        bh, g = q2c
+        mx, my, mz = geometry._wm[3:, sl]
+        cos_o, rco_half = geometry._cos_o[sl], geometry._rco_half[sl]
+        ii, it, ip = ibuf[:, :m]
+        if 2 * k < m:  # mostly unlit: compacting first is cheaper
+            kx, ky, kz, bh, g = kx[lit], ky[lit], kz[lit], bh[lit], g[lit]
+            mx, my, mz, cos_o, rco_half = mx[lit], my[lit], mz[lit], cos_o[lit], rco_half[lit]
+            inv_d, cos_i, d2 = inv_d[lit], cos_i[lit], d2[lit]
+            t0, t1, t2, ii, it, ip = t0[:k], t1[:k], t2[:k], ii[:k], it[:k], ip[:k]
+            picked = True
+        else:
+            picked = False
+        # cos²θd = (1 + wi·wo)/2, wi·wo = (L·wo − R cos θo)/d.
+        cd = t0
+        np.subtract(bh, rco_half, out=cd)
+        cd *= inv_d
+        cd += half
+        with np.errstate(invalid="ignore"):  # < 0 only by rounding, at unlit pixels
+            np.sqrt(cd, out=cd)
+        np.fmin(cd, one, out=cd)  # cos θd (NaN → 1)
+        theta_d = np.arccos(cd, out=t1)
+        theta_d *= k_td
+        np.copyto(it, theta_d, casting="unsafe")
+        # |n × (wi + wo)| = |(n × L)/d + n × wo|: no cancellation near the peak.
+        kx *= inv_d
+        kx += mx
+        ky *= inv_d
+        ky += my
+        kz *= inv_d
+        kz += mz
+        kx *= kx
+        ky *= ky
+        kx += ky
+        kz *= kz
+        kx += kz
+        np.sqrt(kx, out=kx)
+        np.add(cos_i, cos_o, out=t1)
+        theta_h = np.arctan2(kx, t1, out=t1)
+        theta_h *= k_th
+        np.sqrt(theta_h, out=theta_h)
+        np.copyto(ii, theta_h, casting="unsafe")
+        # φd = atan2(wi·m, cos θd (cos θo − cos θi)), wi·m = (L·m)/d (P·m = R n·m = 0).
+        # Reciprocity folds φd + π onto φd: atan2(|y|, sgn(y)·x) is φd mod π, in [0, π].
+        g *= inv_d
+        np.subtract(cos_o, cos_i, out=t2)
+        sign = np.bitwise_and(g.view(np.int32), sign_bit, out=sbuf[: g.size])
+        np.bitwise_xor(t2.view(np.int32), sign, out=t2.view(np.int32))
+        t2 *= cd
+        np.abs(g, out=g)
+        phi_d = np.arctan2(g, t2, out=t2)
+        phi_d *= k_pd
+        np.copyto(ip, phi_d, casting="unsafe")
+        if clamp:  # each axis into its range, as core.grid does
+            np.minimum(ii, n_th1, out=ii)
+            np.minimum(it, n_td1, out=it)
+            np.minimum(ip, n_pd1, out=ip)
+        # The flat index as core.grid computes it.
+        ii *= n_td
+        ii += it
+        ii *= n_pd
+        ii += ip
+        yield _Chunk(lo, m, None if k == m else lit, picked, ii, cos_i, d2)
+
+
+def _safe_scale(scale: float, top: float, n: int, *, root: bool = False) -> np.float32:
+    """``scale`` in float32, lowered by a few ulps until the largest angle maps below ``n``.
+
+    ``floor(top·scale)`` (``floor(sqrt(top·scale))`` with ``root``) in float32 must stay
+    below ``n`` for ``top`` itself in float32 (arccos and arctan2 may round π/2 and π up):
+    then no index needs clamping. The change, ~1e-7 relative, only moves values within
+    float32 rounding of a bin edge.
+    """
+    k, t = np.float32(scale), np.float32(top)
+    while True:
+        v = t * k
+        if (np.sqrt(v) if root else v) < n:
+            return k
+        k = np.nextafter(k, np.float32(0.0))
+
+
 def map_pixels(
     geometry: SphereGeometry, light_position: np.ndarray, grid: Grid, *, chunk: int = CHUNK
 ) -> PixelBins:
@@ -176,149 +370,20 @@ def map_pixels(
     PixelBins
         Only pixels lit above ``min_cos`` and not hidden by the light.
     """
-    light = (np.asarray(light_position, dtype=np.float64) - geometry.bench.sphere.centre).astype(
-        np.float32
-    )
-    hidden = geometry.hidden_by_light(light_position)
-    min_cos = np.float32(geometry.options.min_cos)
-    k_th = np.float32(grid.n_th * grid.n_th / HALF_PI)
-    k_td = np.float32(grid.n_td / HALF_PI)
-    k_pd = np.float32(grid.n_pd / np.pi)
-    one, half, pi = np.float32(1.0), np.float32(0.5), np.float32(np.pi)
-    itype = np.int32 if grid.size < 2**31 else np.int64  # int32 arithmetic is faster
     n_all = len(geometry)
     res_pix = np.empty(n_all, dtype=np.int64)
-    res_bin = np.empty(n_all, dtype=itype)
+    res_bin = np.empty(n_all, dtype=np.int64)
     res_e = np.empty(n_all, dtype=np.float32)
     filled = 0
-    f32 = np.float32
-    # Scratch buffers reused by every chunk (out= keeps the temporaries in cache).
-    buf = np.empty((12, min(chunk, max(n_all, 1))), dtype=f32)
-    ibuf = np.empty((2, buf.shape[1]), dtype=itype)
-    bbuf = np.empty(buf.shape[1], dtype=bool)
-    zero = f32(0.0)
-    n_th1, n_td1, n_pd1 = itype(grid.n_th - 1), itype(grid.n_td - 1), itype(grid.n_pd - 1)
-    n_td, n_pd = itype(grid.n_td), itype(grid.n_pd)
-    for lo in range(0, n_all, chunk):
-        sl = slice(lo, lo + chunk)
-        px, py, pz = geometry._p[:, sl]
-        nx, ny, nz = geometry._n[:, sl]
-        m = px.size
-        wx, wy, wz, d2, cos_i, t0, t1, t2, t3, t4, t5, t6 = (b[:m] for b in buf)
-        # wi = normalize(L − P), keeping 1/d² for the irradiance.
-        np.subtract(light[0], px, out=wx)
-        np.subtract(light[1], py, out=wy)
-        np.subtract(light[2], pz, out=wz)
-        np.multiply(wx, wx, out=d2)
-        np.multiply(wy, wy, out=t0)
-        d2 += t0
-        np.multiply(wz, wz, out=t0)
-        d2 += t0
-        np.sqrt(d2, out=t0)
-        np.reciprocal(t0, out=t0)
-        wx *= t0
-        wy *= t0
-        wz *= t0
-        np.multiply(wx, nx, out=cos_i)
-        np.multiply(wy, ny, out=t0)
-        cos_i += t0
-        np.multiply(wz, nz, out=t0)
-        cos_i += t0
-        use = cos_i > min_cos
-        if hidden is not None:
-            use &= ~hidden[sl]
-        idx = np.flatnonzero(use)
-        k = idx.size
-        if k == 0:
-            continue
-        ox, oy, oz = geometry._wo[:, sl]
-        mx, my, mz = geometry._m[:, sl]
-        cos_o = geometry._cos_o[sl]
-        if 2 * k < m:  # mostly unlit: compacting first is cheaper
-            wx, wy, wz = wx[idx], wy[idx], wz[idx]
-            nx, ny, nz = nx[idx], ny[idx], nz[idx]
-            ox, oy, oz, mx, my, mz = ox[idx], oy[idx], oz[idx], mx[idx], my[idx], mz[idx]
-            cos_i, cos_o, d2 = cos_i[idx], cos_o[idx], d2[idx]
-            t0, t1, t2, t3, t4, t5, t6 = (t[:k] for t in (t0, t1, t2, t3, t4, t5, t6))
-            ii, it = ibuf[0, :k], ibuf[1, :k]
-            compact = True
-        else:
-            ii, it = ibuf[0, :m], ibuf[1, :m]
-            compact = False
-        c1 = t1
-        np.multiply(wx, ox, out=c1)
-        np.multiply(wy, oy, out=t0)
-        c1 += t0
-        np.multiply(wz, oz, out=t0)
-        c1 += t0
-        c1 += one  # 1 + wi·wo
-        # |n × (wi + wo)| with n × wo precomputed: no cancellation near the peak.
-        bx, by, bz = t2, t3, t4
-        np.multiply(ny, wz, out=bx)
-        np.multiply(nz, wy, out=t0)
-        bx -= t0
-        bx += mx
-        np.multiply(nz, wx, out=by)
-        np.multiply(nx, wz, out=t0)
-        by -= t0
-        by += my
-        np.multiply(nx, wy, out=bz)
-        np.multiply(ny, wx, out=t0)
-        bz -= t0
-        bz += mz
-        bx *= bx
-        by *= by
-        bx += by
-        bz *= bz
-        bx += bz
-        np.sqrt(bx, out=bx)
-        np.add(cos_i, cos_o, out=t0)
-        theta_h = np.arctan2(bx, t0, out=t5)
-        c1 *= half
-        np.sqrt(c1, out=c1)
-        np.minimum(c1, one, out=c1)  # cos θd
-        theta_d = np.arccos(c1, out=t6)
-        y = t2
-        np.multiply(wx, mx, out=y)
-        np.multiply(wy, my, out=t0)
-        y += t0
-        np.multiply(wz, mz, out=t0)
-        y += t0
-        np.subtract(cos_o, cos_i, out=t0)
-        c1 *= t0
-        phi_d = np.arctan2(y, c1, out=t3)
-        # Indices as core.grid computes them; φd folded onto [0, π) by reciprocity.
-        neg = np.less(phi_d, zero, out=bbuf[: phi_d.size])
-        np.multiply(neg, pi, out=t0)
-        phi_d += t0
-        theta_h *= k_th
-        np.sqrt(theta_h, out=theta_h)
-        theta_d *= k_td
-        phi_d *= k_pd
-        i_th = ii
-        np.copyto(i_th, theta_h, casting="unsafe")
-        np.minimum(i_th, n_th1, out=i_th)
-        i_th *= n_td
-        np.copyto(it, theta_d, casting="unsafe")
-        np.minimum(it, n_td1, out=it)
-        i_th += it
-        i_th *= n_pd
-        np.copyto(it, phi_d, casting="unsafe")
-        np.minimum(it, n_pd1, out=it)
-        i_th += it  # the flat index
-        np.reciprocal(d2, out=t0)
-        t0 *= cos_i
-        dst = slice(filled, filled + k)
-        if compact or k == m:
-            res_bin[dst] = i_th
-            res_e[dst] = t0
-        else:
-            np.take(i_th, idx, out=res_bin[dst])
-            np.take(t0, idx, out=res_e[dst])
-        np.add(idx, lo, out=res_pix[dst])
-        filled += k
-    # Views of the full-size outputs (the unlit pixels' slack is at most 12 bytes a pixel).
-    return PixelBins(res_pix[:filled], res_bin[:filled].astype(np.int64), res_e[:filled])
+    for c in _mapped_chunks(geometry, light_position, grid, chunk=chunk):
+        bins = c.pick(c.bins)
+        dst = slice(filled, filled + bins.size)
+        res_bin[dst] = bins
+        np.divide(c.pick(c.cos_i), c.pick(c.d2), out=res_e[dst])
+        res_pix[dst] = c.pixels()
+        filled += bins.size
+    # Views of the full-size outputs (the unlit pixels' slack is at most 20 bytes a pixel).
+    return PixelBins(res_pix[:filled], res_bin[:filled], res_e[:filled])
 
 
 class Samples(NamedTuple):
@@ -364,29 +429,52 @@ def brdf_samples(
     -------
     Samples
     """
-    mapped = map_pixels(geometry, light_position, grid)
-    pixel, bins, irr = mapped
-    if keep_bins is not None:
-        sel = keep_bins[bins]
-        pixel, bins, irr = pixel[sel], bins[sel], irr[sel]
-    lum = pixel_radiance(radiance, geometry, pixel)
+    _check_image(radiance, geometry)
+    rows = radiance.reshape(-1, 3)
+    if rows.dtype != np.float32:
+        rows = rows.astype(np.float32)
     inv_k = (1.0 / calibration.scale).astype(np.float32)
-    inv_e = np.reciprocal(irr)
-    scale = np.empty_like(inv_e)
-    for c in range(3):  # a strided column at a time: broadcasting over a length-3 axis is slow
-        np.multiply(inv_e, inv_k[c], out=scale)
-        lum[:, c] *= scale
-    return Samples(bins, lum)
+    n_all = len(geometry)
+    res_bin = np.empty(n_all, dtype=np.int64)
+    res_val = np.empty((n_all, 3), dtype=np.float32)
+    scale = np.empty(min(CHUNK, max(n_all, 1)), dtype=np.float32)
+    filled = 0
+    # One pass per chunk, mapping to values, while the chunk's arrays are still in cache.
+    for c in _mapped_chunks(geometry, light_position, grid):
+        inv_e = np.divide(c.d2, c.cos_i, out=c.d2)  # 1/E = d²/cos θi
+        bins, inv_e = c.pick(c.bins), c.pick(inv_e)
+        flat = c.pick_full(geometry.flat[c.start : c.start + c.size])
+        if keep_bins is not None:
+            ok = keep_bins[bins]
+            if not ok.all():
+                sel = np.flatnonzero(ok)
+                bins, inv_e, flat = bins[sel], inv_e[sel], flat[sel]
+        k = bins.size
+        dst = slice(filled, filled + k)
+        res_bin[dst] = bins
+        lum = res_val[dst]
+        # Pixels are in row-major order, so this gather walks the image forwards.
+        np.take(rows, flat, axis=0, out=lum)
+        s = scale[:k]
+        for ch in range(3):  # a strided column at a time: broadcasting over 3 is slow
+            np.multiply(inv_e, inv_k[ch], out=s)
+            np.multiply(lum[:, ch], s, out=lum[:, ch])
+        filled += k
+    return Samples(res_bin[:filled], res_val[:filled])
 
 
-def pixel_radiance(radiance: np.ndarray, geometry: SphereGeometry, pixel: np.ndarray) -> np.ndarray:
-    """HDR values (M, 3) float32 at the geometry's pixels ``pixel`` (indices, shape (M,))."""
+def _check_image(radiance: np.ndarray, geometry: SphereGeometry) -> None:
     cam = geometry.bench.camera
     if radiance.shape != (cam.height, cam.width, 3):
         raise ValueError(
             f"HDR image is {radiance.shape[1]}×{radiance.shape[0]}, the geometry's grid "
             f"{cam.width}×{cam.height}"
         )
+
+
+def pixel_radiance(radiance: np.ndarray, geometry: SphereGeometry, pixel: np.ndarray) -> np.ndarray:
+    """HDR values (M, 3) float32 at the geometry's pixels ``pixel`` (indices, shape (M,))."""
+    _check_image(radiance, geometry)
     # Pixels are in row-major order, so this gather walks the image forwards.
     lum = np.take(radiance.reshape(-1, 3), geometry.flat[pixel], axis=0)
     return lum.astype(np.float32, copy=False)
@@ -419,50 +507,95 @@ class Accumulator:
     Attributes
     ----------
     count : ndarray, shape (3, grid.size), int32
+        A new array at each read (one count serves the channels until a NaN sample).
     total, total_sq : ndarray, shape (3, grid.size), float64
     """
 
     def __init__(self, grid: Grid) -> None:
         self.grid = grid
-        self.count = np.zeros((3, grid.size), dtype=np.int32)
+        # Samples per bin, and per channel the NaN ones among them (allocated at the first).
+        # (float64: the pair sums below add 1 or 2 at a time; exact to 2**53)
+        self._n = np.zeros(grid.size, dtype=np.float64)
+        self._nan: np.ndarray | None = None
         self.total = np.zeros((3, grid.size), dtype=np.float64)
         self.total_sq = np.zeros((3, grid.size), dtype=np.float64)
+
+    @property
+    def count(self) -> np.ndarray:
+        """Finite samples per bin and channel, shape (3, grid.size), int32 (a copy)."""
+        n = np.broadcast_to(self._n, (3, self.grid.size))
+        return (n if self._nan is None else n - self._nan).astype(np.int32)
 
     def add(self, samples: Samples) -> None:
         """Add one image's samples (NaN values are skipped per channel)."""
         bins = np.asarray(samples.bins, dtype=np.int64)
-        values = samples.values
-        if bins.size == 0:
+        values = np.asarray(samples.values)
+        m = min(ACC_CHUNK, bins.size) // 2
+        buf = np.empty((4, m), dtype=np.float64)
+        for lo in range(0, bins.size, ACC_CHUNK):
+            self._add_chunk(bins[lo : lo + ACC_CHUNK], values[lo : lo + ACC_CHUNK], buf)
+
+    def _add_chunk(self, b: np.ndarray, v: np.ndarray, buf: np.ndarray) -> None:
+        bad = ~np.isfinite(v)
+        if bad.any():
+            v = np.where(bad, np.float32(0.0), v)  # adds nothing; counted off below
+            if self._nan is None:
+                self._nan = np.zeros((3, self.grid.size), dtype=np.float64)
+            rows = np.flatnonzero(bad.any(axis=1))
+            for c in range(3):
+                np.add.at(self._nan[c], b[rows], bad[rows, c].astype(np.float64))
+        if b.size % 2:  # the odd one out on its own
+            self._scatter(b[-1:], v[-1:].astype(np.float64).T, np.ones(1))
+            b, v = b[:-1], v[:-1]
+        # Neighbouring pixels often share a bin (~6 in a row at 1600 px across): summing
+        # pairs first halves most of the scatters, ufunc.at's cost per element being what
+        # bounds this.
+        h = b.size // 2
+        if h == 0:
             return
-        # ufunc.at's fast path (matching dtypes, 1-D int64 indices) scatters straight into
-        # the running arrays: no grid-sized temporaries, whatever the image size.
-        finite = np.isfinite(values)
-        all_finite = bool(finite.all())
-        if all_finite:
-            counts = np.bincount(bins, minlength=self.grid.size)
-            self.count += counts.astype(np.int32)[None]
+        even, odd = b[0::2], b[1::2]
+        same = np.equal(even, odd)
+        w = buf[0, :h]
+        np.copyto(w, same)
+        split = np.flatnonzero(~same)
+        alone = odd[split]
+        e, o, t = buf[1, :h], buf[2, :h], buf[3, :h]
+        np.add(w, 1.0, out=t)
+        np.add.at(self._n, even, t)
+        np.add.at(self._n, alone, np.ones(alone.size))
         for c in range(3):
-            v = values[:, c].astype(np.float64)
-            if not all_finite:
-                ok = finite[:, c]
-                np.add.at(self.count[c], bins, ok.astype(np.int32))
-                v[~ok] = 0.0
-            np.add.at(self.total[c], bins, v)
-            v *= v
-            np.add.at(self.total_sq[c], bins, v)
+            np.copyto(e, v[0::2, c])
+            np.copyto(o, v[1::2, c])
+            for square, acc in ((False, self.total[c]), (True, self.total_sq[c])):
+                if square:
+                    e *= e
+                    o *= o
+                np.add.at(acc, alone, o[split])
+                np.multiply(o, w, out=t)
+                t += e
+                np.add.at(acc, even, t)
+
+    def _scatter(self, b: np.ndarray, v: np.ndarray, n: np.ndarray) -> None:
+        """Unmerged: ``v`` (3, k) float64 finite values at bins ``b``, ``n`` (k,) counts."""
+        np.add.at(self._n, b, n)
+        for c in range(3):
+            np.add.at(self.total[c], b, v[c])
+            np.add.at(self.total_sq[c], b, v[c] * v[c])
 
     def mean(self) -> np.ndarray:
         """Running mean, shape (3, *grid.shape); NaN where a bin has no sample."""
+        count = self.count
         with np.errstate(invalid="ignore", divide="ignore"):
-            m = self.total / self.count
-        return np.where(self.count > 0, m, np.nan).reshape(3, *self.grid.shape)
+            m = self.total / count
+        return np.where(count > 0, m, np.nan).reshape(3, *self.grid.shape)
 
     def std(self) -> np.ndarray:
         """Running standard deviation (population), shape (3, *grid.shape); NaN if empty."""
+        count = self.count
         with np.errstate(invalid="ignore", divide="ignore"):
-            m = self.total / self.count
-            var = np.maximum(self.total_sq / self.count - m * m, 0.0)
-        return np.where(self.count > 0, np.sqrt(var), np.nan).reshape(3, *self.grid.shape)
+            m = self.total / count
+            var = np.maximum(self.total_sq / count - m * m, 0.0)
+        return np.where(count > 0, np.sqrt(var), np.nan).reshape(3, *self.grid.shape)
 
 
 def trimmed_mean(

@@ -16,12 +16,12 @@ from core.binning import (
     reference_calibration,
     trimmed_mean,
 )
-from core.coords import half_diff
+from core.coords import from_half_diff, half_diff
 from core.grid import MERL_GRID, Grid
 from core.hdr import NoiseModel, binned_camera, hdr_from_raws
 from core.models.lambert import Lambert
 from core.radiometry import Calibration
-from core.rig import Bench, local_directions, sphere_pixels
+from core.rig import Bench, local_directions, nominal_bench, sphere_pixels
 from core.sphere_render import render_sphere, to_image
 from devices.cameras.sim_camera import SimCamera
 from devices.config import load_rig
@@ -178,3 +178,178 @@ def test_restricted_scan_keeps_only_the_plans_bins(bench):
     assert 0 < len(some.bins) < len(everything.bins)
     assert np.all(keep[some.bins])
     assert set(some.bins) == set(everything.bins[keep[everything.bins]])
+
+
+# -- the fast mapping against the straightforward one ----------------------------------------
+
+
+def _reference_indices(grid, points, normals, light, eye):
+    """Float64 reference: local frames, core.coords.half_diff, core.grid's index maps."""
+    wi, wo = local_directions(points, normals, light, eye)
+    th, _, td, pd = half_diff(wi, wo)
+    return np.stack(grid.index(th, td, pd)), (th, td, np.where(pd < 0, pd + np.pi, pd))
+
+
+def _assert_same_bins_up_to_rounding(grid, got_bins, want, angles):
+    """Equal, or one bin apart on an axis whose reference angle lies on that bin edge.
+
+    float32 puts a value within ~1e-6 rad of an edge on either side; φd is undefined (and
+    may differ anywhere) where θh or θd is 0. Returns the fraction that differ.
+    """
+    got = np.stack(grid.unravel(got_bins))
+    assert got_bins.min() >= 0 and got_bins.max() < grid.size
+    th, td, pd = angles
+    edges = (grid.theta_h_edges(), grid.theta_d_edges(), grid.phi_d_edges())
+    sizes = grid.shape
+    bad = np.zeros(got_bins.size, dtype=bool)
+    for axis, angle in enumerate((th, td, pd)):
+        g, w = got[axis], want[axis]
+        diff = g != w
+        if axis == 2:
+            undefined = (th < 1e-4) | (td < 1e-4)
+            step = ((g - w) % sizes[2] == 1) | ((w - g) % sizes[2] == 1)
+            edge = edges[2][np.maximum(g, w)]
+            edge = np.where(
+                (g == 0) & (w == sizes[2] - 1) | (w == 0) & (g == sizes[2] - 1), 0, edge
+            )
+            near = np.minimum(np.abs(angle - edge), np.abs(angle - np.pi - edge)) < 2e-5
+            ok = undefined | (step & near)
+        else:
+            step = np.abs(g - w) == 1
+            near = np.abs(angle - edges[axis][np.maximum(g, w)]) < 2e-5
+            ok = step & near
+        bad |= diff & ~ok
+    assert not bad.any(), f"{bad.sum()} pixels in the wrong bin, not at an edge"
+    return float(np.mean(got_bins != grid.flat_index(*want)))
+
+
+def _random_bench(rng, across):
+    distance = rng.uniform(150.0, 1500.0)
+    diameter = rng.uniform(10.0, 60.0)
+    f = across * distance / diameter
+    size = across + 8
+    axis = rng.normal(size=3) * [1.0, 1.0, 0.2]
+    return nominal_bench(
+        sphere_diameter_mm=diameter,
+        camera_distance_mm=distance,
+        light_arm_radius_mm=rng.uniform(150.0, 900.0),
+        light_arm_axis=tuple(axis / np.linalg.norm(axis)),
+        fx=f,
+        fy=f,
+        cx=(size - 1) / 2 + rng.uniform(-2, 2),
+        cy=(size - 1) / 2 + rng.uniform(-2, 2),
+        width=size,
+        height=size,
+    )
+
+
+@pytest.mark.parametrize("min_cos", [0.2, 0.0], ids=["default", "clamped-path"])
+@pytest.mark.parametrize("grid", [MERL_GRID, Grid(16, 16, 32), Grid(7, 5, 13)], ids=str)
+def test_fast_mapping_equals_the_reference_on_random_geometry(rng, grid, min_cos):
+    opts = BinningOptions(min_cos=min_cos, light_radius_mm=0.0)
+    mismatch = []
+    for _ in range(4):
+        bench = _random_bench(rng, int(rng.integers(60, 200)))
+        geo = SphereGeometry(bench, options=opts)
+        hits = sphere_pixels(bench.camera, bench.sphere)
+        keep = np.sum((bench.camera.centre - hits.points) * hits.normals, axis=1) > 0
+        assert len(geo) <= keep.sum()
+        by_flat = {tuple(p): i for i, p in enumerate(hits.pixels)}
+        for angle in rng.uniform(-175.0, 175.0, 3):
+            light = bench.arm.light_position(angle)
+            got = map_pixels(geo, light, grid, chunk=int(rng.integers(500, 5000)))
+            if got.bins.size == 0:
+                continue
+            rows = np.array([by_flat[tuple(p)] for p in geo.pixels[got.pixel]])
+            pts, nrm = hits.points[rows], hits.normals[rows]
+            want, angles = _reference_indices(grid, pts, nrm, light, bench.camera.centre)
+            mismatch.append(_assert_same_bins_up_to_rounding(grid, got.bins, want, angles))
+            wi, _ = local_directions(pts, nrm, light, bench.camera.centre)
+            assert np.all(wi[:, 2] > min_cos - 1e-6)
+    assert len(mismatch) >= 6 and max(mismatch) < 2e-3
+
+
+class _Pixels(SphereGeometry):
+    """A geometry of given sphere normals and view directions (no camera behind them)."""
+
+    def __init__(self, bench, normals, wo):
+        self.bench = bench
+        self.options = BinningOptions(min_cos=0.0, light_radius_mm=0.0)
+        self.pixels = np.zeros((len(normals), 2), dtype=np.int64)
+        self.flat = np.arange(len(normals), dtype=np.int64)
+        self._p = np.ascontiguousarray((bench.sphere.radius * normals).T, dtype=np.float32)
+        self._eye = np.array([0.0, 0.0, -1e6])
+        self._set_directions(normals, wo)
+
+
+def _random_rotations(rng, n):
+    q = rng.normal(size=(n, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    w, x, y, z = q.T
+    return np.stack(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    ).transpose(2, 0, 1)
+
+
+@pytest.mark.parametrize("grid", [MERL_GRID, Grid(16, 16, 32)], ids=str)
+def test_fast_mapping_at_bin_edges_and_the_phi_d_fold(rng, full_bench, grid):
+    """Pixels placed exactly on bin edges, at φd = 0, ±π/2, π and just either side of the fold."""
+    n = 400
+    th_e, td_e, pd_e = grid.theta_h_edges(), grid.theta_d_edges(), grid.phi_d_edges()
+    th = th_e[rng.integers(0, grid.n_th // 2, n)]
+    td = td_e[rng.integers(0, grid.n_td // 2, n)]
+    pd = rng.choice(
+        np.r_[pd_e, -pd_e[1:-1], 0.0, -0.0, np.pi, 1e-7, -1e-7, np.pi - 1e-7, np.pi / 2],
+        n,
+    )
+    # Off-edge on a random subset of the axes, so every combination is met.
+    th = np.where(rng.random(n) < 0.3, th + rng.uniform(0, 0.05, n), th)
+    td = np.where(rng.random(n) < 0.3, td + rng.uniform(0, 0.05, n), td)
+    wi_l, wo_l = from_half_diff(th, td, pd, rng.uniform(-np.pi, np.pi, n))
+    ok = (wi_l[:, 2] > 0.01) & (wo_l[:, 2] > 0.01)
+    rot = _random_rotations(rng, n)
+    normals = rot[:, :, 2]
+    wi = np.einsum("nij,nj->ni", rot, wi_l)
+    wo = np.einsum("nij,nj->ni", rot, wo_l)
+    sphere = full_bench.sphere
+    points = sphere.centre + sphere.radius * normals
+    checked = 0
+    for i in np.flatnonzero(ok):
+        geo = _Pixels(full_bench, normals[i : i + 1], wo[i : i + 1])
+        light = points[i] + rng.uniform(200.0, 1000.0) * wi[i]
+        got = map_pixels(geo, light, grid)
+        assert got.bins.size == 1
+        eye = points[i] + 700.0 * wo[i]
+        want, angles = _reference_indices(grid, points[i : i + 1], normals[i : i + 1], light, eye)
+        _assert_same_bins_up_to_rounding(grid, got.bins, want, angles)
+        checked += 1
+    assert checked > n // 2
+
+
+def test_accumulator_sums_runs_of_equal_bins_exactly(rng):
+    """Long runs of one bin (neighbouring pixels) and odd sizes, against plain np.add.at."""
+    grid = Grid(8, 8, 16)
+    bins = np.repeat(rng.integers(0, grid.size, 700), rng.integers(1, 12, 700))[:4001]
+    vals = rng.lognormal(size=(bins.size, 3)).astype(np.float32)
+    vals[rng.random(bins.size) < 0.01, rng.integers(0, 3)] = np.nan
+    acc = Accumulator(grid)
+    acc.add(Samples(bins[:1501], vals[:1501]))
+    acc.add(Samples(bins[1501:], vals[1501:]))
+    acc.add(Samples(bins[:0], vals[:0]))
+    count = np.zeros((3, grid.size), dtype=np.int64)
+    total = np.zeros((3, grid.size))
+    total_sq = np.zeros((3, grid.size))
+    for c in range(3):
+        ok = np.isfinite(vals[:, c])
+        v = vals[ok, c].astype(np.float64)
+        np.add.at(count[c], bins[ok], 1)
+        np.add.at(total[c], bins[ok], v)
+        np.add.at(total_sq[c], bins[ok], v * v)
+    assert acc.count.dtype == np.int32
+    np.testing.assert_array_equal(acc.count, count)
+    np.testing.assert_allclose(acc.total, total, rtol=1e-12)
+    np.testing.assert_allclose(acc.total_sq, total_sq, rtol=1e-12)
