@@ -5,9 +5,10 @@ Run: ``.venv/bin/python benchmarks/bench_binning.py [SPHERE_PX]``. A camera whos
 image shows the sphere ``SPHERE_PX`` pixels across (default 1600, a 24 MP raw binned 2×2),
 one thread (BLAS is held to one: the mapping's dot products are two small matrix
 products). Prints pixels per second for mapping alone, samples (mapping + f = L/(E·k)),
-accumulation alone, and the whole chain (samples + accumulation) on the MERL grid, best
-of 7, with the machine's load average; the target is ≥ 20 M px/s per core. Asserts
-nothing.
+accumulation alone, the whole chain (samples + accumulation) and the fused chain
+(``Accumulator.add_image``) on the MERL grid, best of 7, with the machine's load average,
+for the numpy path (``BRDFLAB_NUMBA=0``) and the compiled kernel (after its compile, whose
+time it prints); the target is ≥ 20 M px/s per core. Asserts nothing.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import time
 import numpy as np
 from timing import best_of
 
+from core import binning
 from core.binning import Accumulator, SphereGeometry, brdf_samples, map_pixels
 from core.grid import MERL_GRID
 from core.radiometry import Calibration
@@ -54,27 +56,49 @@ def main() -> None:
     rng = np.random.default_rng(0)
     image = rng.uniform(0.1, 1.0, (size, size, 3)).astype(np.float32)
     cal = Calibration(np.array([1.0, 1.1, 0.9]))
-    acc = Accumulator(grid)
     n = len(geo)
-    mapped = map_pixels(geo, light, grid)
+    lit = len(map_pixels(geo, light, grid).bins)
+    print(f"arm angle 40°: {lit:,} of {n:,} pixels lit")
+    for path, env in (("numpy path (BRDFLAB_NUMBA=0)", "0"), ("compiled kernel (numba)", "1")):
+        os.environ["BRDFLAB_NUMBA"] = env
+        if env == "1" and binning._kernel() is None:
+            print(f"{path}: numba does not import, skipped")
+            continue
+        _time_path(path, geo, light, grid, image, cal, n=n, lit=lit, compile_first=env == "1")
+
+
+def _time_path(path, geo, light, grid, image, cal, *, n: int, lit: int, compile_first: bool):
+    """Print the five timings of the path ``BRDFLAB_NUMBA`` selects now."""
+    if compile_first:
+        t = time.perf_counter()
+        samples = brdf_samples(image, geo, light, grid, cal)
+        t_fill = time.perf_counter() - t
+        t = time.perf_counter()
+        Accumulator(grid).add(samples)
+        t_scatter = time.perf_counter() - t
+        print(f"compile at first use: samples {t_fill:.2f} s, accumulation {t_scatter:.2f} s")
+    acc = Accumulator(grid)
     samples = brdf_samples(image, geo, light, grid, cal)
-    lit = len(mapped.bins)
     load = os.getloadavg()
     t_map = best_of(lambda: map_pixels(geo, light, grid), repeat=7)
     t_samples = best_of(lambda: brdf_samples(image, geo, light, grid, cal), repeat=7)
     t_acc = best_of(lambda: acc.add(samples), repeat=7)
     t_all = best_of(lambda: acc.add(brdf_samples(image, geo, light, grid, cal)), repeat=7)
+    t_fused = best_of(lambda: acc.add_image(image, geo, light, cal), repeat=7)
     load_after = os.getloadavg()
-    print(f"arm angle 40°: {lit:,} of {n:,} pixels lit")
-    print(f"load average {load[0]:.2f} before, {load_after[0]:.2f} after ({os.cpu_count()} CPUs)")
+    print(
+        f"{path}: load average {load[0]:.2f} before, {load_after[0]:.2f} after "
+        f"({os.cpu_count()} CPUs)"
+    )
     for what, secs in (
         ("mapping (bins + irradiance)", t_map),
         ("samples (mapping + f = L/(E·k))", t_samples),
         ("accumulation (count, sum, sum²)", t_acc),
         ("whole chain (samples + accumulation)", t_all),
+        ("fused chain (Accumulator.add_image)", t_fused),
     ):
         print(
-            f"{what:38s} {secs * 1e3:8.1f} ms  {n / secs / 1e6:6.1f} M px/s (sphere)"
+            f"  {what:38s} {secs * 1e3:8.1f} ms  {n / secs / 1e6:6.1f} M px/s (sphere)"
             f"  {lit / secs / 1e6:6.1f} M px/s (lit)"
         )
 

@@ -26,6 +26,11 @@ near-field irradiance ``E = cos θi/d²`` (unit intensity) and the scale ``k`` f
 :mod:`core.radiometry`. The work goes a cache-sized chunk of pixels at a time, every
 temporary in a preallocated buffer.
 
+Compiled path: with numba importable and ``BRDFLAB_NUMBA`` not ``0``, :func:`brdf_samples`,
+:meth:`Accumulator.add` and :meth:`Accumulator.add_image` run the fused loops of
+:mod:`core._binning_kernel` (same math on the same float32 geometry, same bins and values;
+see there). :func:`map_pixels` (calibration, tests) always takes the numpy path.
+
 Pixels used: light and view both more than ``min_cos`` above the horizon (grazing pixels
 mix sphere and background and carry the largest errors), not hidden by the light's housing,
 finite radiance (not saturated).
@@ -40,8 +45,10 @@ Sessions keep every sample (bin, RGB) per arm angle so this is exact, and the ru
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterator
 from dataclasses import dataclass
+from types import ModuleType
 from typing import NamedTuple
 
 import numpy as np
@@ -58,6 +65,27 @@ ACC_CHUNK = 32768
 
 #: The paper's trimming: drop this fraction of samples at each end of a bin.
 TRIM = 0.25
+
+_KERNEL: list[ModuleType | None] = []  # the compiled kernel module once looked up
+
+
+def _kernel() -> ModuleType | None:
+    """:mod:`core._binning_kernel`, or None: numba missing, or ``BRDFLAB_NUMBA=0``.
+
+    Imported at the first image, not with this module: importing numba and compiling cost
+    seconds that CLI start-up must not pay. Without it the numpy path below gives the same
+    results (see :mod:`core._binning_kernel` for how close).
+    """
+    if os.environ.get("BRDFLAB_NUMBA", "1").strip() == "0":
+        return None
+    if not _KERNEL:
+        try:
+            from . import _binning_kernel
+        except ImportError:  # numba not installed (or not for this numpy): the numpy path
+            _KERNEL.append(None)
+        else:
+            _KERNEL.append(_binning_kernel)
+    return _KERNEL[0]
 
 
 @dataclass(frozen=True)
@@ -437,6 +465,12 @@ def brdf_samples(
     n_all = len(geometry)
     res_bin = np.empty(n_all, dtype=np.int64)
     res_val = np.empty((n_all, 3), dtype=np.float32)
+    kernel = _kernel()
+    if kernel is not None:  # one fused compiled pass
+        filled = _run_fill(
+            kernel, rows, geometry, light_position, grid, inv_k, keep_bins, out=(res_bin, res_val)
+        )
+        return Samples(res_bin[:filled], res_val[:filled])
     scale = np.empty(min(CHUNK, max(n_all, 1)), dtype=np.float32)
     filled = 0
     # One pass per chunk, mapping to values, while the chunk's arrays are still in cache.
@@ -461,6 +495,93 @@ def brdf_samples(
             np.multiply(lum[:, ch], s, out=lum[:, ch])
         filled += k
     return Samples(res_bin[:filled], res_val[:filled])
+
+
+def _run_fill(
+    kernel: ModuleType,
+    rows: np.ndarray,
+    geometry: SphereGeometry,
+    light_position: np.ndarray,
+    grid: Grid,
+    inv_k: np.ndarray,
+    keep_bins: np.ndarray | None,
+    *,
+    acc: Accumulator | None = None,
+    out: tuple[np.ndarray, np.ndarray] | None = None,
+) -> int:
+    """The compiled path: samples into ``out`` (bins (N,), values (N, 3)), or into ``acc``.
+
+    A chunk at a time: the kernel's ``prepare``, numpy's float32 arccos/arctan2 (SIMD, and
+    the numpy path's own), the kernel's ``finish``. Returns the number of samples.
+    """
+    sphere = geometry.bench.sphere
+    L = np.asarray(light_position, dtype=np.float64) - sphere.centre
+    hidden = geometry.hidden_by_light(light_position)
+    radius = float(sphere.radius)
+    f32 = np.float32
+    consts = np.array(
+        [L @ L + radius * radius, -2.0 * radius, radius, geometry.options.min_cos], dtype=f32
+    )
+    scales = np.array(
+        [
+            _safe_scale(grid.n_th * grid.n_th / HALF_PI, HALF_PI, grid.n_th, root=True),
+            _safe_scale(grid.n_td / HALF_PI, HALF_PI, grid.n_td),
+            _safe_scale(grid.n_pd / np.pi, np.pi, grid.n_pd),
+        ],
+        dtype=f32,
+    )
+    dims = np.array(grid.shape, dtype=np.int64)
+    clamp = not geometry.options.min_cos > 0.0
+    lf = L.astype(f32)
+    if keep_bins is None:
+        keep = np.zeros(0, dtype=bool)
+    else:  # the numpy path indexes it with the bins: the same bins, one flat array
+        keep = np.ascontiguousarray(np.asarray(keep_bins).reshape(grid.size), dtype=bool)
+    rows = np.ascontiguousarray(rows)
+    n_all = len(geometry)
+    width = min(CHUNK, max(n_all, 1))
+    use = np.empty(width, dtype=bool)
+    cd, hs, hc, gy, gx, inv_e = np.empty((6, width), dtype=f32)
+    if acc is None:
+        assert out is not None
+        out_bins, out_vals = out
+        sums: tuple[np.ndarray, ...] = (np.zeros(0), *(np.zeros((3, 0)),) * 3)
+    else:
+        out_bins, out_vals = np.zeros(0, dtype=np.int64), np.zeros((0, 3), dtype=f32)
+        sums = acc._arrays()
+    filled = 0
+    for lo in range(0, n_all, CHUNK):
+        hi = min(n_all, lo + CHUNK)
+        k = hi - lo
+        g = geometry
+        lit = kernel.prepare(
+            *g._n[:, lo:hi], *g._wm[:, lo:hi], g._cos_o[lo:hi], g._rco_half[lo:hi],
+            lf, consts, use[:k], cd, hs, hc, gy, gx, inv_e,
+        )  # fmt: skip
+        if hidden is not None:
+            use[:k] &= ~hidden[lo:hi]
+            lit = np.count_nonzero(use[:k])
+        if lit == 0:
+            continue
+        with np.errstate(invalid="ignore"):  # NaN only at unlit pixels, skipped
+            theta_d = np.arccos(cd[:k], out=cd[:k])
+            theta_h = np.arctan2(hs[:k], hc[:k], out=hs[:k])
+            phi_d = np.arctan2(gy[:k], gx[:k], out=gy[:k])
+        j0 = 0
+        while True:
+            r = kernel.finish(
+                lo, j0, k, use, theta_d, theta_h, phi_d, inv_e, geometry.flat, rows, keep, scales,
+                inv_k, dims, clamp, acc is not None, out_bins, out_vals, filled, *sums,
+            )  # fmt: skip
+            if r >= 0:
+                filled = r
+                break
+            # A non-finite value and no NaN counts yet: allocate them, go on from there.
+            assert acc is not None
+            j0 = -1 - r
+            acc._nan = np.zeros((3, grid.size), dtype=np.float64)
+            sums = acc._arrays()
+    return filled
 
 
 def _check_image(radiance: np.ndarray, geometry: SphereGeometry) -> None:
@@ -530,10 +651,53 @@ class Accumulator:
         """Add one image's samples (NaN values are skipped per channel)."""
         bins = np.asarray(samples.bins, dtype=np.int64)
         values = np.asarray(samples.values)
+        kernel = _kernel()
+        if kernel is not None and values.dtype == np.float32 and values.shape == (bins.size, 3):
+            bins, values = np.ascontiguousarray(bins), np.ascontiguousarray(values)
+            bad = -1 if self._nan is not None else kernel.first_nonfinite(values, 0)
+            if bad >= 0:  # the NaN counts exist from the first non-finite value on
+                kernel.scatter(bins, values, *self._arrays(), 0, bad)
+                self._nan = np.zeros((3, self.grid.size), dtype=np.float64)
+            kernel.scatter(bins, values, *self._arrays(), max(bad, 0), bins.size)
+            return
         m = min(ACC_CHUNK, bins.size) // 2
         buf = np.empty((4, m), dtype=np.float64)
         for lo in range(0, bins.size, ACC_CHUNK):
             self._add_chunk(bins[lo : lo + ACC_CHUNK], values[lo : lo + ACC_CHUNK], buf)
+
+    def add_image(
+        self,
+        radiance: np.ndarray,
+        geometry: SphereGeometry,
+        light_position: np.ndarray,
+        calibration: Calibration,
+        *,
+        keep_bins: np.ndarray | None = None,
+    ) -> None:
+        """``add(brdf_samples(radiance, geometry, light_position, self.grid, ...))`` in one pass.
+
+        With the compiled kernel the samples go straight into the accumulators (no sample
+        arrays); for when they are not stored (the live preview of a rerun, a benchmark).
+        """
+        kernel = _kernel()
+        if kernel is None:
+            self.add(
+                brdf_samples(
+                    radiance, geometry, light_position, self.grid, calibration, keep_bins=keep_bins
+                )
+            )
+            return
+        _check_image(radiance, geometry)
+        rows = radiance.reshape(-1, 3)
+        if rows.dtype != np.float32:
+            rows = rows.astype(np.float32)
+        inv_k = (1.0 / calibration.scale).astype(np.float32)
+        _run_fill(kernel, rows, geometry, light_position, self.grid, inv_k, keep_bins, acc=self)
+
+    def _arrays(self) -> tuple[np.ndarray, ...]:
+        """count, nan (or an empty (3, 0)), total, total_sq for the kernel."""
+        nan = np.zeros((3, 0)) if self._nan is None else self._nan
+        return self._n, nan, self.total, self.total_sq
 
     def _add_chunk(self, b: np.ndarray, v: np.ndarray, buf: np.ndarray) -> None:
         bad = ~np.isfinite(v)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from functools import partial
+
 import numpy as np
 import pytest
 from scipy import stats
@@ -353,3 +355,130 @@ def test_accumulator_sums_runs_of_equal_bins_exactly(rng):
     np.testing.assert_array_equal(acc.count, count)
     np.testing.assert_allclose(acc.total, total, rtol=1e-12)
     np.testing.assert_allclose(acc.total_sq, total_sq, rtol=1e-12)
+
+
+# -- the compiled kernel (numba) against the numpy path ---------------------------------------
+
+
+def _blas_sums_like_the_kernel() -> bool:
+    """numpy's float32 matmul sums 3 products as an FMA chain (OpenBLAS on x86-64)?
+
+    Then the kernel's bins and values equal the numpy path's bit for bit; with a BLAS that
+    sums otherwise the dot products differ by an ulp and a pixel may change bin within
+    float32 rounding of an edge.
+    """
+    rng = np.random.default_rng(1)
+    a = rng.normal(size=(4, 3)).astype(np.float32)
+    b = rng.normal(size=(3, 4096)).astype(np.float32)
+    f64 = np.float64
+    t = (a[:, :1] * b[:1]).astype(f64)
+    t = (f64(1) * a[:, 1:2] * b[1:2] + t.astype(np.float32)).astype(np.float32)
+    t = (a[:, 2:3].astype(f64) * b[2:3] + t).astype(np.float32)
+    return bool(np.array_equal(a @ b, t))
+
+
+def _both_paths(monkeypatch, fn):
+    monkeypatch.setenv("BRDFLAB_NUMBA", "0")
+    want = fn()
+    monkeypatch.setenv("BRDFLAB_NUMBA", "1")
+    return want, fn()
+
+
+def _random_image(rng, bench):
+    cam = bench.camera
+    image = rng.lognormal(size=(cam.height, cam.width, 3)).astype(np.float32)
+    sat = rng.random((cam.height, cam.width, 3)) < 0.02
+    image[sat] = np.where(rng.random(sat.sum()) < 0.5, np.nan, np.inf)  # saturated
+    return image
+
+
+@pytest.mark.parametrize("min_cos", [0.2, 0.0], ids=["default", "clamped-path"])
+@pytest.mark.parametrize("grid", [MERL_GRID, Grid(7, 5, 13)], ids=str)
+def test_kernel_samples_equal_the_numpy_path(rng, monkeypatch, grid, min_cos):
+    from core import binning
+
+    monkeypatch.setenv("BRDFLAB_NUMBA", "1")
+    assert binning._kernel() is not None  # numba is a dependency: CI runs both paths
+    exact = _blas_sums_like_the_kernel()
+    checked = 0
+    for _ in range(3):
+        bench = _random_bench(rng, int(rng.integers(60, 200)))
+        opts = BinningOptions(min_cos=min_cos, light_radius_mm=rng.choice([0.0, 30.0]))
+        geo = SphereGeometry(bench, options=opts)
+        image = _random_image(rng, bench)
+        cal = Calibration(rng.uniform(0.5, 2.0, 3))
+        keep = rng.random(grid.size) < 0.5
+        for angle in rng.uniform(-175.0, 175.0, 3):
+            light = bench.arm.light_position(angle)
+            for kb in (None, keep):
+                run = partial(brdf_samples, image, geo, light, grid, cal, keep_bins=kb)
+                want, got = _both_paths(monkeypatch, run)
+                checked += want.bins.size
+                assert got.bins.dtype == np.int64 and got.values.dtype == np.float32
+                if exact or want.bins.size != got.bins.size:
+                    np.testing.assert_array_equal(got.bins, want.bins)
+                    np.testing.assert_array_equal(got.values, want.values)
+                else:  # another BLAS: an ulp in the dot products, a pixel off at an edge
+                    same = got.bins == want.bins
+                    assert same.mean() > 0.999
+                    np.testing.assert_allclose(got.values[same], want.values[same], rtol=1e-4)
+    assert checked > 10_000
+
+
+def test_kernel_accumulator_equals_the_numpy_path(rng, monkeypatch):
+    """Same counts; sums equal to float64 rounding (the numpy path adds pairs first)."""
+    grid = Grid(8, 8, 16)
+    bins = np.repeat(rng.integers(0, grid.size, 700), rng.integers(1, 12, 700))[:4001]
+    vals = rng.lognormal(size=(bins.size, 3)).astype(np.float32)
+    late = vals[2500:]  # no NaN in the first add: the NaN counts appear mid-way
+    late[rng.random(late.shape[0]) < 0.01, rng.integers(0, 3)] = np.nan
+
+    def fill():
+        acc = Accumulator(grid)
+        acc.add(Samples(bins[:1501], vals[:1501]))
+        acc.add(Samples(bins[1501:], vals[1501:]))
+        return acc
+
+    want, got = _both_paths(monkeypatch, fill)
+    assert np.isnan(vals).any() and got._nan is not None
+    np.testing.assert_array_equal(got.count, want.count)
+    np.testing.assert_allclose(got.total, want.total, rtol=1e-12)
+    np.testing.assert_allclose(got.total_sq, want.total_sq, rtol=1e-12)
+    np.testing.assert_allclose(got.mean(), want.mean(), rtol=1e-12)
+
+
+@pytest.mark.parametrize("numba", ["1", "0"])
+def test_add_image_equals_adding_the_samples(rng, monkeypatch, bench, numba):
+    """The fused chain (no sample arrays) gives the accumulators add(brdf_samples(...)) gives."""
+    monkeypatch.setenv("BRDFLAB_NUMBA", numba)
+    geo = SphereGeometry(bench)
+    image = _random_image(rng, bench)
+    image[..., 1] = np.minimum(image[..., 1], 5.0)  # channel 1: no saturated pixel
+    cal = Calibration(np.array([1.0, 1.3, 0.8]))
+    keep = rng.random(MERL_GRID.size) < 0.7
+    fused, split = Accumulator(MERL_GRID), Accumulator(MERL_GRID)
+    for angle in (25.0, 60.0, -110.0):
+        light = bench.arm.light_position(angle)
+        fused.add_image(image, geo, light, cal, keep_bins=keep)
+        split.add(brdf_samples(image, geo, light, MERL_GRID, cal, keep_bins=keep))
+    assert split.count.sum() > 10_000
+    np.testing.assert_array_equal(fused.count, split.count)
+    assert np.any(fused.count[1] > fused.count[0])  # the NaN counts are per channel
+    np.testing.assert_array_equal(fused.total, split.total)
+    np.testing.assert_array_equal(fused.total_sq, split.total_sq)
+
+
+def test_numba_switch_and_lazy_import(monkeypatch):
+    import subprocess
+    import sys
+
+    from core import binning
+
+    monkeypatch.setenv("BRDFLAB_NUMBA", "0")
+    assert binning._kernel() is None
+    monkeypatch.setenv("BRDFLAB_NUMBA", "1")
+    assert binning._kernel() is not None
+    # Importing the module does not import numba (CLI start-up does not pay for it).
+    code = "import sys, core.binning; print('numba' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
