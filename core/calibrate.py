@@ -37,6 +37,7 @@ import os
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -48,6 +49,7 @@ from .calibration import (
     find_highlight,
     fit_arm_zero,
     fit_sphere_outline,
+    intrinsics_from_charuco,
     sphere_from_outline,
 )
 from .errors import BrdflabError, ConfigError, FormatError
@@ -283,8 +285,10 @@ def calibrate(
         "arm_angles_deg": actuals,
         "highlights_px": [[float(u), float(v)] for u, v in highlights],
     }
-    if intrinsics is not None and "charuco_rms_px" in intrinsics.residuals:
-        residuals["charuco_rms_px"] = intrinsics.residuals["charuco_rms_px"]
+    if intrinsics is not None:
+        for key in ("charuco_rms_px", "charuco_views"):
+            if key in intrinsics.residuals:
+                residuals[key] = intrinsics.residuals[key]
     geometry_only = RigCalibration(
         intrinsics=(fx, fy, cx, cy),
         distortion=distortion,
@@ -351,6 +355,56 @@ def run_calibration(events: Iterator[CalibrationEvent]) -> RigCalibration:
 
 # ---------------------------------------------------------------------------------------------
 # Calibration files
+
+
+def charuco_intrinsics(
+    raw_paths: Sequence[str | os.PathLike],
+    board: Any,
+    nominal: PinholeCamera,
+    *,
+    rig: str | None = None,
+) -> RigCalibration:
+    """Camera intrinsics from raw views of a ChArUco board, as a calibration to pass on.
+
+    Each raw file is decoded and binned 2×2 like every calibration view (:mod:`core.hdr`);
+    the corners are fitted on the binned grid with the nominal camera as the guess
+    (:func:`core.calibration.intrinsics_from_charuco`) and the result is moved back to the
+    raw pixel grid (``f = 2 f'``, ``c = 2 c' + 0.5``; distortion is in normalised
+    coordinates and does not change).
+
+    Parameters
+    ----------
+    raw_paths : sequence of path-like
+        One raw file (DNG, ...) per board view; at least 3 in which the board is found.
+    board : cv2.aruco.CharucoBoard
+    nominal : PinholeCamera
+        The rig file's camera (raw grid): the guess, and the image size.
+    rig : str, keyword-only
+        The rig's name, recorded in the result.
+
+    Returns
+    -------
+    RigCalibration
+        Only ``intrinsics``, ``distortion`` and the residuals ``charuco_rms_px`` (raw px)
+        and ``charuco_views`` are meaningful: give it as ``intrinsics=`` to
+        :func:`calibrate` (``brdflab calibrate --charuco DIR``).
+
+    Raises
+    ------
+    CalibrationError
+        Fewer than 3 views show the board.
+    """
+    images = [hdr_from_raws([p]).radiance.sum(axis=-1) for p in raw_paths]
+    try:
+        fit = intrinsics_from_charuco(images, board, guess=binned_camera(nominal))
+    except ValueError as err:
+        raise CalibrationError(f"ChArUco intrinsics: {err} ({len(images)} raw files)") from None
+    return RigCalibration(
+        intrinsics=(2 * fit.fx, 2 * fit.fy, 2 * fit.cx + 0.5, 2 * fit.cy + 0.5),
+        distortion=tuple(fit.dist),
+        rig=rig,
+        residuals={"charuco_rms_px": 2 * fit.rms_px, "charuco_views": len(images)},
+    )
 
 
 def write_calibration(path: str | os.PathLike, cal: RigCalibration) -> Path:

@@ -11,8 +11,15 @@ import tempfile
 import time
 from pathlib import Path
 
-from core.calibrate import CalibrationProgress, residual_lines, write_calibration
+from core.calibrate import (
+    CalibrationProgress,
+    charuco_intrinsics,
+    residual_lines,
+    write_calibration,
+)
 from core.errors import ConfigError
+from devices.cameras.charuco import CharucoSpec
+from devices.config import load_rig
 
 from ..scan_runner import open_calibration
 from .cmd_scan import add_instant_argument, add_rig_argument, instant_clock
@@ -38,10 +45,23 @@ def register(sub):
         metavar="F",
         help="simulated camera's sample (a glossy one gives the sharpest highlight)",
     )
-    p.add_argument(
+    source = p.add_mutually_exclusive_group()
+    source.add_argument(
         "--intrinsics",
         metavar="CAL.json",
         help="take the intrinsics from this calibration (file or session folder)",
+    )
+    source.add_argument(
+        "--charuco",
+        metavar="DIR",
+        help="fit the intrinsics to the ChArUco board views (raw .dng files) in DIR first",
+    )
+    p.add_argument(
+        "--board",
+        default="7x5:4:3:DICT_5X5_100",
+        metavar="NXxNY:SQUARE:MARKER:DICT",
+        help="the ChArUco board: squares, square and marker side in mm, ArUco dictionary "
+        "(default 7x5:4:3:DICT_5X5_100)",
     )
     add_instant_argument(p)
     p.set_defaults(func=run)
@@ -62,7 +82,7 @@ def run(args, out) -> dict:
             args.rig,
             work,
             material=args.material,
-            intrinsics=args.intrinsics,
+            intrinsics=_charuco(args, out) if args.charuco else args.intrinsics,
             clock=clock,
             log=lambda line: print(line, file=out.err),
         )
@@ -85,3 +105,34 @@ def run(args, out) -> dict:
         "calibration": cal.to_dict(),
         "report": lines,
     }
+
+
+def parse_board(text: str) -> CharucoSpec:
+    """``--board`` ``NXxNY:SQUARE:MARKER[:DICT]`` as a :class:`CharucoSpec`."""
+    parts = text.split(":")
+    try:
+        nx, ny = (int(v) for v in parts[0].lower().split("x"))
+        spec = CharucoSpec(nx, ny, float(parts[1]), float(parts[2]), *parts[3:4])
+        if len(parts) > 4 or min(nx, ny) < 2 or not 0 < spec.marker_mm < spec.square_mm:
+            raise ValueError
+        spec.board()
+    except (ValueError, IndexError):
+        raise ConfigError(
+            f"--board {text!r}: expected NXxNY:SQUARE_MM:MARKER_MM[:DICT] with at least 2x2 "
+            "squares, 0 < marker < square and an OpenCV ArUco dictionary name"
+        ) from None
+    return spec
+
+
+def _charuco(args, out):
+    """The intrinsics from ``--charuco DIR`` (a calibration carrying only them)."""
+    spec = parse_board(args.board)
+    folder = Path(args.charuco)
+    if not folder.is_dir():
+        raise ConfigError(f"{folder}: no such folder of ChArUco views (--charuco)")
+    raws = sorted(p for p in folder.iterdir() if p.suffix.lower() == ".dng")
+    if not raws:
+        raise ConfigError(f"{folder}: no .dng board views (--charuco)")
+    config = load_rig(args.rig)
+    out.say(f"fitting the intrinsics to {len(raws)} ChArUco views in {folder}…")
+    return charuco_intrinsics(raws, spec.board(), config.geometry.bench().camera, rig=config.name)

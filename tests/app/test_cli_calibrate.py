@@ -238,3 +238,60 @@ def test_runner_on_a_callers_link_reuses_without_capturing(tiny_plan, tmp_path):
         assert Session.open(s.folder).rig_calibration.to_dict() == cal.to_dict()
     finally:
         link.close()
+
+
+def _charuco_views(folder, n=8):
+    """Raw DNG views of the default board, posed like a lab's hand-held set."""
+    from devices.cameras.charuco import CharucoSpec, facing_pose
+    from devices.config import load_rig
+
+    camera = load_rig("sim").build("camera")
+    spec = CharucoSpec()
+    tilts = [(0, 0), (30, 0), (0, 30), (-25, 20), (20, -30), (-30, -15), (35, 25), (-15, 35)]
+    offsets = [(0, 0), (1, 0.5), (-1, 0.5), (0.5, -0.75), (-0.5, -0.5), (0.75, 0.75), (-0.75, 0.25)]
+    folder.mkdir()
+    for i, (tilt, off) in enumerate(zip(tilts[:n], [*offsets, (0.25, 1)][:n], strict=True)):
+        rot, origin = facing_pose(
+            camera.bench.camera, spec, distance_mm=1000.0, tilt_deg=tilt, offset_mm=off
+        )
+        camera.capture_charuco(folder / f"board{i}.dng", rotation=rot, translation=origin)
+    return folder
+
+
+def test_charuco_views_give_the_intrinsics_of_the_calibration(tmp_path, capsys):
+    views = _charuco_views(tmp_path / "views")
+    out = tmp_path / "cal.json"
+    code, result, err = run_json(
+        capsys,
+        ["calibrate", "--rig", "sim", "--out", str(out), "--instant", "--charuco", str(views)],
+    )
+    assert code == 0, err
+    cal = json.loads(out.read_text())
+    assert cal["residuals"]["charuco_views"] == 8
+    assert cal["residuals"]["charuco_rms_px"] < 1.0  # raw pixels
+    fx, fy = cal["intrinsics"][:2]
+    # fx = 8000 px at 320 px width (binned to 160): the board's pose absorbs much of fx
+    # (core.calibration notes; the fit's accuracy is tested on a wide-angle camera in
+    # tests/core/test_calibration.py). Here: the plumbing, raw-grid units, the report.
+    assert abs(fx / 8000 - 1) < 0.25 and abs(fy / fx - 1) < 0.05
+    assert any("ChArUco reprojection" in line for line in result["report"])
+    # The rest of the calibration still ran on those intrinsics.
+    assert "outline_px" in cal["residuals"] and "arm_deg" in cal["residuals"]
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--charuco", "{tmp}/none"], "no such folder of ChArUco views"),
+        (["--charuco", "{tmp}"], "no .dng board views"),
+        (["--charuco", "{tmp}", "--board", "7x5:3:4"], "--board '7x5:3:4': expected"),
+        (["--charuco", "{tmp}", "--intrinsics", "x.json"], "not allowed with argument"),
+    ],
+)
+def test_bad_charuco_requests_are_one_line(tmp_path, capsys, args, message):
+    (tmp_path / "empty").mkdir()
+    args = [a.replace("{tmp}", str(tmp_path / "empty")) for a in args]
+    code, _, err = run_json(
+        capsys, ["calibrate", "--rig", "sim", "--out", str(tmp_path / "c.json"), *args]
+    )
+    assert code == 2 and message in err and len(err.strip().splitlines()) == 1
