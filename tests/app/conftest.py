@@ -5,3 +5,15 @@ from __future__ import annotations
 import os
 
 os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+
+import pytest
+
+from . import sim_plan
+
+
+@pytest.fixture(scope="session")
+def tiny_plan(tmp_path_factory):
+    """The small sim-rig plan (:mod:`tests.app.sim_plan`) as a file, for ``--plan``."""
+    path = tmp_path_factory.mktemp("plans") / "tiny.npz"
+    sim_plan.tiny_plan().save(path)
+    return path

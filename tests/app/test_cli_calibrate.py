@@ -11,8 +11,6 @@ import pytest
 from app.cli.main import main
 from core.session import Session
 
-from . import sim_plan
-
 
 def run_json(capsys, args):
     capsys.readouterr()
@@ -27,13 +25,6 @@ def digest(folder):
         for p in sorted(folder.rglob("*"))
         if p.is_file()
     }
-
-
-@pytest.fixture(scope="module")
-def tiny_plan(tmp_path_factory):
-    path = tmp_path_factory.mktemp("plans") / "tiny.npz"
-    sim_plan.tiny_plan().save(path)
-    return path
 
 
 @pytest.fixture(scope="module")

@@ -37,13 +37,6 @@ BIN_FACTOR = 1.5
 
 
 @pytest.fixture(scope="module")
-def tiny_plan(tmp_path_factory):
-    path = tmp_path_factory.mktemp("plans") / "tiny.npz"
-    sim_plan.tiny_plan().save(path)
-    return path
-
-
-@pytest.fixture(scope="module")
 def truth():
     return tabulate(parse_spec(MATERIAL).eval, GRID, name="gold")
 
