@@ -17,3 +17,13 @@ def tiny_plan(tmp_path_factory):
     path = tmp_path_factory.mktemp("plans") / "tiny.npz"
     sim_plan.tiny_plan().save(path)
     return path
+
+
+@pytest.fixture
+def window(qtbot, tmp_path):
+    """A shown main window (:func:`tests.app.gui_window.make_window`), closed afterwards."""
+    from .gui_window import make_window  # Qt only for the tests that ask for a window
+
+    w = make_window(qtbot, tmp_path)
+    yield w
+    w.close()

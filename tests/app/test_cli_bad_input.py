@@ -23,7 +23,7 @@ from core.grid import Grid
 from core.session import Session
 
 from . import sim_plan
-from .test_cli_scan import scan_args
+from .cli_run import scan_args
 
 
 @pytest.fixture(scope="module")

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
 import json
 
 import numpy as np
@@ -11,20 +10,8 @@ import pytest
 from app.cli.main import main
 from core.session import Session
 
-
-def run_json(capsys, args):
-    capsys.readouterr()
-    code = main([*args, "--json"])
-    cap = capsys.readouterr()
-    return code, (json.loads(cap.out) if cap.out.strip() else None), cap.err
-
-
-def digest(folder):
-    return {
-        p.relative_to(folder).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
-        for p in sorted(folder.rglob("*"))
-        if p.is_file()
-    }
+from ..files import digest
+from .cli_run import run_json, scan_args
 
 
 @pytest.fixture(scope="module")
@@ -40,20 +27,7 @@ def cal_file(tmp_path_factory):
 
 
 def scan(capsys, plan, session, *more):
-    return run_json(
-        capsys,
-        [
-            "scan",
-            "--rig",
-            "sim",
-            "--plan",
-            str(plan),
-            "--session",
-            str(session),
-            "--instant",
-            *more,
-        ],
-    )
+    return run_json(capsys, scan_args(plan, session, *more))
 
 
 def test_calibrate_writes_the_file_and_reports_residuals(cal_file, capsys, tmp_path):

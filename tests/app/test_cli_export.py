@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import os
 
 import numpy as np
@@ -14,13 +13,7 @@ from core.hdr import read_exr
 from core.session import measured_table
 
 from ..core.test_export import filled_session, random_table
-
-
-def run_json(capsys, args):
-    capsys.readouterr()
-    code = main([*args, "--json"])
-    cap = capsys.readouterr()
-    return code, (json.loads(cap.out) if cap.out.strip() else None), cap.err
+from .cli_run import run_json
 
 
 @pytest.fixture

@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import json
-
 import pytest
 
 from app.cli.main import main
+
+from .cli_run import run_json
 
 
 @pytest.fixture
@@ -17,13 +17,6 @@ def small_corpus(tmp_path_factory):
         == 0
     )
     return d
-
-
-def run_json(capsys, args):
-    capsys.readouterr()
-    code = main([*args, "--json"])
-    captured = capsys.readouterr()
-    return code, (json.loads(captured.out) if captured.out.strip() else None), captured.err
 
 
 def test_analyze_writes_a_cwb_plan_that_evaluate_uses(small_corpus, tmp_path, capsys, monkeypatch):

@@ -7,7 +7,6 @@ bins, sessions on disk.
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import subprocess
@@ -27,6 +26,7 @@ from devices.config import load_rig
 
 from ..conftest import REPO
 from . import sim_plan
+from .cli_run import run_json, scan_args
 
 GRID = sim_plan.GRID
 MATERIAL = "ggx(roughness=0.2,fresnel=gold)"  # the sim rig's default sample
@@ -39,27 +39,6 @@ BIN_FACTOR = 1.5
 @pytest.fixture(scope="module")
 def truth():
     return tabulate(parse_spec(MATERIAL).eval, GRID, name="gold")
-
-
-def scan_args(plan, session, *more):
-    return [
-        "scan",
-        "--rig",
-        "sim",
-        "--plan",
-        str(plan),
-        "--session",
-        str(session),
-        "--instant",
-        *more,
-    ]
-
-
-def run_json(capsys, args):
-    capsys.readouterr()
-    code = main([*args, "--json"])
-    cap = capsys.readouterr()
-    return code, (json.loads(cap.out) if cap.out.strip() else None), cap.err
 
 
 @pytest.fixture(scope="module")

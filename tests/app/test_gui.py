@@ -33,17 +33,6 @@ SMALL = Grid(16, 16, 32)
 WAIT_MS = 15000  # generous for slow CI; waits end as soon as the condition holds
 
 
-@pytest.fixture
-def window(qtbot, tmp_path):
-    settings = QSettings(str(tmp_path / "gui.ini"), QSettings.Format.IniFormat)
-    w = MainWindow(settings=settings, plan_folder=str(tmp_path / "plans"))
-    qtbot.addWidget(w)
-    w.show()
-    qtbot.waitExposed(w)
-    yield w
-    w.close()
-
-
 @pytest.fixture(scope="module")
 def gold():
     """A small specular table: enough structure for slices, fast to make."""

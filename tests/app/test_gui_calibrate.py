@@ -8,25 +8,16 @@ import json
 
 import numpy as np
 import pytest
-from PySide6.QtCore import QSettings
 
 from app.gui.calibration_store import ACCEPTED, remembered_key
 from app.gui.main_window import MainWindow
 from core.calibrate import read_calibration
 from devices.clock import FakeClock
 
+from .gui_window import make_window
 from .sim_plan import tiny_plan
 
 WAIT_MS = 60000  # a calibration on the sim rig takes a few seconds; generous for slow CI
-
-
-def make_window(qtbot, tmp_path) -> MainWindow:
-    settings = QSettings(str(tmp_path / "gui.ini"), QSettings.Format.IniFormat)
-    w = MainWindow(settings=settings, plan_folder=str(tmp_path / "plans"), clock=FakeClock())
-    qtbot.addWidget(w)
-    w.show()
-    qtbot.waitExposed(w)
-    return w
 
 
 def connect(qtbot, w: MainWindow) -> None:
@@ -36,7 +27,7 @@ def connect(qtbot, w: MainWindow) -> None:
 
 @pytest.fixture
 def window(qtbot, tmp_path):
-    w = make_window(qtbot, tmp_path)
+    w = make_window(qtbot, tmp_path, clock=FakeClock())
     yield w
     w.close()
 
@@ -84,7 +75,7 @@ def test_calibrating_shows_views_with_fits_and_residuals_then_accept_is_remember
     window.close()
 
     # The next window on the same rig starts with it.
-    again = make_window(qtbot, tmp_path)
+    again = make_window(qtbot, tmp_path, clock=FakeClock())
     try:
         assert again.state.calibration is None
         connect(qtbot, again)

@@ -5,11 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from PySide6.QtCore import QSettings
 
 from app.gui import core_scan_adapter
 from app.gui.images import theta_h_ticks
-from app.gui.main_window import MainWindow
 from app.gui.pages.plan import DENSE, QUICK
 from app.gui.quick_plan import QUICK_GRID
 from core import corpus as corpora
@@ -21,6 +19,7 @@ from devices.cameras.sim_camera import SimCamera
 from devices.clock import FakeClock
 from devices.errors import DeviceError
 
+from .gui_window import make_window
 from .sim_plan import tiny_plan
 from .test_gui import nominal_calibration
 
@@ -30,11 +29,7 @@ SCAN_WAIT_MS = 90000
 
 @pytest.fixture
 def window(qtbot, tmp_path):
-    settings = QSettings(str(tmp_path / "gui.ini"), QSettings.Format.IniFormat)
-    w = MainWindow(settings=settings, plan_folder=str(tmp_path / "no-plans-yet"))
-    qtbot.addWidget(w)
-    w.show()
-    qtbot.waitExposed(w)
+    w = make_window(qtbot, tmp_path, plan_folder="no-plans-yet")
     yield w
     w.close()
 

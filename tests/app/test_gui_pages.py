@@ -5,11 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from PySide6.QtCore import QSettings
 
 from app.gui import rig_editor
 from app.gui.arm_polar import arm_xy, format_duration
-from app.gui.main_window import MainWindow
 from app.gui.pages.plan import is_ours, method_label
 from core import plans
 from core.errors import ConfigError
@@ -22,17 +20,6 @@ from devices.config import load_rig
 from .sim_plan import GRID, tiny_plan
 
 WAIT_MS = 15000
-
-
-@pytest.fixture
-def window(qtbot, tmp_path):
-    settings = QSettings(str(tmp_path / "gui.ini"), QSettings.Format.IniFormat)
-    w = MainWindow(settings=settings, plan_folder=str(tmp_path / "plans"))
-    qtbot.addWidget(w)
-    w.show()
-    qtbot.waitExposed(w)
-    yield w
-    w.close()
 
 
 # -- the rig file -------------------------------------------------------------------------------

@@ -8,7 +8,6 @@ bins agree with the true-geometry bins to ~2 %, the nominal ones are ~35 % off.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 
 import numpy as np
 import pytest
@@ -25,19 +24,12 @@ from core.session import Session, measured_table
 from core.tabulate import tabulate
 from devices.config import load_rig
 
+from ..files import digest
 from .calib_rig import LADDER, REFERENCE_MM, SAMPLE_MM, TRUTH, perturbed_devices
 
 GRID = Grid(16, 16, 32)
 ANGLES = (20.0, 45.0, 70.0, 95.0, 120.0)
 MATERIAL = "ggx(roughness=0.2,fresnel=gold)"
-
-
-def digest(folder):
-    return {
-        p.relative_to(folder).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
-        for p in sorted(folder.rglob("*"))
-        if p.is_file()
-    }
 
 
 @pytest.fixture(scope="module")
