@@ -14,10 +14,13 @@ plan's ``meta["model"]``, which ``evaluate`` and ``reconstruct`` follow):
   a MAP solve under a Gaussian prior (:func:`fit_tables`): the unit-norm tables' coefficients
   are i.i.d. — the prior whose covariance is the corpus's own spread of tables, the linear
   analogue of ``core.pca``'s — and the three channels' coefficients correlated (ρ = 0.999), so
-  a red sample informs green and blue. 2.54 % median from 800 samples.
+  a red sample informs green and blue: 2.54 % median from 800 samples. Plans now learn the
+  prior's covariance from the corpus and the fit chooses its ridge by leave-one-out
+  (``core.tables_prior``): 2.23 %.
 
-Rows are drawn at random with probability p = ``mix`` · score + (1 − ``mix``) · uniform and each
-equation is weighted by 1/√p, which makes the fit a sketch of the full least-squares problem.
+Rows are drawn with probability p = ``mix`` · score + (1 − ``mix``) · uniform, systematically
+along the table (``core.sampling``), and each equation is weighted by 1/√π (π its inclusion
+probability), which makes the fit a sketch of the full least-squares problem.
 The score (:data:`SAMPLINGS`) is the *ridge leverage* of the bin in the unit-norm tables,
 ℓ_b = a_bᵀ (Ĝ + λI)⁻¹ a_b (:func:`bin_leverage`), the statistically right sketch for least
 squares (the default), or the row's corpus *energy* Σₘ Pₘ[row]² (the first version). Leverage
@@ -42,6 +45,8 @@ from .errors import ConfigError
 from .metrics import cosine_weights
 from .plans import ALL_CHANNELS, Plan
 from .reconstruct import method
+from .sampling import DRAWS, inclusion_probabilities, systematic_sample
+from .tables_prior import PRIOR_MIX, prior_factor, select_ridge, table_gram
 
 #: Row scalings for judging conditioning: name → normalise rows to unit norm afterwards.
 SCALINGS = {"raw": False, "unit": True, "cosine": False, "log": True}
@@ -61,6 +66,11 @@ LEVERAGE_RIDGE = 1e-2
 #: coefficients: chosen by leave-one-out over corpus materials (``docs/study-lincomb-pca.md``).
 TABLES_RIDGE = 1e-5
 CHANNEL_CORRELATION = 0.999
+#: Priors of the tables model's coefficients: learned from the corpus (``core.tables_prior``),
+#: or i.i.d. (the first version).
+PRIORS = ("corpus", "iid")
+#: A plan's ``ridge`` that chooses it per fit by leave-one-out (``core.tables_prior``).
+LOO = "loo"
 #: Candidate pool drawn before greedy swaps (``swaps > 0``).
 SWAP_POOL = 200_000
 
@@ -331,23 +341,14 @@ def bin_leverage(
     size = corpus.grid.size
     valid = corpus.grid.valid.ravel()
     flat = corpus.values.reshape(3 * len(corpus), -1)
-    gram = np.zeros((flat.shape[0], flat.shape[0]))
-
-    def blocks():
-        for s in range(0, size, chunk):
-            block = np.array(flat[:, s : s + chunk], dtype=np.float32)
-            block[:, ~valid[s : s + chunk]] = 0.0
-            yield s, block
-
-    for _, block in blocks():
-        gram += block @ block.T
-    norms = np.sqrt(np.diag(gram))
-    norms = np.where(norms > 0, norms, 1.0)
+    gram, norms = table_gram(corpus, chunk=chunk)
     ev, vec = np.linalg.eigh(gram / np.outer(norms, norms))
     # ‖L a‖² = aᵀ (Ĝ + λ)⁻¹ a for the unscaled a: L = diag(1/√(ev + λ)) Vᵀ diag(1/norms).
     L = ((vec / np.sqrt(np.maximum(ev, 0.0) + ridge)).T / norms[None, :]).astype(np.float32)
     lev = np.zeros(size)
-    for s, block in blocks():
+    for s in range(0, size, chunk):
+        block = np.array(flat[:, s : s + chunk], dtype=np.float32)
+        block[:, ~valid[s : s + chunk]] = 0.0
         y = L @ block
         lev[s : s + block.shape[1]] = np.einsum("ij,ij->j", y, y)
     _LEVERAGE.clear()  # one corpus at a time
@@ -363,6 +364,7 @@ def fit_tables(
     *,
     ridge: float = TABLES_RIDGE,
     channel_correlation: float = CHANNEL_CORRELATION,
+    prior: np.ndarray | None = None,
 ) -> np.ndarray:
     """Per-channel table coefficients W (3, 3·M) of the MAP fit f_o(row) ≈ W_o · a_row.
 
@@ -373,7 +375,8 @@ def fit_tables(
     Σ_o ‖X_o u_o − b_o‖² + λ Σ_oo' (C⁻¹)_oo' u_oᵀ u_o', X_o the rows of channel o with unit-norm
     tables, λ = ``ridge`` × Σ‖X‖²_F / (3·3M) (the noise-to-prior ratio relative to the data's
     scale). Solved in the dual (n × n kernel (X Xᵀ)∘C[o_i, o_j]) when there are fewer rows than
-    unknowns, else in the primal (3·3M unknowns).
+    unknowns, else in the primal (3·3M unknowns). With a ``prior`` factor F the prior is
+    Cov(u_o, u_o') = τ²·C_oo' F Fᵀ instead: the rows X F are fitted and u_o = F u'_o.
 
     Parameters
     ----------
@@ -389,6 +392,8 @@ def fit_tables(
         0 gives the least-squares (pseudo-inverse) solution of each channel on its own rows.
     channel_correlation : float, keyword-only
         ρ in [0, 1): 0 fits the channels independently.
+    prior : ndarray, shape (3·M, 3·M), or None, keyword-only
+        F of the prior covariance F Fᵀ (``core.tables_prior.prior_factor``); None: I.
 
     Returns
     -------
@@ -398,6 +403,20 @@ def fit_tables(
     if not 0.0 <= channel_correlation < 1.0:
         raise ConfigError(f"channel correlation must lie in [0, 1), got {channel_correlation}")
     X = np.asarray(A, dtype=np.float64) / norms[None, :]
+    if prior is not None:
+        F = np.asarray(prior, dtype=np.float64)
+        return (
+            fit_tables(
+                X @ F,
+                b,
+                channels,
+                np.ones(F.shape[1]),
+                ridge=ridge,
+                channel_correlation=channel_correlation,
+            )
+            @ F.T
+            / norms
+        )
     b = np.asarray(b, dtype=np.float64)
     o = np.asarray(channels, dtype=np.intp)
     n, p = X.shape
@@ -492,7 +511,10 @@ def build_plan(
     scaling: str = "unit",
     mix: float | None = None,
     leverage_ridge: float = LEVERAGE_RIDGE,
-    ridge: float | None = None,
+    draw: str = "systematic",
+    prior: str = "corpus",
+    prior_mix: float = PRIOR_MIX,
+    ridge: float | str | None = None,
     channel_correlation: float = CHANNEL_CORRELATION,
     swaps: int = 0,
     candidates: int = 64,
@@ -504,8 +526,9 @@ def build_plan(
 ) -> Plan:
     """A plan of ``n`` (bin, channel) constraints for the linear-combination method.
 
-    Rows are drawn without replacement with probability p (``sampling``, ``mix``) and get
-    the fit weight 1/√(p·N) (mean 1). With ``swaps > 0`` (materials model only) a candidate
+    Rows are drawn without replacement with probability p (``sampling``, ``mix``), each with
+    inclusion probability π ≈ n·p, and get the fit weight 1/√(π·N/n) (mean 1). With
+    ``swaps > 0`` (materials model only) a candidate
     pool is drawn instead, the weighted rows are scaled (``scaling``) and ``n`` of them chosen
     by greedy swaps (:func:`select_rows`).
 
@@ -526,9 +549,19 @@ def build_plan(
         None: 0.9 for ``leverage``, 0.5 for ``energy`` (the values measured best).
     leverage_ridge : float, keyword-only
         λ of the leverage scores.
-    ridge : float or None, keyword-only
-        Relative ridge the reconstruction uses by default (recorded in ``meta``); None:
-        :data:`TABLES_RIDGE` for the tables model, 0 (pseudo-inverse) for the materials model.
+    draw : {"systematic", "random"}, keyword-only
+        ``systematic`` spreads the draw over the table in bin-major order
+        (:func:`core.sampling.systematic_sample`); ``random`` is ``rng.choice`` with p (the
+        first version).
+    prior : {"corpus", "iid"}, keyword-only
+        Tables model: the coefficients' prior, learned from the corpus
+        (:func:`core.tables_prior.prior_factor`, stored in ``data["prior_factor"]``) or i.i.d.
+    prior_mix : float, keyword-only
+        Weight of the learned covariance (``prior="corpus"``).
+    ridge : float, "loo" or None, keyword-only
+        Relative ridge the reconstruction uses by default (recorded in ``meta``); ``"loo"``
+        chooses it per fit by leave-one-out (:func:`core.tables_prior.select_ridge`). None:
+        ``"loo"`` for the tables model, 0 (pseudo-inverse) for the materials model.
     channel_correlation : float, keyword-only
         Prior correlation of the channels' table coefficients the tables fit uses by default
         (recorded in ``meta``; see :func:`fit_tables`).
@@ -557,10 +590,14 @@ def build_plan(
     Raises
     ------
     ConfigError
-        Unknown model, sampling or scaling; swaps asked for with the tables model.
+        Unknown model, sampling, draw, prior or scaling; swaps asked for with the tables model.
     """
     if model not in MODELS:
         raise ConfigError(f"unknown model {model!r}; choose from {', '.join(MODELS)}")
+    if draw not in DRAWS:
+        raise ConfigError(f"unknown draw {draw!r}; choose from {', '.join(DRAWS)}")
+    if prior not in PRIORS:
+        raise ConfigError(f"unknown prior {prior!r}; choose from {', '.join(PRIORS)}")
     if sampling not in SAMPLINGS:
         raise ConfigError(f"unknown sampling {sampling!r}; choose from {', '.join(SAMPLINGS)}")
     if scaling not in SCALINGS:
@@ -576,9 +613,19 @@ def build_plan(
         every, p = row_probabilities(corpus, mix=mix)
     if pool is None:
         pool = SWAP_POOL if swaps else n
-    pick = rng.choice(every.size, size=min(max(pool, n), every.size), replace=False, p=p)
-    pick = pick[np.argsort(every[pick])]
-    cand, weights = every[pick], 1.0 / np.sqrt(p[pick] * every.size)
+    k = min(max(pool, n), every.size)
+    if draw == "random":
+        pick = rng.choice(every.size, size=k, replace=False, p=p)
+        pick = pick[np.argsort(every[pick])]
+        weights = 1.0 / np.sqrt(p[pick] * every.size)
+    else:
+        pi = inclusion_probabilities(p, k)
+        bin_major = np.lexsort((every // grid.size, every % grid.size))
+        pick = systematic_sample(pi, order=bin_major, rng=rng)  # sorted, as ``every`` is
+        weights = 1.0 / np.sqrt(pi[pick] * every.size / k)
+    cand = every[pick]
+    if ridge is None:
+        ridge = LOO if model == "tables" else 0.0
     meta: dict[str, Any] = {
         "corpus": corpus.identity,
         "corpus_names": list(corpus.names),
@@ -586,18 +633,23 @@ def build_plan(
         "model": model,
         "sampling": sampling,
         "mix": float(mix),
-        "ridge": float(ridge if ridge is not None else TABLES_RIDGE if model == "tables" else 0),
+        "draw": draw,
+        "ridge": _ridge_option(ridge),
     }
     if sampling == "leverage":
         meta["leverage_ridge"] = float(leverage_ridge)
     if model == "tables":
         meta["channel_correlation"] = float(channel_correlation)
+        meta["prior"] = prior
         if cand.size > n:
             cand, weights = _subset(cand, weights, n, rng)
         lev, norms = bin_leverage(corpus, ridge=leverage_ridge)
         meta["leverage_dof"] = float(lev.sum())
         bins, channels = rows_to_plan_arrays(cand, grid.size)
         data = {"weights": weights, "table_norms": norms}
+        if prior == "corpus":
+            meta["prior_mix"] = float(prior_mix)
+            data["prior_factor"] = prior_factor(corpus, mix=prior_mix)
         return Plan(name, "lincomb", grid, bins, channels, data=data, meta=meta)
     X = corpus_rows(corpus, cand) * weights[:, None]
     keep = np.linalg.norm(X, axis=1) > 0
@@ -627,6 +679,19 @@ def build_plan(
     )
     data = {"weights": weights[picked]}
     return Plan(name, "lincomb", grid, bins, channels, data=data, meta=meta)
+
+
+def _ridge_option(ridge: float | str) -> float | str:
+    """A ridge option checked: a float ≥ 0 or :data:`LOO`."""
+    if ridge == LOO:
+        return LOO
+    try:
+        value = float(ridge)
+    except (TypeError, ValueError):
+        value = -1.0
+    if not value >= 0:
+        raise ConfigError(f"ridge must be a number ≥ 0 or {LOO!r}, got {ridge!r}")
+    return value
 
 
 def _subset(
@@ -688,7 +753,7 @@ def lincomb_method(
     plan: Plan | None = None,
     corpus: Any = None,
     model: str | None = None,
-    ridge: float | None = None,
+    ridge: float | str | None = None,
     channel_correlation: float | None = None,
     weighting: str = "plan",
     rng: np.random.Generator | None = None,
@@ -708,10 +773,12 @@ def lincomb_method(
     model : {"materials", "tables"} or None, keyword-only
         None: the plan's ``meta["model"]``; ``"materials"`` for plans made before there was a
         choice and for plan-less fits.
-    ridge : float or None, keyword-only
+    ridge : float, "loo" or None, keyword-only
         Relative ridge; None: the plan's ``meta["ridge"]``, else :data:`TABLES_RIDGE` for the
         tables model and 0 (the paper's pseudo-inverse) for the materials model
-        (see :func:`fit` and :func:`fit_tables`).
+        (see :func:`fit` and :func:`fit_tables`). ``"loo"`` (tables model) chooses it from
+        ``core.tables_prior.RIDGE_GRID`` by leave-one-out on the measured rows; with more rows
+        than unknowns it falls back to :data:`TABLES_RIDGE`.
     channel_correlation : float or None, keyword-only
         Tables model: prior correlation of the channels' coefficients; None: the plan's
         ``meta["channel_correlation"]``, else :data:`CHANNEL_CORRELATION`.
@@ -725,7 +792,8 @@ def lincomb_method(
     -------
     TabulatedBrdf
         Full table (3, n_th, n_td, n_pd) in 1/sr; ``meta`` holds the model, the coefficients
-        (materials: (M,); tables: (3, 3·M)), the rows fitted and the ridge.
+        (materials: (M,); tables: (3, 3·M)), the rows fitted and the ridge used (and for
+        the tables model the prior, ``"corpus"`` when the plan stores one, else ``"iid"``).
     """
     check_corpus(corpus, plan, measured.grid)
     if weighting not in WEIGHTINGS:
@@ -735,7 +803,10 @@ def lincomb_method(
     if model not in MODELS:
         raise ConfigError(f"unknown model {model!r}; choose from {', '.join(MODELS)}")
     if ridge is None:
-        ridge = float(pm.get("ridge", TABLES_RIDGE if model == "tables" else 0.0))
+        ridge = pm.get("ridge", TABLES_RIDGE if model == "tables" else 0.0)
+    ridge = _ridge_option(ridge)
+    if ridge == LOO and model != "tables":
+        raise ConfigError(f"ridge {LOO!r} applies to the tables model only")
     rows = _measured_rows(measured, plan, rng)
     if rows.size < 1:
         raise ConfigError("nothing measured to fit")
@@ -745,7 +816,7 @@ def lincomb_method(
     scale = _row_weights(rows, X, plan, weighting)
     if scale is not None:
         X, b = X * scale[:, None], b * scale
-    meta: dict[str, Any] = {"model": model, "rows": int(rows.size), "ridge": ridge}
+    meta: dict[str, Any] = {"model": model, "rows": int(rows.size)}
     if model == "tables":
         if plan is not None and "table_norms" in plan.data:
             norms = np.asarray(plan.data["table_norms"], dtype=np.float64)
@@ -754,14 +825,25 @@ def lincomb_method(
             norms = np.where(norms > 0, norms, 1.0)
         if channel_correlation is None:
             channel_correlation = float(pm.get("channel_correlation", CHANNEL_CORRELATION))
+        F = plan.data.get("prior_factor") if plan is not None else None
+        channels = rows // size
+        if ridge == LOO:
+            white = X / norms if F is None else (X / norms) @ F
+            ridge = (
+                select_ridge(white, b, channels, channel_correlation=channel_correlation)
+                if rows.size < 3 * X.shape[1]
+                else TABLES_RIDGE
+            )
         W = fit_tables(
-            X, b, rows // size, norms, ridge=ridge, channel_correlation=channel_correlation
+            X, b, channels, norms, ridge=ridge, channel_correlation=channel_correlation, prior=F
         )
-        meta["channel_correlation"] = channel_correlation
+        meta.update(channel_correlation=channel_correlation, ridge=ridge)
+        meta["prior"] = "iid" if F is None else "corpus"
         meta["coefficients"] = W.tolist()
         values = combine_tables(corpus, W)
     else:
         c = fit(X, b, ridge=ridge)
+        meta["ridge"] = ridge
         meta["coefficients"] = c.tolist()
         values = combine(corpus, c)
     return TabulatedBrdf(values, name=measured.name, meta=meta)

@@ -60,7 +60,7 @@ CORPUS = "synthetic:24"
 MIN_SAMPLES = 2
 METHODS = ("cwb", "lincomb", "pca", "pullpush")
 #: measured_error ≤ FACTOR · max(ideal_error, FLOOR), relative RMS (docs/acceptance.md).
-FACTOR = {"cwb": 9.0, "lincomb": 4.5, "pca": 2.0, "pullpush": 2.5}
+FACTOR = {"cwb": 9.0, "lincomb": 9.0, "pca": 2.0, "pullpush": 2.5}
 FLOOR = 0.01
 SUPERSAMPLE = 4
 

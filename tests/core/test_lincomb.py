@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from app.cli.main import main
-from core import corpus, lincomb, metrics, plans
+from core import corpus, lincomb, metrics, plans, tables_prior
 from core.brdf import TabulatedBrdf
 from core.errors import ConfigError
 from core.grid import Grid
@@ -221,15 +221,17 @@ def test_tables_plan_round_trip_picks_the_model_from_metadata(
     back = plans.load(plan.save(tmp_path / "lc150.npz"))
     assert back.method == "lincomb"
     keys = ("model", "sampling", "ridge", "channel_correlation", "mix", "leverage_ridge", "corpus")
-    for key in keys:
+    for key in (*keys, "draw", "prior", "prior_mix"):
         assert back.meta[key] == plan.meta[key]
+    assert plan.meta["ridge"] == lincomb.LOO and plan.meta["draw"] == "systematic"
     np.testing.assert_array_equal(lincomb.plan_rows(back), lincomb.plan_rows(plan))
-    for key in ("weights", "table_norms"):
+    for key in ("weights", "table_norms", "prior_factor"):
         np.testing.assert_array_equal(back.data[key], plan.data[key])
     measured = sample(truth, back)
     est = reconstruct("lincomb", measured, plan=back, corpus=small_corpus)
     ref = lincomb.lincomb_method(measured, plan=plan, corpus=small_corpus)
-    assert est.meta["model"] == "tables" and est.meta["ridge"] == lincomb.TABLES_RIDGE
+    assert est.meta["model"] == "tables" and est.meta["prior"] == "corpus"
+    assert est.meta["ridge"] in tables_prior.RIDGE_GRID
     np.testing.assert_allclose(est.meta["coefficients"], ref.meta["coefficients"])
     # A plan from before the choice (no "model") is fitted with the paper's model.
     del back.meta["model"], back.meta["ridge"]
@@ -255,6 +257,14 @@ def test_tables_model_bad_options_are_config_errors(small_corpus, rng):
         lincomb.build_plan(small_corpus, 50, sampling="bogus", rng=rng)
     with pytest.raises(ConfigError, match="materials model only"):
         lincomb.build_plan(small_corpus, 50, swaps=5, rng=rng)
+    with pytest.raises(ConfigError, match="unknown draw"):
+        lincomb.build_plan(small_corpus, 50, draw="bogus", rng=rng)
+    with pytest.raises(ConfigError, match="unknown prior"):
+        lincomb.build_plan(small_corpus, 50, prior="bogus", rng=rng)
+    with pytest.raises(ConfigError, match="ridge must be a number"):
+        lincomb.build_plan(small_corpus, 50, ridge="lots", rng=rng)
+    with pytest.raises(ConfigError, match="tables model only"):
+        lincomb.lincomb_method(small_corpus.brdf(0), corpus=small_corpus, ridge="loo")
     with pytest.raises(ConfigError, match="unknown model"):
         lincomb.lincomb_method(small_corpus.brdf(0), corpus=small_corpus, model="bogus")
     with pytest.raises(ConfigError, match="leverage ridge"):
@@ -309,3 +319,41 @@ def test_analyze_writes_the_tables_plan_that_evaluate_fits(small_corpus, tmp_pat
     assert code == 0 and 0 <= json.loads(capsys.readouterr().out)["relative_rms"] < 1.0
     assert main([*args, "--lincomb-n", "120", "--lincomb-model", "materials"]) == 0
     assert plans.load(out / "lincomb-120.npz").meta["model"] == "materials"
+
+
+def test_leave_one_out_ridge_is_near_the_best_fixed_one_and_adapts_to_noise(
+    small_corpus, cross_channel_truth, rng
+):
+    truth = cross_channel_truth
+    plan = lincomb.build_plan(small_corpus, 60, rng=rng)
+    chosen, errs = [], []
+    for noise in (0.0, 0.1):
+        m = sample(truth, plan, noise=noise, rng=np.random.default_rng(2))
+        est = lincomb.lincomb_method(m, plan=plan, corpus=small_corpus)
+        fixed = [
+            metrics.relative_rms(
+                lincomb.lincomb_method(m, plan=plan, corpus=small_corpus, ridge=r), truth
+            )
+            for r in tables_prior.RIDGE_GRID
+        ]
+        chosen.append(est.meta["ridge"])
+        errs.append(metrics.relative_rms(est, truth))
+        assert errs[-1] <= 1.1 * min(fixed) and errs[-1] < 0.5 * max(fixed)
+    assert chosen[1] > chosen[0]  # noisier rows, more shrinkage
+
+
+def test_learned_prior_and_systematic_draw_against_the_first_version(small_corpus, tmp_path):
+    # Held out: synthetic material 12 (materials 0-11, the corpus, are the same recipes).
+    truth = corpus.build("synthetic:13", tmp_path / "c13", grid=SMALL).brdf(12)
+    errs = {}
+    for label, opts in {
+        "now": {},
+        "first": {"draw": "random", "prior": "iid", "ridge": lincomb.TABLES_RIDGE},
+    }.items():
+        e = []
+        for seed in range(6):
+            plan = lincomb.build_plan(small_corpus, 60, rng=np.random.default_rng(seed), **opts)
+            est = lincomb.lincomb_method(sample(truth, plan), plan=plan, corpus=small_corpus)
+            e.append(metrics.relative_rms(est, truth))
+        errs[label] = float(np.median(e))
+    assert errs["now"] < errs["first"]

@@ -1,0 +1,190 @@
+"""The tables model's prior and ridge: learned from the corpus, chosen on the measured rows.
+
+The tables model (``core.lincomb``) writes each output channel as a combination u of the 3·M
+unit-norm corpus tables. With few rows the fit leans on a Gaussian prior on u. The first
+version took the coefficients i.i.d.; :func:`prior_factor` learns their covariance instead,
+from how the corpus's own tables are combined: each material's three tables are fitted, by
+least squares over every valid bin, from the *other* materials' tables, and the covariance of
+those 3·M leave-one-material-out coefficient vectors (shrunk towards the isotropic prior by
+``1 − mix``) is the prior of a new material's coefficients.
+
+The relative ridge (noise to prior) that suits 100 samples is 100× the one that suits 800.
+:func:`select_ridge` chooses it per fit from :data:`RIDGE_GRID` by exact leave-one-out
+residuals of the measured rows, in closed form from one eigendecomposition of the kernel.
+
+Together (and the systematic draw of ``core.sampling``) they took the median held-out error
+from 2.58 to 2.28 % at 800 samples and from 8.1 to 6.4 % at 100 (``docs/study-lincomb-pca.md``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from .errors import ConfigError
+
+#: Weight of the learned covariance against the isotropic prior (measured: 0.9 / 0.99 gave
+#: 2.30 / 2.28 % at 800 samples and 6.8 / 6.4 % at 100; 0 is the i.i.d. prior).
+PRIOR_MIX = 0.99
+#: Relative ridges :func:`select_ridge` chooses from (see ``core.lincomb.fit_tables``).
+RIDGE_GRID = (1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 3e-2)
+#: Relative ridge of each leave-one-material-out fit of :func:`prior_factor`.
+LOO_FIT_RIDGE = 1e-7
+
+_GRAM: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def table_gram(corpus: Any, *, chunk: int = 1 << 16) -> tuple[np.ndarray, np.ndarray]:
+    """Gram matrix of the 3·M corpus tables over the valid bins, and the tables' norms.
+
+    One chunked float64 pass over the corpus (tens of seconds at MERL size), kept in memory
+    per corpus identity.
+
+    Returns
+    -------
+    gram : ndarray of float64, shape (3·M, 3·M), sr⁻²
+        Column ``3·m + c`` is material m's channel c.
+    norms : ndarray of float64, shape (3·M,)
+        ‖Aₜ‖ over the valid bins, 1/sr (1 where a table is black).
+    """
+    if corpus.identity in _GRAM:
+        return _GRAM[corpus.identity]
+    valid = corpus.grid.valid.ravel()
+    flat = corpus.values.reshape(3 * len(corpus), -1)
+    gram = np.zeros((flat.shape[0], flat.shape[0]))
+    for s in range(0, flat.shape[1], chunk):
+        # float64: the leave-one-out solves of prior_factor amplify a float32 Gram's round-off.
+        block = np.array(flat[:, s : s + chunk], dtype=np.float64)
+        block[:, ~valid[s : s + chunk]] = 0.0
+        gram += block @ block.T
+    norms = np.sqrt(np.diag(gram))
+    norms = np.where(norms > 0, norms, 1.0)
+    _GRAM.clear()  # one corpus at a time
+    _GRAM[corpus.identity] = (gram, norms)
+    return gram, norms
+
+
+def loo_coefficients(gram: np.ndarray) -> np.ndarray:
+    """Each unit-norm table as a least-squares combination of the other materials' tables.
+
+    Parameters
+    ----------
+    gram : ndarray, shape (3·M, 3·M)
+        :func:`table_gram`'s Gram matrix.
+
+    Returns
+    -------
+    ndarray of float64, shape (3·M, 3·M)
+        Row t: coefficients of the unit-norm tables that best reproduce unit table t over every
+        valid bin, zero on t's own material (ridge :data:`LOO_FIT_RIDGE` relative to the mean
+        diagonal).
+    """
+    norms = np.sqrt(np.diag(gram))
+    norms = np.where(norms > 0, norms, 1.0)
+    G = gram / np.outer(norms, norms)
+    p = G.shape[0]
+    W = np.zeros((p, p))
+    for m in range(p // 3):
+        own = np.arange(3 * m, 3 * m + 3)
+        rest = np.setdiff1d(np.arange(p), own)
+        Gs = G[np.ix_(rest, rest)]
+        lam = LOO_FIT_RIDGE * np.trace(Gs) / rest.size
+        W[np.ix_(own, rest)] = np.linalg.solve(Gs + lam * np.eye(rest.size), G[rest][:, own]).T
+    return W
+
+
+def prior_factor(corpus: Any, *, mix: float = PRIOR_MIX) -> np.ndarray:
+    """F with F Fᵀ the prior covariance of a new channel's unit-table coefficients.
+
+    Σ = mix · WᵀW/(3M) + (1 − mix) · tr(WᵀW/(3M))/(3M) · I, W the leave-one-material-out
+    coefficients (:func:`loo_coefficients`). Only its shape matters: the fit's ridge sets the
+    scale.
+
+    Parameters
+    ----------
+    corpus : Corpus
+    mix : float in [0, 1], keyword-only
+        0 gives the isotropic (i.i.d.) prior, F = I up to scale.
+
+    Returns
+    -------
+    ndarray of float64, shape (3·M, 3·M)
+    """
+    if not 0.0 <= mix <= 1.0:
+        raise ConfigError(f"prior mix must lie in [0, 1], got {mix}")
+    W = loo_coefficients(table_gram(corpus)[0])
+    p = W.shape[0]
+    S = W.T @ W / p
+    S = mix * S + (1.0 - mix) * np.trace(S) / p * np.eye(p)
+    ev, V = np.linalg.eigh(S)
+    return V * np.sqrt(np.maximum(ev, 0.0))
+
+
+def _kernel(X: np.ndarray, channels: np.ndarray, rho: float) -> np.ndarray:
+    """(X Xᵀ) ∘ C[oᵢ, oⱼ] with C = ρ·11ᵀ + (1 − ρ)·I."""
+    same = channels[:, None] == channels[None, :]
+    return (X @ X.T) * np.where(same, 1.0, rho)
+
+
+def loo_residuals(
+    X: np.ndarray, b: np.ndarray, channels: np.ndarray, lam: float, *, channel_correlation: float
+) -> np.ndarray:
+    """Leave-one-out residuals of the MAP fit, in closed form.
+
+    For the kernel fit α = (K + λI)⁻¹ b (``core.lincomb.fit_tables``'s dual), the residual of
+    row i predicted from the other rows is αᵢ / [(K + λI)⁻¹]ᵢᵢ.
+
+    Parameters
+    ----------
+    X : ndarray, shape (n, q)
+        Rows in the prior's whitened coordinates (unit tables times the prior factor).
+    b : ndarray, shape (n,)
+    channels : ndarray of int, shape (n,)
+    lam : float
+        Absolute ridge λ > 0.
+    channel_correlation : float, keyword-only
+
+    Returns
+    -------
+    ndarray of float64, shape (n,)
+    """
+    K = _kernel(np.asarray(X, dtype=np.float64), np.asarray(channels), channel_correlation)
+    Ki = np.linalg.inv(K + lam * np.eye(K.shape[0]))
+    return (Ki @ b) / np.diag(Ki)
+
+
+def select_ridge(
+    X: np.ndarray,
+    b: np.ndarray,
+    channels: np.ndarray,
+    *,
+    channel_correlation: float,
+    grid: tuple[float, ...] = RIDGE_GRID,
+) -> float:
+    """The relative ridge of ``grid`` with the least leave-one-out squared error.
+
+    λ = ridge · Σ‖X‖²_F / (3q), as in ``core.lincomb.fit_tables``. One eigendecomposition of the
+    n × n kernel serves every candidate: (K + λI)⁻¹ = V diag(1/(e + λ)) Vᵀ.
+
+    Parameters
+    ----------
+    X, b, channels : see :func:`loo_residuals`
+    channel_correlation : float, keyword-only
+    grid : tuple of float, keyword-only
+        Candidate relative ridges (> 0).
+
+    Returns
+    -------
+    float, one of ``grid``.
+    """
+    X = np.asarray(X, dtype=np.float64)
+    ev, V = np.linalg.eigh(_kernel(X, np.asarray(channels), channel_correlation))
+    Vb = V.T @ np.asarray(b, dtype=np.float64)
+    V2 = V**2
+    scale = float(np.sum(X**2)) / (3 * X.shape[1])
+    scores = []
+    for r in grid:
+        inv = 1.0 / (np.maximum(ev, 0.0) + r * scale)
+        scores.append(float(np.sum(((V @ (inv * Vb)) / (V2 @ inv)) ** 2)))
+    return float(grid[int(np.argmin(scores))])
