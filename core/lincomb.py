@@ -315,8 +315,9 @@ def bin_leverage(
 
     With Aₜ the 3·M tables scaled to unit norm over the valid bins and Ĝ their Gram matrix,
     ℓ_b = a_bᵀ (Ĝ + ridge·I)⁻¹ a_b, a_b the scaled tables at bin b. Σ_b ℓ_b is the effective
-    number of table coefficients at that ridge. Two chunked float32 passes over the corpus
-    (minutes at MERL size); the result is kept in memory per (corpus identity, ridge).
+    number of table coefficients at that ridge. Two chunked passes over the corpus (the Gram
+    matrix of ``core.tables_prior.table_gram``, then the scores in float32; tens of seconds
+    at MERL size); the result is kept in memory per (corpus identity, ridge).
 
     Parameters
     ----------
@@ -403,20 +404,13 @@ def fit_tables(
     if not 0.0 <= channel_correlation < 1.0:
         raise ConfigError(f"channel correlation must lie in [0, 1), got {channel_correlation}")
     X = np.asarray(A, dtype=np.float64) / norms[None, :]
-    if prior is not None:
+    if prior is not None:  # fit the whitened rows X F, then map back: u_o = F u'_o
         F = np.asarray(prior, dtype=np.float64)
-        return (
-            fit_tables(
-                X @ F,
-                b,
-                channels,
-                np.ones(F.shape[1]),
-                ridge=ridge,
-                channel_correlation=channel_correlation,
-            )
-            @ F.T
-            / norms
+        ones = np.ones(F.shape[1])
+        U = fit_tables(
+            X @ F, b, channels, ones, ridge=ridge, channel_correlation=channel_correlation
         )
+        return U @ F.T / norms
     b = np.asarray(b, dtype=np.float64)
     o = np.asarray(channels, dtype=np.intp)
     n, p = X.shape
@@ -528,9 +522,8 @@ def build_plan(
 
     Rows are drawn without replacement with probability p (``sampling``, ``mix``), each with
     inclusion probability π ≈ n·p, and get the fit weight 1/√(π·N/n) (mean 1). With
-    ``swaps > 0`` (materials model only) a candidate
-    pool is drawn instead, the weighted rows are scaled (``scaling``) and ``n`` of them chosen
-    by greedy swaps (:func:`select_rows`).
+    ``swaps > 0`` (materials model only) a candidate pool is drawn instead, the weighted rows
+    are scaled (``scaling``) and ``n`` of them chosen by greedy swaps (:func:`select_rows`).
 
     Parameters
     ----------
