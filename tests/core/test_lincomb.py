@@ -233,6 +233,18 @@ def test_tables_plan_round_trip_picks_the_model_from_metadata(
     assert est.meta["model"] == "tables" and est.meta["prior"] == "corpus"
     assert est.meta["ridge"] in tables_prior.RIDGE_GRID
     np.testing.assert_allclose(est.meta["coefficients"], ref.meta["coefficients"])
+    # A tables plan of the second version (a fixed ridge, no prior factor): the i.i.d. prior.
+    second = plans.Plan(
+        "lc150",
+        "lincomb",
+        SMALL,
+        back.bins,
+        back.channels,
+        data={k: v for k, v in back.data.items() if k != "prior_factor"},
+        meta={**back.meta, "ridge": 1e-5},
+    )
+    old2 = reconstruct("lincomb", measured, plan=second, corpus=small_corpus)
+    assert old2.meta["prior"] == "iid" and old2.meta["ridge"] == 1e-5
     # A plan from before the choice (no "model") is fitted with the paper's model.
     del back.meta["model"], back.meta["ridge"]
     old = reconstruct("lincomb", measured, plan=back, corpus=small_corpus)
