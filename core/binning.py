@@ -45,7 +45,6 @@ Sessions keep every sample (bin, RGB) per arm angle so this is exact, and the ru
 
 from __future__ import annotations
 
-import os
 from collections.abc import Iterator
 from dataclasses import dataclass
 from types import ModuleType
@@ -53,6 +52,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .compiled import kernel
 from .grid import HALF_PI, Grid
 from .radiometry import Calibration, scale_from_reference
 from .rig import Bench, sphere_pixels
@@ -66,26 +66,14 @@ ACC_CHUNK = 32768
 #: The paper's trimming: drop this fraction of samples at each end of a bin.
 TRIM = 0.25
 
-_KERNEL: list[ModuleType | None] = []  # the compiled kernel module once looked up
-
 
 def _kernel() -> ModuleType | None:
     """:mod:`core._binning_kernel`, or None: numba missing, or ``BRDFLAB_NUMBA=0``.
 
-    Imported at the first image, not with this module: importing numba and compiling cost
-    seconds that CLI start-up must not pay. Without it the numpy path below gives the same
-    results (see :mod:`core._binning_kernel` for how close).
+    Imported at the first image (:func:`core.compiled.kernel`). Without it the numpy path
+    below gives the same results (see :mod:`core._binning_kernel` for how close).
     """
-    if os.environ.get("BRDFLAB_NUMBA", "1").strip() == "0":
-        return None
-    if not _KERNEL:
-        try:
-            from . import _binning_kernel
-        except ImportError:  # numba not installed (or not for this numpy): the numpy path
-            _KERNEL.append(None)
-        else:
-            _KERNEL.append(_binning_kernel)
-    return _KERNEL[0]
+    return kernel("_binning_kernel")
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,7 @@
 
 Rows are constraints — one (bin, channel) each, numbered ``row = channel · grid.size + bin``.
 A plan picks ``n`` rows; the coefficients are fitted to the ``n`` measured values and the
-estimate is the combination over the whole table. Two models (:data:`MODELS`, recorded in the
+estimate is the combination over the whole table. Three models (:data:`MODELS`, recorded in the
 plan's ``meta["model"]``, which ``evaluate`` and ``reconstruct`` follow):
 
 - ``"materials"`` (the paper's): one coefficient per corpus material, shared by R, G, B;
@@ -17,6 +17,10 @@ plan's ``meta["model"]``, which ``evaluate`` and ``reconstruct`` follow):
   a red sample informs green and blue: 2.54 % median from 800 samples. Plans now learn the
   prior's covariance from the corpus and the fit chooses its ridge by leave-one-out
   (``core.tables_prior``): 2.23 %.
+- ``"tables-squared"``: the same with 6·M atoms, the tables and their squares
+  (``core.tables_prior.atoms``). Squares sharpen and deepen the lobes a combination can
+  make: the bound falls from 1.43 to 0.88 %, and from 800 samples the median is 2.0 %.
+  Below ~400 samples the extra unknowns cost more than they give (7.1 vs 6.3 % at 100).
 
 Rows are drawn with probability p = ``mix`` · score + (1 − ``mix``) · uniform, systematically
 along the table (``core.sampling``), and each equation is weighted by 1/√π (π its inclusion
@@ -41,12 +45,13 @@ from typing import Any
 import numpy as np
 
 from .brdf import TabulatedBrdf
+from .compiled import kernel
 from .errors import ConfigError
 from .metrics import cosine_weights
 from .plans import ALL_CHANNELS, Plan
 from .reconstruct import method
 from .sampling import DRAWS, inclusion_probabilities, systematic_sample
-from .tables_prior import PRIOR_MIX, prior_factor, select_ridge, table_gram
+from .tables_prior import PRIOR_MIX, atoms, prior_factor, select_ridge, table_gram
 
 #: Row scalings for judging conditioning: name → normalise rows to unit norm afterwards.
 SCALINGS = {"raw": False, "unit": True, "cosine": False, "log": True}
@@ -56,7 +61,10 @@ WEIGHTINGS = ("plan", "none", "unit")
 #: Most rows a plan-less fit gathers from a measured table (drawn at random beyond that).
 MAX_FIT_ROWS = 200_000
 #: Linear models of a new BRDF (see the module notes).
-MODELS = ("materials", "tables")
+MODELS = ("materials", "tables", "tables-squared")
+#: The models whose unknowns are per-channel atom coefficients (:func:`fit_tables`); with
+#: ``tables-squared`` the atoms are the tables and their squares.
+TABLE_MODELS = ("tables", "tables-squared")
 #: Row scores of the plan's random draw: ridge leverage of the bin, or corpus energy of the row.
 SAMPLINGS = ("leverage", "energy")
 #: λ of the leverage scores, relative to the unit-norm tables' Gram diagonal (measured: 1e-3
@@ -295,17 +303,22 @@ def row_energy(corpus: Any, *, chunk: int = 1 << 18) -> np.ndarray:
 # -- the tables model ------------------------------------------------------------------------------
 
 
-def table_rows(corpus: Any, bins: np.ndarray) -> np.ndarray:
-    """Every corpus table at the given bins: float64 (len(bins), 3·n_materials), in 1/sr.
+def table_rows(corpus: Any, bins: np.ndarray, *, squares: bool = False) -> np.ndarray:
+    """Every corpus table (and with ``squares`` its square) at the given bins.
 
-    Column ``3·m + c`` is material m's channel c, the order of ``corpus.values``.
+    Column ``3·m + c`` is material m's channel c, the order of ``corpus.values``; with
+    ``squares`` column ``3M + t`` is table t squared (``core.tables_prior.atoms``).
+
+    Returns
+    -------
+    ndarray of float64, shape (len(bins), 3·M) or (len(bins), 6·M); 1/sr (squares sr⁻²).
     """
     bins = np.asarray(bins, dtype=np.int64)
     flat = corpus.values.reshape(3 * len(corpus), -1)
     order = np.argsort(bins)
     out = np.empty((bins.size, flat.shape[0]), dtype=np.float64)
     out[order] = flat[:, bins[order]].T  # sorted reads of the memory map
-    return out
+    return atoms(out.T, squares=squares).T
 
 
 def bin_leverage(
@@ -438,15 +451,34 @@ def fit_tables(
     return np.linalg.solve(N, rhs).reshape(3, p) / norms
 
 
-def combine_tables(corpus: Any, W: np.ndarray) -> np.ndarray:
+def combine_tables(corpus: Any, W: np.ndarray, *, chunk: int = 1 << 15) -> np.ndarray:
     """f_o = Σₜ W_o,ₜ Aₜ over the whole table: one float32 (3, 3M) × (3M, size) product.
+
+    With W of shape (3, 6M) the atoms are the tables and their squares
+    (``core.tables_prior.atoms``): one compiled pass (``core._combine_kernel``), or with
+    ``BRDFLAB_NUMBA=0`` squares formed chunk by chunk.
 
     Returns
     -------
     ndarray, shape (3, n_th, n_td, n_pd), float64, 1/sr (0 at invalid bins).
     """
     flat = corpus.values.reshape(3 * len(corpus), -1)
-    out = np.asarray(W, dtype=np.float32) @ flat
+    W = np.asarray(W, dtype=np.float32)
+    p = flat.shape[0]
+    if W.shape[1] == p:
+        out = W @ flat
+    elif (compiled := kernel("_combine_kernel")) is not None:
+        out = np.empty((3, flat.shape[1]), dtype=np.float32)
+        W64 = W.astype(np.float64)
+        compiled.combine_squares(np.asarray(flat), W64[:, :p].copy(), W64[:, p:].copy(), out)
+    else:
+        out = np.empty((3, flat.shape[1]), dtype=np.float32)
+        square = np.empty((p, chunk), dtype=np.float32)
+        for s in range(0, flat.shape[1], chunk):
+            block = np.asarray(flat[:, s : s + chunk])
+            sq = square[:, : block.shape[1]]
+            np.multiply(block, block, out=sq)
+            out[:, s : s + chunk] = W[:, :p] @ block + W[:, p:] @ sq
     return out.astype(np.float64).reshape(3, *corpus.grid.shape)
 
 
@@ -530,7 +562,7 @@ def build_plan(
     corpus : Corpus
     n : int
         Scalar measurements (paper: 800); at least ``len(corpus)`` for the materials model.
-    model : {"tables", "materials"}, keyword-only
+    model : {"tables", "tables-squared", "materials"}, keyword-only
         Recorded in the plan; the reconstruction fits it (see the module notes).
     sampling : {"leverage", "energy"}, keyword-only
         Score of the draw: the bin's ridge leverage (:func:`leverage_probabilities`) or the
@@ -595,7 +627,7 @@ def build_plan(
         raise ConfigError(f"unknown sampling {sampling!r}; choose from {', '.join(SAMPLINGS)}")
     if scaling not in SCALINGS:
         raise ConfigError(f"unknown scaling {scaling!r}; choose from {', '.join(SCALINGS)}")
-    if model == "tables" and swaps:
+    if model in TABLE_MODELS and swaps:
         raise ConfigError("swaps apply to the materials model only")
     grid = corpus.grid
     if mix is None:
@@ -618,7 +650,7 @@ def build_plan(
         weights = 1.0 / np.sqrt(pi[pick] * every.size / k)
     cand = every[pick]
     if ridge is None:
-        ridge = LOO if model == "tables" else 0.0
+        ridge = LOO if model in TABLE_MODELS else 0.0
     meta: dict[str, Any] = {
         "corpus": corpus.identity,
         "corpus_names": list(corpus.names),
@@ -631,18 +663,19 @@ def build_plan(
     }
     if sampling == "leverage":
         meta["leverage_ridge"] = float(leverage_ridge)
-    if model == "tables":
+    if model in TABLE_MODELS:
+        squares = model == "tables-squared"
         meta["channel_correlation"] = float(channel_correlation)
         meta["prior"] = prior
         if cand.size > n:
             cand, weights = _subset(cand, weights, n, rng)
-        lev, norms = bin_leverage(corpus, ridge=leverage_ridge)
+        lev = bin_leverage(corpus, ridge=leverage_ridge)[0]
         meta["leverage_dof"] = float(lev.sum())
         bins, channels = rows_to_plan_arrays(cand, grid.size)
-        data = {"weights": weights, "table_norms": norms}
+        data = {"weights": weights, "table_norms": table_gram(corpus, squares=squares)[1]}
         if prior == "corpus":
             meta["prior_mix"] = float(prior_mix)
-            data["prior_factor"] = prior_factor(corpus, mix=prior_mix)
+            data["prior_factor"] = prior_factor(corpus, mix=prior_mix, squares=squares)
         return Plan(name, "lincomb", grid, bins, channels, data=data, meta=meta)
     X = corpus_rows(corpus, cand) * weights[:, None]
     keep = np.linalg.norm(X, axis=1) > 0
@@ -763,7 +796,7 @@ def lincomb_method(
         (at most :data:`MAX_FIT_ROWS`, drawn with ``rng``).
     corpus : Corpus, keyword-only
         Required; must be the plan's corpus.
-    model : {"materials", "tables"} or None, keyword-only
+    model : {"materials", "tables", "tables-squared"} or None, keyword-only
         None: the plan's ``meta["model"]``; ``"materials"`` for plans made before there was a
         choice and for plan-less fits.
     ridge : float, "loo" or None, keyword-only
@@ -796,21 +829,24 @@ def lincomb_method(
     if model not in MODELS:
         raise ConfigError(f"unknown model {model!r}; choose from {', '.join(MODELS)}")
     if ridge is None:
-        ridge = pm.get("ridge", TABLES_RIDGE if model == "tables" else 0.0)
+        ridge = pm.get("ridge", TABLES_RIDGE if model in TABLE_MODELS else 0.0)
     ridge = _ridge_option(ridge)
-    if ridge == LOO and model != "tables":
+    if ridge == LOO and model not in TABLE_MODELS:
         raise ConfigError(f"ridge {LOO!r} applies to the tables model only")
     rows = _measured_rows(measured, plan, rng)
     if rows.size < 1:
         raise ConfigError("nothing measured to fit")
     b = measured.values.reshape(-1)[rows]
     size = measured.grid.size
-    X = table_rows(corpus, rows % size) if model == "tables" else corpus_rows(corpus, rows)
+    if model in TABLE_MODELS:
+        X = table_rows(corpus, rows % size, squares=model == "tables-squared")
+    else:
+        X = corpus_rows(corpus, rows)
     scale = _row_weights(rows, X, plan, weighting)
     if scale is not None:
         X, b = X * scale[:, None], b * scale
     meta: dict[str, Any] = {"model": model, "rows": int(rows.size)}
-    if model == "tables":
+    if model in TABLE_MODELS:
         if plan is not None and "table_norms" in plan.data:
             norms = np.asarray(plan.data["table_norms"], dtype=np.float64)
         else:  # the tables' norms over the fitted rows stand in for the whole table's

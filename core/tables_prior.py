@@ -32,72 +32,89 @@ RIDGE_GRID = (1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 3e-2)
 #: Relative ridge of each leave-one-material-out fit of :func:`prior_factor`.
 LOO_FIT_RIDGE = 1e-7
 
-_GRAM: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+_GRAM: dict[tuple[str, bool], tuple[np.ndarray, np.ndarray]] = {}
 
 
-def table_gram(corpus: Any, *, chunk: int = 1 << 16) -> tuple[np.ndarray, np.ndarray]:
-    """Gram matrix of the 3·M corpus tables over the valid bins, and the tables' norms.
+def atoms(block: np.ndarray, *, squares: bool) -> np.ndarray:
+    """The model's atoms from corpus tables: the tables (3M, k), or the tables and their squares
+    stacked (6M, k) — atom ``3M + t`` is table t squared, in sr⁻²."""
+    return np.concatenate([block, block * block]) if squares else block
+
+
+def table_gram(
+    corpus: Any, *, squares: bool = False, chunk: int = 1 << 16
+) -> tuple[np.ndarray, np.ndarray]:
+    """Gram matrix of the model's atoms (:func:`atoms`) over the valid bins, and their norms.
 
     One chunked float64 pass over the corpus (tens of seconds at MERL size), kept in memory
-    per corpus identity.
+    per corpus identity and ``squares``.
 
     Returns
     -------
-    gram : ndarray of float64, shape (3·M, 3·M), sr⁻²
+    gram : ndarray of float64, shape (q, q), q = 3·M (6·M with ``squares``)
         Column ``3·m + c`` is material m's channel c.
-    norms : ndarray of float64, shape (3·M,)
-        ‖Aₜ‖ over the valid bins, 1/sr (1 where a table is black).
+    norms : ndarray of float64, shape (q,)
+        ‖Aₜ‖ over the valid bins (1 where an atom is black).
     """
-    if corpus.identity in _GRAM:
-        return _GRAM[corpus.identity]
+    key = (corpus.identity, bool(squares))
+    if key in _GRAM:
+        return _GRAM[key]
     valid = corpus.grid.valid.ravel()
     flat = corpus.values.reshape(3 * len(corpus), -1)
-    gram = np.zeros((flat.shape[0], flat.shape[0]))
+    q = flat.shape[0] * (2 if squares else 1)
+    gram = np.zeros((q, q))
     for s in range(0, flat.shape[1], chunk):
         # float64: the leave-one-out solves of prior_factor amplify a float32 Gram's round-off.
         block = np.array(flat[:, s : s + chunk], dtype=np.float64)
         block[:, ~valid[s : s + chunk]] = 0.0
+        block = atoms(block, squares=squares)
         gram += block @ block.T
     norms = np.sqrt(np.diag(gram))
     norms = np.where(norms > 0, norms, 1.0)
-    _GRAM.clear()  # one corpus at a time
-    _GRAM[corpus.identity] = (gram, norms)
+    if any(k[0] != corpus.identity for k in _GRAM):
+        _GRAM.clear()  # one corpus at a time
+    _GRAM[key] = (gram, norms)
     return gram, norms
 
 
-def loo_coefficients(gram: np.ndarray) -> np.ndarray:
-    """Each unit-norm table as a least-squares combination of the other materials' tables.
+def loo_coefficients(gram: np.ndarray, *, n_tables: int | None = None) -> np.ndarray:
+    """Each unit-norm table as a least-squares combination of the other materials' atoms.
 
     Parameters
     ----------
-    gram : ndarray, shape (3·M, 3·M)
+    gram : ndarray, shape (q, q)
         :func:`table_gram`'s Gram matrix.
+    n_tables : int or None, keyword-only
+        3·M, the plain tables among the q atoms (the rest are their squares, atom
+        ``n_tables + t`` of table t); None: every atom is a table.
 
     Returns
     -------
-    ndarray of float64, shape (3·M, 3·M)
-        Row t: coefficients of the unit-norm tables that best reproduce unit table t over every
-        valid bin, zero on t's own material (ridge :data:`LOO_FIT_RIDGE` relative to the mean
-        diagonal).
+    ndarray of float64, shape (n_tables, q)
+        Row t: coefficients of the unit-norm atoms that best reproduce unit table t over every
+        valid bin, zero on the atoms of t's own material (ridge :data:`LOO_FIT_RIDGE` relative
+        to the mean diagonal).
     """
     norms = np.sqrt(np.diag(gram))
     norms = np.where(norms > 0, norms, 1.0)
     G = gram / np.outer(norms, norms)
-    p = G.shape[0]
-    W = np.zeros((p, p))
+    q = G.shape[0]
+    p = q if n_tables is None else int(n_tables)
+    material = np.arange(q) % p // 3
+    W = np.zeros((p, q))
     for m in range(p // 3):
         own = np.arange(3 * m, 3 * m + 3)
-        rest = np.setdiff1d(np.arange(p), own)
+        rest = np.flatnonzero(material != m)
         Gs = G[np.ix_(rest, rest)]
         lam = LOO_FIT_RIDGE * np.trace(Gs) / rest.size
         W[np.ix_(own, rest)] = np.linalg.solve(Gs + lam * np.eye(rest.size), G[rest][:, own]).T
     return W
 
 
-def prior_factor(corpus: Any, *, mix: float = PRIOR_MIX) -> np.ndarray:
-    """F with F Fᵀ the prior covariance of a new channel's unit-table coefficients.
+def prior_factor(corpus: Any, *, mix: float = PRIOR_MIX, squares: bool = False) -> np.ndarray:
+    """F with F Fᵀ the prior covariance of a new channel's unit-atom coefficients.
 
-    Σ = mix · WᵀW/(3M) + (1 − mix) · tr(WᵀW/(3M))/(3M) · I, W the leave-one-material-out
+    Σ = mix · WᵀW/(3M) + (1 − mix) · tr(WᵀW/(3M))/q · I, W the leave-one-material-out
     coefficients (:func:`loo_coefficients`). Only its shape matters: the fit's ridge sets the
     scale.
 
@@ -106,17 +123,21 @@ def prior_factor(corpus: Any, *, mix: float = PRIOR_MIX) -> np.ndarray:
     corpus : Corpus
     mix : float in [0, 1], keyword-only
         0 gives the isotropic (i.i.d.) prior, F = I up to scale.
+    squares : bool, keyword-only
+        Atoms are the tables and their squares (:func:`atoms`).
 
     Returns
     -------
-    ndarray of float64, shape (3·M, 3·M)
+    ndarray of float64, shape (q, q), q = 3·M (6·M with ``squares``)
     """
     if not 0.0 <= mix <= 1.0:
         raise ConfigError(f"prior mix must lie in [0, 1], got {mix}")
-    W = loo_coefficients(table_gram(corpus)[0])
-    p = W.shape[0]
-    S = W.T @ W / p
-    S = mix * S + (1.0 - mix) * np.trace(S) / p * np.eye(p)
+    W = loo_coefficients(
+        table_gram(corpus, squares=squares)[0], n_tables=3 * len(corpus) if squares else None
+    )
+    q = W.shape[1]
+    S = W.T @ W / W.shape[0]
+    S = mix * S + (1.0 - mix) * np.trace(S) / q * np.eye(q)
     ev, V = np.linalg.eigh(S)
     return V * np.sqrt(np.maximum(ev, 0.0))
 

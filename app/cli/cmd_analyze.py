@@ -35,9 +35,10 @@ def register(sub):
     p.add_argument(
         "--lincomb-model",
         choices=lincomb.MODELS,
-        default="tables",
-        help="lincomb model: tables (each channel from all corpus tables; default) or "
-        "materials (the paper's one coefficient per material)",
+        default="tables-squared",
+        help="lincomb model: tables-squared (each channel from all corpus tables and their "
+        "squares; default, best from ~400 samples up), tables (the tables alone; best below) "
+        "or materials (the paper's one coefficient per material)",
     )
     p.add_argument("--seed", type=int, default=0, help="random seed of the lincomb selection")
     p.set_defaults(func=run)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from app.cli.main import main
-from core import corpus, lincomb, metrics, plans, tables_prior
+from core import compiled, corpus, lincomb, metrics, plans, tables_prior
 from core.brdf import TabulatedBrdf
 from core.errors import ConfigError
 from core.grid import Grid
@@ -314,15 +314,15 @@ def test_channel_correlation_lets_measured_channels_inform_an_unmeasured_one(sma
     assert errs[1] < 0.05 < 0.5 < errs[0]  # independent channels know nothing of blue
 
 
-def test_analyze_writes_the_tables_plan_that_evaluate_fits(small_corpus, tmp_path, capsys):
+def test_analyze_writes_the_squared_tables_plan_that_evaluate_fits(small_corpus, tmp_path, capsys):
     out = tmp_path / "plans"
     args = ["analyze", "--corpus", str(small_corpus.path), "--out", str(out), "--json"]
     capsys.readouterr()
     assert main([*args, "--lincomb-n", "150"]) == 0
     summary = json.loads(capsys.readouterr().out)["lincomb"]
-    assert summary["model"] == "tables" and summary["samples"] == 150
+    assert summary["model"] == "tables-squared" and summary["samples"] == 150
     plan = plans.load(out / "lincomb-150.npz")
-    assert plan.meta["model"] == "tables" and plan.data["table_norms"].size == 36
+    assert plan.meta["model"] == "tables-squared" and plan.data["table_norms"].size == 72
     truth = tmp_path / "truth.binary"
     assert main(["synth", "ggx", "--grid", "16x16x32", "--out", str(truth)]) == 0
     capsys.readouterr()
@@ -369,3 +369,42 @@ def test_learned_prior_and_systematic_draw_against_the_first_version(small_corpu
             e.append(metrics.relative_rms(est, truth))
         errs[label] = float(np.median(e))
     assert errs["now"] < errs["first"]
+
+
+def test_squared_tables_model_reproduces_a_combination_with_squared_tables(small_corpus, rng):
+    # Red from a table and a squared table: in the squared model's span, not the plain one's.
+    flat = np.asarray(small_corpus.values, dtype=np.float64).reshape(3 * len(small_corpus), -1)
+    atoms = np.concatenate([flat, flat**2])
+    norms = np.linalg.norm(np.where(SMALL.valid.ravel(), atoms, 0.0), axis=1)
+    # The squared table farthest from the plain tables' span.
+    valid = atoms[:, SMALL.valid.ravel()]
+    coef = np.linalg.lstsq(valid[:36].T, valid[36:].T, rcond=None)[0]
+    miss = np.linalg.norm(valid[36:] - coef.T @ valid[:36], axis=1) / norms[36:]
+    t = int(np.argmax(miss))
+    assert miss[t] > 0.05
+    W = np.zeros((3, atoms.shape[0]))
+    W[:, 3 * 4 + 1] = 0.5
+    W[0, 36 + t] = 0.5 * norms[3 * 4 + 1] / norms[36 + t]  # as bright as the other term
+    values = (W @ atoms).reshape(3, *SMALL.shape)
+    truth = TabulatedBrdf(np.where(SMALL.valid, values, np.nan), name="squared-mix")
+    plan = lincomb.build_plan(small_corpus, 400, model="tables-squared", ridge=0.0, rng=rng)
+    assert plan.data["table_norms"].shape == (72,) and plan.data["prior_factor"].shape == (72, 72)
+    np.testing.assert_allclose(plan.data["table_norms"], norms, rtol=1e-6)
+    est = reconstruct("lincomb", sample(truth, plan), plan=plan, corpus=small_corpus)
+    assert est.meta["model"] == "tables-squared"
+    assert np.asarray(est.meta["coefficients"]).shape == (3, 72)
+    assert metrics.relative_rms(est, truth) < 1e-4  # exact up to the float32 corpus product
+    plain = lincomb.build_plan(small_corpus, 400, ridge=0.0, rng=rng)
+    est = reconstruct("lincomb", sample(truth, plain), plan=plain, corpus=small_corpus)
+    assert metrics.relative_rms(est, truth) > 1e-3
+
+
+@pytest.mark.parametrize("numba", ["1", "0"])
+def test_squared_tables_combine_compiled_and_chunk_by_chunk(small_corpus, rng, monkeypatch, numba):
+    monkeypatch.setenv("BRDFLAB_NUMBA", numba)
+    assert (compiled.kernel("_combine_kernel") is None) == (numba == "0")
+    W = rng.normal(size=(3, 72))
+    flat = np.asarray(small_corpus.values, dtype=np.float64).reshape(36, -1)
+    want = (W @ np.concatenate([flat, flat**2])).reshape(3, *SMALL.shape)
+    got = lincomb.combine_tables(small_corpus, W, chunk=1000)
+    np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-4 * np.abs(want).max())
