@@ -91,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--lincomb-n", default="100,200,400,800")
     ap.add_argument(
         "--lincomb-models",
-        default="materials:energy,materials:leverage,tables:leverage",
+        default="materials:energy,materials:leverage,tables:leverage,tables-squared:leverage",
         help="MODEL:SAMPLING pairs of the lincomb rows (core.lincomb.MODELS, SAMPLINGS)",
     )
     ap.add_argument(
