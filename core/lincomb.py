@@ -605,12 +605,14 @@ def build_plan(
     -------
     Plan
         method ``"lincomb"``, one channel per row, ``data["weights"]`` (n,) the fit weight of
-        each row in plan order (sorted rows ``channel · size + bin``) and, for the tables model,
-        ``data["table_norms"]`` (3·M,); ``meta`` holds the corpus identity and names, n, model,
-        the options, the fit's ``ridge``, and for the materials model the condition numbers
-        of the scaled rows (``condition``) and of the weighted rows the fit solves
-        (``condition_fit``), for the tables model the effective number of coefficients per
-        channel at the leverage ridge (``leverage_dof``).
+        each row in plan order (sorted rows ``channel · size + bin``) and, for the table
+        models, ``data["table_norms"]`` (q,) and with ``prior="corpus"``
+        ``data["prior_factor"]`` (q, q), q = 3·M atoms (6·M for ``tables-squared``); ``meta``
+        holds the corpus identity and names, n, model, the options (``draw``, ``prior``,
+        ``prior_mix``, …), the fit's ``ridge`` (a number or ``"loo"``), and for the materials
+        model the condition numbers of the scaled rows (``condition``) and of the weighted rows
+        the fit solves (``condition_fit``), for the table models the effective number of
+        coefficients per channel at the leverage ridge (``leverage_dof``).
 
     Raises
     ------
