@@ -499,12 +499,8 @@ def row_probabilities(corpus: Any, *, mix: float) -> tuple[np.ndarray, np.ndarra
     rows : ndarray of int64, shape (3·n_valid,)
     p : ndarray of float64, same shape, sums to 1
     """
-    if not 0.0 <= mix <= 1.0:
-        raise ValueError(f"mix must lie in [0, 1], got {mix}")
     rows = valid_rows(corpus.grid)
-    energy = row_energy(corpus)[rows]
-    p = (1.0 - mix) / rows.size + mix * energy / energy.sum()
-    return rows, p / p.sum()
+    return rows, _mixed(row_energy(corpus)[rows], mix)
 
 
 def leverage_probabilities(
@@ -520,12 +516,16 @@ def leverage_probabilities(
     rows : ndarray of int64, shape (3·n_valid,)
     p : ndarray of float64, same shape, sums to 1
     """
+    rows = valid_rows(corpus.grid)
+    return rows, _mixed(bin_leverage(corpus, ridge=ridge)[0][rows % corpus.grid.size], mix)
+
+
+def _mixed(score: np.ndarray, mix: float) -> np.ndarray:
+    """``mix · score/Σ score + (1 − mix) · uniform``, normalised to sum to 1."""
     if not 0.0 <= mix <= 1.0:
         raise ValueError(f"mix must lie in [0, 1], got {mix}")
-    rows = valid_rows(corpus.grid)
-    lev = bin_leverage(corpus, ridge=ridge)[0][rows % corpus.grid.size]
-    p = (1.0 - mix) / rows.size + mix * lev / lev.sum()
-    return rows, p / p.sum()
+    p = (1.0 - mix) / score.size + mix * score / score.sum()
+    return p / p.sum()
 
 
 def build_plan(

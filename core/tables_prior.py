@@ -148,6 +148,12 @@ def _kernel(X: np.ndarray, channels: np.ndarray, rho: float) -> np.ndarray:
     return (X @ X.T) * np.where(same, 1.0, rho)
 
 
+def _loo(ev: np.ndarray, V: np.ndarray, b: np.ndarray, lam: float) -> np.ndarray:
+    """Leave-one-out residuals αᵢ / [(K + λI)⁻¹]ᵢᵢ from K = V diag(ev) Vᵀ."""
+    inv = 1.0 / (np.maximum(ev, 0.0) + lam)
+    return (V @ (inv * (V.T @ b))) / ((V**2) @ inv)
+
+
 def loo_residuals(
     X: np.ndarray, b: np.ndarray, channels: np.ndarray, lam: float, *, channel_correlation: float
 ) -> np.ndarray:
@@ -170,9 +176,9 @@ def loo_residuals(
     -------
     ndarray of float64, shape (n,)
     """
-    K = _kernel(np.asarray(X, dtype=np.float64), np.asarray(channels), channel_correlation)
-    Ki = np.linalg.inv(K + lam * np.eye(K.shape[0]))
-    return (Ki @ b) / np.diag(Ki)
+    X = np.asarray(X, dtype=np.float64)
+    ev, V = np.linalg.eigh(_kernel(X, np.asarray(channels), channel_correlation))
+    return _loo(ev, V, np.asarray(b, dtype=np.float64), lam)
 
 
 def select_ridge(
@@ -186,7 +192,7 @@ def select_ridge(
     """The relative ridge of ``grid`` with the least leave-one-out squared error.
 
     λ = ridge · Σ‖X‖²_F / (3q), as in ``core.lincomb.fit_tables``. One eigendecomposition of the
-    n × n kernel serves every candidate: (K + λI)⁻¹ = V diag(1/(e + λ)) Vᵀ.
+    n × n kernel serves every candidate (:func:`loo_residuals`' formula).
 
     Parameters
     ----------
@@ -200,12 +206,8 @@ def select_ridge(
     float, one of ``grid``.
     """
     X = np.asarray(X, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
     ev, V = np.linalg.eigh(_kernel(X, np.asarray(channels), channel_correlation))
-    Vb = V.T @ np.asarray(b, dtype=np.float64)
-    V2 = V**2
     scale = float(np.sum(X**2)) / (3 * X.shape[1])
-    scores = []
-    for r in grid:
-        inv = 1.0 / (np.maximum(ev, 0.0) + r * scale)
-        scores.append(float(np.sum(((V @ (inv * Vb)) / (V2 @ inv)) ** 2)))
+    scores = [float(np.sum(_loo(ev, V, b, r * scale) ** 2)) for r in grid]
     return float(grid[int(np.argmin(scores))])

@@ -17,6 +17,8 @@ from core.atomic import atomic_write
 from core.errors import ConfigError
 from devices.config import RigConfig, builtin_rig, load_rig
 
+from .user_folders import safe_name, user_config
+
 
 def shipped_folder() -> Path:
     """The folder of the rigs shipped with brdflab (``resources/rigs``)."""
@@ -79,10 +81,7 @@ def validate_text(text: str, *, name: str = "rig.toml") -> RigConfig:
 
 def user_rig_path(name: str) -> Path:
     """A default place for an edited rig: ``<user config>/rigs/<name>.toml``."""
-    import platformdirs
-
-    stem = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in Path(name).stem) or "rig"
-    return Path(platformdirs.user_config_dir("brdflab")) / "rigs" / f"{stem}.toml"
+    return user_config("rigs", f"{safe_name(Path(name).stem) or 'rig'}.toml")
 
 
 def save_text(text: str, path: str | Path) -> tuple[Path, RigConfig]:

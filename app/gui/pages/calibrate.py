@@ -12,7 +12,6 @@ it per rig name, so the next session on that rig starts with it.
 from __future__ import annotations
 
 import dataclasses
-import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -49,6 +48,7 @@ from ...scan_runner import open_calibration
 from ..calibration_store import ACCEPTED, load_calibration, remembered_key, save_calibration
 from ..images import hdr_rgb8
 from ..state import AppState
+from ..user_folders import stamped_folder
 from ..workers import Worker, WorkerPool
 from .base import Page
 
@@ -73,11 +73,7 @@ class View:
 
 def default_folder(rig_name: str) -> Path:
     """A fresh folder for a calibration's photographs, under the user data folder."""
-    import platformdirs
-
-    stamp = time.strftime("%Y%m%d-%H%M%S")
-    safe = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in rig_name)
-    return Path(platformdirs.user_data_dir("brdflab")) / "calibrations" / f"{safe}-{stamp}"
+    return stamped_folder("calibrations", rig_name)
 
 
 def fresh_folder(path: Path) -> Path:

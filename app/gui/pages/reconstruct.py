@@ -32,6 +32,7 @@ from core.reconstruct import METHODS, load_methods, reconstruct, sample
 
 from ..images import ImagePane, SlicePane, polar_rgb8, sphere_rgb8
 from ..state import AppState
+from ..user_folders import user_data
 from ..workers import WorkerPool
 from .base import Page
 
@@ -456,9 +457,7 @@ class ReconstructPage(Page):
 
 
 def _user_corpora() -> Path:
-    import platformdirs
-
-    return Path(platformdirs.user_data_dir("brdflab")) / "corpora"
+    return user_data("corpora")
 
 
 def _row(*widgets: QWidget) -> QWidget:

@@ -29,6 +29,7 @@ from core.brdf import TabulatedBrdf
 from ..images import ImagePane, SlicePane, sphere_rgb8
 from ..scan_source import DEFAULT_MATERIAL, ScanEvent, ScanSource, make_source
 from ..state import AppState
+from ..user_folders import stamped_folder
 from ..workers import Worker, WorkerPool
 from .base import Page
 
@@ -51,11 +52,7 @@ def format_eta(seconds: float | None) -> str:
 
 def default_session_folder(plan_name: str) -> Path:
     """A fresh folder for a scan's session, under the user data folder's ``sessions``."""
-    import platformdirs
-
-    stamp = time.strftime("%Y%m%d-%H%M%S")
-    safe = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in plan_name)
-    return Path(platformdirs.user_data_dir("brdflab")) / "sessions" / f"{safe}-{stamp}"
+    return stamped_folder("sessions", plan_name)
 
 
 def _finished_session(folder: Path) -> bool:
