@@ -92,7 +92,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--lincomb-models",
         default="materials:energy,materials:leverage,tables:leverage,tables-squared:leverage",
-        help="MODEL:SAMPLING pairs of the lincomb rows (core.lincomb.MODELS, SAMPLINGS)",
+        help="MODEL:SAMPLING[:OBJECTIVE] of the lincomb rows (core.lincomb.MODELS, SAMPLINGS, "
+        "core.metrics.OBJECTIVES; objective relative unless given)",
     )
     ap.add_argument(
         "--pca-n", default="20,50,100,200,400", help="bins (3 samples each); empty: no PCA"
@@ -147,7 +148,8 @@ def main(argv: list[str] | None = None) -> int:
                 }
             )
     for spec in args.lincomb_models.split(","):
-        model, sampling = spec.split(":")
+        model, sampling, *rest = spec.split(":")
+        objective = rest[0] if rest else "relative"
         # The energy draw from a 200,000-row pool reproduces the plans of the first study.
         pool = 200_000 if (model, sampling) == ("materials", "energy") else None
         for n in (int(x) for x in args.lincomb_n.split(",")):
@@ -157,15 +159,17 @@ def main(argv: list[str] | None = None) -> int:
                 n,
                 model=model,
                 sampling=sampling,
+                objective=objective,
                 pool=pool,
                 rng=np.random.default_rng(args.seed),
                 name=f"lc{n}",
             )
-            timings[f"lincomb {model}/{sampling} plan n={n}"] = time.perf_counter() - t
+            timings[f"lincomb {spec} plan n={n}"] = time.perf_counter() - t
             for noise in noises:
                 # The default model and draw keep the label plot_study.py colours.
-                default = (model, sampling) == ("tables", "leverage")
-                evaluate("lincomb" if default else f"lincomb-{model}-{sampling}", plan, n, noise)
+                default = (model, sampling, objective) == ("tables", "leverage", "relative")
+                label = f"lincomb-{model}-{sampling}" + ("" if not rest else f"-{objective}")
+                evaluate("lincomb" if default else label, plan, n, noise)
     if args.pca_n:
         t = time.perf_counter()
         pca.basis(corp)

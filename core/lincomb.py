@@ -47,11 +47,19 @@ import numpy as np
 from .brdf import TabulatedBrdf
 from .compiled import kernel
 from .errors import ConfigError
-from .metrics import cosine_weights
+from .metrics import OBJECTIVES, cosine_weights, objective_weights
 from .plans import ALL_CHANNELS, Plan
 from .reconstruct import method
 from .sampling import DRAWS, inclusion_probabilities, systematic_sample
-from .tables_prior import PRIOR_MIX, atoms, prior_factor, select_ridge, table_gram
+from .tables_prior import (
+    PRIOR_MIX,
+    atoms,
+    nearest_material,
+    prior_factor,
+    ridge_scale,
+    select_ridge,
+    table_gram,
+)
 
 #: Row scalings for judging conditioning: name → normalise rows to unit norm afterwards.
 SCALINGS = {"raw": False, "unit": True, "cosine": False, "log": True}
@@ -79,6 +87,9 @@ CHANNEL_CORRELATION = 0.999
 PRIORS = ("corpus", "iid")
 #: A plan's ``ridge`` that chooses it per fit by leave-one-out (``core.tables_prior``).
 LOO = "loo"
+#: Means of the tables model's prior: 0, or the corpus material that best explains the rows
+#: (``core.tables_prior.nearest_material``; 6.7 → 6.0 % at 100 samples, the same at 800).
+TRENDS = ("none", "material")
 #: Candidate pool drawn before greedy swaps (``swaps > 0``).
 SWAP_POOL = 200_000
 
@@ -322,7 +333,7 @@ def table_rows(corpus: Any, bins: np.ndarray, *, squares: bool = False) -> np.nd
 
 
 def bin_leverage(
-    corpus: Any, *, ridge: float = LEVERAGE_RIDGE, chunk: int = 1 << 16
+    corpus: Any, *, ridge: float = LEVERAGE_RIDGE, objective: str = "relative", chunk: int = 1 << 16
 ) -> tuple[np.ndarray, np.ndarray]:
     """Ridge leverage of every bin in the corpus tables, and the tables' norms.
 
@@ -330,13 +341,17 @@ def bin_leverage(
     ℓ_b = a_bᵀ (Ĝ + ridge·I)⁻¹ a_b, a_b the scaled tables at bin b. Σ_b ℓ_b is the effective
     number of table coefficients at that ridge. Two chunked passes over the corpus (the Gram
     matrix of ``core.tables_prior.table_gram``, then the scores in float32; tens of seconds
-    at MERL size); the result is kept in memory per (corpus identity, ridge).
+    at MERL size); the result is kept in memory per (corpus identity, ridge, objective). With
+    ``objective="cosine"`` the tables are those of f·cos θi·cos θo
+    (``core.metrics.objective_weights``), the space that objective's error is measured in.
 
     Parameters
     ----------
     corpus : Corpus
     ridge : float, keyword-only
         λ relative to Ĝ's unit diagonal (> 0).
+    objective : {"relative", "cosine"}, keyword-only
+        The weighting of the bins (``core.metrics.OBJECTIVES``).
     chunk : int, keyword-only
         Bins per step (float32 temporaries ≈ 3·M · chunk · 4 bytes).
 
@@ -349,23 +364,25 @@ def bin_leverage(
     """
     if not ridge > 0:
         raise ConfigError(f"leverage ridge must be > 0, got {ridge}")
-    key = (corpus.identity, float(ridge))
+    key = (corpus.identity, float(ridge), objective)
     if key in _LEVERAGE:
         return _LEVERAGE[key]
     size = corpus.grid.size
-    valid = corpus.grid.valid.ravel()
+    weight = objective_weights(corpus.grid, objective)
     flat = corpus.values.reshape(3 * len(corpus), -1)
-    gram, norms = table_gram(corpus, chunk=chunk)
+    gram, norms = table_gram(corpus, objective=objective, chunk=chunk)
     ev, vec = np.linalg.eigh(gram / np.outer(norms, norms))
     # ‖L a‖² = aᵀ (Ĝ + λ)⁻¹ a for the unscaled a: L = diag(1/√(ev + λ)) Vᵀ diag(1/norms).
     L = ((vec / np.sqrt(np.maximum(ev, 0.0) + ridge)).T / norms[None, :]).astype(np.float32)
     lev = np.zeros(size)
     for s in range(0, size, chunk):
+        w = weight[s : s + chunk]
         block = np.array(flat[:, s : s + chunk], dtype=np.float32)
-        block[:, ~valid[s : s + chunk]] = 0.0
-        y = L @ block
+        block[:, w == 0] = 0.0
+        y = L @ (block * w.astype(np.float32))
         lev[s : s + block.shape[1]] = np.einsum("ij,ij->j", y, y)
-    _LEVERAGE.clear()  # one corpus at a time
+    if any(k[0] != corpus.identity for k in _LEVERAGE):
+        _LEVERAGE.clear()  # one corpus at a time
     _LEVERAGE[key] = (lev, norms)
     return lev, norms
 
@@ -427,7 +444,7 @@ def fit_tables(
     b = np.asarray(b, dtype=np.float64)
     o = np.asarray(channels, dtype=np.intp)
     n, p = X.shape
-    lam = ridge * float(np.sum(X**2)) / (3 * p)
+    lam = ridge * ridge_scale(X)
     U = np.zeros((3, p))
     if lam <= 0:
         for c in range(3):
@@ -485,14 +502,17 @@ def combine_tables(corpus: Any, W: np.ndarray, *, chunk: int = 1 << 15) -> np.nd
 # -- plan and method -------------------------------------------------------------------------------
 
 
-def row_probabilities(corpus: Any, *, mix: float) -> tuple[np.ndarray, np.ndarray]:
+def row_probabilities(
+    corpus: Any, *, mix: float, objective: str = "relative"
+) -> tuple[np.ndarray, np.ndarray]:
     """The valid rows and an energy-based sampling distribution over them.
 
     ``p = mix · energy/Σ energy + (1 − mix) · uniform``, energy = Σₘ Pₘ[row]²
-    (:func:`row_energy`). Drawing rows ∝ energy and weighting each equation by 1/√p makes
-    the fit a sketch of the full least-squares problem (the peak rows, which hold most of a
-    BRDF's energy, are drawn as often as they matter); the uniform part keeps every region
-    of the table represented.
+    (:func:`row_energy`), times c² with the ``objective``'s weight c of the row's bin
+    (``core.metrics.objective_weights``). Drawing rows ∝ energy and weighting each equation
+    by 1/√p makes the fit a sketch of the full least-squares problem (the peak rows, which
+    hold most of a BRDF's energy, are drawn as often as they matter); the uniform part keeps
+    every region of the table represented.
 
     Returns
     -------
@@ -500,16 +520,18 @@ def row_probabilities(corpus: Any, *, mix: float) -> tuple[np.ndarray, np.ndarra
     p : ndarray of float64, same shape, sums to 1
     """
     rows = valid_rows(corpus.grid)
-    return rows, _mixed(row_energy(corpus)[rows], mix)
+    c = objective_weights(corpus.grid, objective)[rows % corpus.grid.size]
+    return rows, _mixed(row_energy(corpus)[rows] * c**2, mix)
 
 
 def leverage_probabilities(
-    corpus: Any, *, mix: float, ridge: float = LEVERAGE_RIDGE
+    corpus: Any, *, mix: float, ridge: float = LEVERAGE_RIDGE, objective: str = "relative"
 ) -> tuple[np.ndarray, np.ndarray]:
     """The valid rows and a leverage-based sampling distribution over them.
 
     ``p = mix · ℓ/Σ ℓ + (1 − mix) · uniform`` with ℓ the bin's ridge leverage
-    (:func:`bin_leverage`), the same for the bin's three channels.
+    (:func:`bin_leverage`, in the ``objective``'s weighting), the same for the bin's three
+    channels.
 
     Returns
     -------
@@ -517,7 +539,8 @@ def leverage_probabilities(
     p : ndarray of float64, same shape, sums to 1
     """
     rows = valid_rows(corpus.grid)
-    return rows, _mixed(bin_leverage(corpus, ridge=ridge)[0][rows % corpus.grid.size], mix)
+    lev = bin_leverage(corpus, ridge=ridge, objective=objective)[0]
+    return rows, _mixed(lev[rows % corpus.grid.size], mix)
 
 
 def _mixed(score: np.ndarray, mix: float) -> np.ndarray:
@@ -533,6 +556,7 @@ def build_plan(
     n: int = 800,
     *,
     model: str = "tables",
+    objective: str = "relative",
     sampling: str = "leverage",
     scaling: str = "unit",
     mix: float | None = None,
@@ -540,6 +564,7 @@ def build_plan(
     draw: str = "systematic",
     prior: str = "corpus",
     prior_mix: float = PRIOR_MIX,
+    trend: str = "material",
     ridge: float | str | None = None,
     channel_correlation: float = CHANNEL_CORRELATION,
     swaps: int = 0,
@@ -564,6 +589,13 @@ def build_plan(
         Scalar measurements (paper: 800); at least ``len(corpus)`` for the materials model.
     model : {"tables", "tables-squared", "materials"}, keyword-only
         Recorded in the plan; the reconstruction fits it (see the module notes).
+    objective : {"relative", "cosine"}, keyword-only
+        The error the plan is made to minimise (``core.metrics.OBJECTIVES``): the relative RMS
+        of f (the paper's), or of f·cos θi·cos θo, which counts errors by the light they
+        reflect rather than at the grazing bins where MERL tables hold most of ‖f‖². With
+        ``cosine`` the draw's scores, the prior and the table norms are computed on the
+        cosine-weighted tables, rows at bins whose weight is 0 are never drawn, and every fit
+        weight carries its bin's cos θi·cos θo, so the reconstruction needs nothing else.
     sampling : {"leverage", "energy"}, keyword-only
         Score of the draw: the bin's ridge leverage (:func:`leverage_probabilities`) or the
         row's corpus energy (:func:`row_probabilities`).
@@ -583,6 +615,9 @@ def build_plan(
         (:func:`core.tables_prior.prior_factor`, stored in ``data["prior_factor"]``) or i.i.d.
     prior_mix : float, keyword-only
         Weight of the learned covariance (``prior="corpus"``).
+    trend : {"material", "none"}, keyword-only
+        Tables models: the prior's mean the reconstruction uses by default (recorded in
+        ``meta``; see :func:`lincomb_method`).
     ridge : float, "loo" or None, keyword-only
         Relative ridge the reconstruction uses by default (recorded in ``meta``); ``"loo"``
         chooses it per fit by leave-one-out (:func:`core.tables_prior.select_ridge`). None:
@@ -629,15 +664,25 @@ def build_plan(
         raise ConfigError(f"unknown sampling {sampling!r}; choose from {', '.join(SAMPLINGS)}")
     if scaling not in SCALINGS:
         raise ConfigError(f"unknown scaling {scaling!r}; choose from {', '.join(SCALINGS)}")
+    if objective not in OBJECTIVES:
+        raise ConfigError(f"unknown objective {objective!r}; choose from {', '.join(OBJECTIVES)}")
+    if trend not in TRENDS:
+        raise ConfigError(f"unknown trend {trend!r}; choose from {', '.join(TRENDS)}")
     if model in TABLE_MODELS and swaps:
         raise ConfigError("swaps apply to the materials model only")
     grid = corpus.grid
     if mix is None:
         mix = 0.9 if sampling == "leverage" else 0.5
     if sampling == "leverage":
-        every, p = leverage_probabilities(corpus, mix=mix, ridge=leverage_ridge)
+        every, p = leverage_probabilities(
+            corpus, mix=mix, ridge=leverage_ridge, objective=objective
+        )
     else:
-        every, p = row_probabilities(corpus, mix=mix)
+        every, p = row_probabilities(corpus, mix=mix, objective=objective)
+    c = objective_weights(grid, objective)
+    if objective != "relative":  # a row of weight 0 would be measured and then ignored
+        p = np.where(c[every % grid.size] > 0, p, 0.0)
+        p = p / p.sum()
     if pool is None:
         pool = SWAP_POOL if swaps else n
     k = min(max(pool, n), every.size)
@@ -658,6 +703,7 @@ def build_plan(
         "corpus_names": list(corpus.names),
         "n": int(n),
         "model": model,
+        "objective": objective,
         "sampling": sampling,
         "mix": float(mix),
         "draw": draw,
@@ -669,16 +715,21 @@ def build_plan(
         squares = model == "tables-squared"
         meta["channel_correlation"] = float(channel_correlation)
         meta["prior"] = prior
+        meta["trend"] = trend
         if cand.size > n:
             cand, weights = _subset(cand, weights, n, rng)
-        lev = bin_leverage(corpus, ridge=leverage_ridge)[0]
+        lev = bin_leverage(corpus, ridge=leverage_ridge, objective=objective)[0]
         meta["leverage_dof"] = float(lev.sum())
         bins, channels = rows_to_plan_arrays(cand, grid.size)
-        data = {"weights": weights, "table_norms": table_gram(corpus, squares=squares)[1]}
+        norms = table_gram(corpus, squares=squares, objective=objective)[1]
+        data = {"weights": weights * c[cand % grid.size], "table_norms": norms}
         if prior == "corpus":
             meta["prior_mix"] = float(prior_mix)
-            data["prior_factor"] = prior_factor(corpus, mix=prior_mix, squares=squares)
+            data["prior_factor"] = prior_factor(
+                corpus, mix=prior_mix, squares=squares, objective=objective
+            )
         return Plan(name, "lincomb", grid, bins, channels, data=data, meta=meta)
+    weights = weights * c[cand % grid.size]
     X = corpus_rows(corpus, cand) * weights[:, None]
     keep = np.linalg.norm(X, axis=1) > 0
     if keep.sum() >= n:  # drop rows black in every material, unless the draw is the plan
@@ -783,6 +834,7 @@ def lincomb_method(
     model: str | None = None,
     ridge: float | str | None = None,
     channel_correlation: float | None = None,
+    trend: str | None = None,
     weighting: str = "plan",
     rng: np.random.Generator | None = None,
     **_: Any,
@@ -810,6 +862,11 @@ def lincomb_method(
     channel_correlation : float or None, keyword-only
         Tables model: prior correlation of the channels' coefficients; None: the plan's
         ``meta["channel_correlation"]``, else :data:`CHANNEL_CORRELATION`.
+    trend : {"material", "none"} or None, keyword-only
+        Tables models: ``material`` centres the prior on the corpus material that, scaled,
+        best explains the rows (``core.tables_prior.nearest_material``), and fits the rest;
+        ``none`` centres it on 0. None: the plan's ``meta["trend"]``, else ``none`` (plans
+        made before there was a choice). With more rows than unknowns there is no trend.
     weighting : {"plan", "none", "unit"}, keyword-only
         ``plan`` multiplies each equation by the plan's weight for its row (1/√p of the
         draw, :func:`build_plan`; none without a plan or weights); ``none`` fits raw values,
@@ -821,7 +878,8 @@ def lincomb_method(
     TabulatedBrdf
         Full table (3, n_th, n_td, n_pd) in 1/sr; ``meta`` holds the model, the coefficients
         (materials: (M,); tables: (3, 3·M)), the rows fitted and the ridge used (and for
-        the tables model the prior, ``"corpus"`` when the plan stores one, else ``"iid"``).
+        the tables model the prior, ``"corpus"`` when the plan stores one, else ``"iid"``,
+        and the ``trend`` material's name and ``trend_scale``, or None and 0).
     """
     check_corpus(corpus, plan, measured.grid)
     if weighting not in WEIGHTINGS:
@@ -857,18 +915,35 @@ def lincomb_method(
         if channel_correlation is None:
             channel_correlation = float(pm.get("channel_correlation", CHANNEL_CORRELATION))
         F = plan.data.get("prior_factor") if plan is not None else None
+        trend = trend or pm.get("trend", "none")
+        if trend not in TRENDS:
+            raise ConfigError(f"unknown trend {trend!r}; choose from {', '.join(TRENDS)}")
         channels = rows // size
+        white = X / norms if F is None else (X / norms) @ F
+        dual = rows.size < 3 * X.shape[1]
         if ridge == LOO:
-            white = X / norms if F is None else (X / norms) @ F
             ridge = (
                 select_ridge(white, b, channels, channel_correlation=channel_correlation)
-                if rows.size < 3 * X.shape[1]
+                if dual
                 else TABLES_RIDGE
             )
+        m, s = -1, 0.0
+        if trend == "material" and dual and ridge > 0:
+            # Column 3·m + c of X is material m's channel c: each row's own-channel table.
+            own = X[np.arange(rows.size)[:, None], 3 * np.arange(len(corpus)) + channels[:, None]]
+            lam = ridge * ridge_scale(white)
+            m, s = nearest_material(
+                white, own, b, channels, lam, channel_correlation=channel_correlation
+            )
+            if m >= 0:
+                b = b - s * own[:, m]
         W = fit_tables(
             X, b, channels, norms, ridge=ridge, channel_correlation=channel_correlation, prior=F
         )
+        if m >= 0:
+            W[np.arange(3), 3 * m + np.arange(3)] += s
         meta.update(channel_correlation=channel_correlation, ridge=ridge)
+        meta.update(trend=corpus.names[m] if m >= 0 else None, trend_scale=s)
         meta["prior"] = "iid" if F is None else "corpus"
         meta["coefficients"] = W.tolist()
         values = combine_tables(corpus, W)

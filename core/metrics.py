@@ -46,6 +46,40 @@ def cosine_weights(grid: Grid) -> np.ndarray:
     return w
 
 
+#: Metrics a fit can be made to minimise (``core.lincomb.build_plan``'s ``objective``): the
+#: relative RMS of f (:func:`relative_rms`) or of f·cos θi·cos θo (:func:`cosine_weighted_rms`).
+OBJECTIVES = ("relative", "cosine")
+
+
+@lru_cache(maxsize=8)
+def objective_weights(grid: Grid, objective: str) -> np.ndarray:
+    """Per-bin factor c with the objective's error ‖(f̂ − f)·c‖² summed over the valid bins.
+
+    Parameters
+    ----------
+    grid : Grid
+    objective : {"relative", "cosine"}
+        One of :data:`OBJECTIVES`: c = 1, or c = cos θi·cos θo (:func:`cosine_weights`).
+
+    Returns
+    -------
+    ndarray, shape (grid.size,), float64, read-only
+        Dimensionless, 0 at invalid bins.
+
+    Raises
+    ------
+    ConfigError
+        Unknown objective.
+    """
+    if objective not in OBJECTIVES:
+        raise ConfigError(f"unknown objective {objective!r}; choose from {', '.join(OBJECTIVES)}")
+    c = grid.valid.ravel().astype(np.float64)
+    if objective == "cosine":
+        c = c * cosine_weights(grid).ravel()
+    c.setflags(write=False)
+    return c
+
+
 def _values(x: BrdfLike, what: str) -> np.ndarray:
     values = x.values if isinstance(x, TabulatedBrdf) else np.asarray(x, dtype=np.float64)
     if values.ndim != 4 or values.shape[0] != 3:

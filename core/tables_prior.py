@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from .errors import ConfigError
+from .metrics import objective_weights
 
 #: Weight of the learned covariance against the isotropic prior (measured: 0.9 / 0.99 gave
 #: 2.30 / 2.28 % at 800 samples and 6.8 / 6.4 % at 100; 0 is the i.i.d. prior).
@@ -32,7 +33,7 @@ RIDGE_GRID = (1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 3e-2)
 #: Relative ridge of each leave-one-material-out fit of :func:`prior_factor`.
 LOO_FIT_RIDGE = 1e-7
 
-_GRAM: dict[tuple[str, bool], tuple[np.ndarray, np.ndarray]] = {}
+_GRAM: dict[tuple[str, bool, str], tuple[np.ndarray, np.ndarray]] = {}
 
 
 def atoms(block: np.ndarray, *, squares: bool) -> np.ndarray:
@@ -42,12 +43,14 @@ def atoms(block: np.ndarray, *, squares: bool) -> np.ndarray:
 
 
 def table_gram(
-    corpus: Any, *, squares: bool = False, chunk: int = 1 << 16
+    corpus: Any, *, squares: bool = False, objective: str = "relative", chunk: int = 1 << 16
 ) -> tuple[np.ndarray, np.ndarray]:
     """Gram matrix of the model's atoms (:func:`atoms`) over the valid bins, and their norms.
 
+    With ``objective="cosine"`` every bin's atom values are multiplied by cos θi·cos θo first
+    (``core.metrics.objective_weights``): the Gram matrix of the space that objective measures.
     One chunked float64 pass over the corpus (tens of seconds at MERL size), kept in memory
-    per corpus identity and ``squares``.
+    per corpus identity, ``squares`` and ``objective``.
 
     Returns
     -------
@@ -56,18 +59,19 @@ def table_gram(
     norms : ndarray of float64, shape (q,)
         ‖Aₜ‖ over the valid bins (1 where an atom is black).
     """
-    key = (corpus.identity, bool(squares))
+    key = (corpus.identity, bool(squares), objective)
     if key in _GRAM:
         return _GRAM[key]
-    valid = corpus.grid.valid.ravel()
+    weight = objective_weights(corpus.grid, objective)
     flat = corpus.values.reshape(3 * len(corpus), -1)
     q = flat.shape[0] * (2 if squares else 1)
     gram = np.zeros((q, q))
     for s in range(0, flat.shape[1], chunk):
         # float64: the leave-one-out solves of prior_factor amplify a float32 Gram's round-off.
+        w = weight[s : s + chunk]
         block = np.array(flat[:, s : s + chunk], dtype=np.float64)
-        block[:, ~valid[s : s + chunk]] = 0.0
-        block = atoms(block, squares=squares)
+        block[:, w == 0] = 0.0  # invalid bins may hold anything
+        block = atoms(block, squares=squares) * w
         gram += block @ block.T
     norms = np.sqrt(np.diag(gram))
     norms = np.where(norms > 0, norms, 1.0)
@@ -111,7 +115,9 @@ def loo_coefficients(gram: np.ndarray, *, n_tables: int | None = None) -> np.nda
     return W
 
 
-def prior_factor(corpus: Any, *, mix: float = PRIOR_MIX, squares: bool = False) -> np.ndarray:
+def prior_factor(
+    corpus: Any, *, mix: float = PRIOR_MIX, squares: bool = False, objective: str = "relative"
+) -> np.ndarray:
     """F with F Fᵀ the prior covariance of a new channel's unit-atom coefficients.
 
     Σ = mix · WᵀW/(3M) + (1 − mix) · tr(WᵀW/(3M))/q · I, W the leave-one-material-out
@@ -125,6 +131,8 @@ def prior_factor(corpus: Any, *, mix: float = PRIOR_MIX, squares: bool = False) 
         0 gives the isotropic (i.i.d.) prior, F = I up to scale.
     squares : bool, keyword-only
         Atoms are the tables and their squares (:func:`atoms`).
+    objective : {"relative", "cosine"}, keyword-only
+        The space the leave-one-out fits are made in (:func:`table_gram`).
 
     Returns
     -------
@@ -133,13 +141,19 @@ def prior_factor(corpus: Any, *, mix: float = PRIOR_MIX, squares: bool = False) 
     if not 0.0 <= mix <= 1.0:
         raise ConfigError(f"prior mix must lie in [0, 1], got {mix}")
     W = loo_coefficients(
-        table_gram(corpus, squares=squares)[0], n_tables=3 * len(corpus) if squares else None
+        table_gram(corpus, squares=squares, objective=objective)[0],
+        n_tables=3 * len(corpus) if squares else None,
     )
     q = W.shape[1]
     S = W.T @ W / W.shape[0]
     S = mix * S + (1.0 - mix) * np.trace(S) / q * np.eye(q)
     ev, V = np.linalg.eigh(S)
     return V * np.sqrt(np.maximum(ev, 0.0))
+
+
+def ridge_scale(X: np.ndarray) -> float:
+    """Σ‖X‖²_F / (3q) for rows X (n, q): the absolute ridge is the relative one times this."""
+    return float(np.sum(np.square(X))) / (3 * X.shape[1])
 
 
 def _kernel(X: np.ndarray, channels: np.ndarray, rho: float) -> np.ndarray:
@@ -208,6 +222,63 @@ def select_ridge(
     X = np.asarray(X, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64)
     ev, V = np.linalg.eigh(_kernel(X, np.asarray(channels), channel_correlation))
-    scale = float(np.sum(X**2)) / (3 * X.shape[1])
+    scale = ridge_scale(X)
     scores = [float(np.sum(_loo(ev, V, b, r * scale) ** 2)) for r in grid]
     return float(grid[int(np.argmin(scores))])
+
+
+def nearest_material(
+    X: np.ndarray,
+    own: np.ndarray,
+    b: np.ndarray,
+    channels: np.ndarray,
+    lam: float,
+    *,
+    channel_correlation: float,
+) -> tuple[int, float]:
+    """The corpus material that, scaled, best explains the rows as the prior's mean.
+
+    The prior of the tables fit is centred on 0: a new material is a combination of every
+    table. With few rows it does better centred on one corpus material m, scaled by s: the
+    rows b = s·tₘ + r, tₘ[i] material m's own table of row i's channel at row i's bin, and
+    the rest r the zero-mean prior's. For each m, s is the generalised-least-squares scale
+    under the rows' covariance K + λI (K the kernel of X, :func:`loo_residuals`), and the
+    m with the least rᵀ(K + λI)⁻¹r — the most probable if the new material is one of the
+    corpus materials plus what the prior allows — is chosen.
+
+    Parameters
+    ----------
+    X : ndarray, shape (n, q)
+        Rows in the prior's whitened coordinates.
+    own : ndarray, shape (n, M)
+        tₘ for every material (with the rows' weights), 1/sr.
+    b : ndarray, shape (n,)
+        Measured values (with the same weights), 1/sr.
+    channels : ndarray of int, shape (n,)
+    lam : float
+        Absolute ridge λ > 0 (relative ridge × :func:`ridge_scale`).
+    channel_correlation : float, keyword-only
+
+    Returns
+    -------
+    m : int
+        Index of the material, or -1 if every tₘ is 0 at the rows.
+    s : float
+        Its scale (0.0 when m is -1).
+    """
+    b = np.asarray(b, dtype=np.float64)
+    own = np.asarray(own, dtype=np.float64)
+    ev, V = np.linalg.eigh(
+        _kernel(np.asarray(X, np.float64), np.asarray(channels), channel_correlation)
+    )
+    inv = (V / (np.maximum(ev, 0.0) + lam)) @ V.T
+    Km = inv @ own
+    norm2 = np.einsum("ik,ik->k", own, Km)
+    ok = norm2 > 0
+    if not ok.any():
+        return -1, 0.0
+    s = np.where(ok, Km.T @ b, 0.0) / np.where(ok, norm2, 1.0)
+    # rᵀ(K+λI)⁻¹r = bᵀ(K+λI)⁻¹b − s²·tₘᵀ(K+λI)⁻¹tₘ at the GLS scale; the first term is common.
+    gain = np.where(ok, s**2 * norm2, -np.inf)
+    m = int(np.argmax(gain))
+    return m, float(s[m])

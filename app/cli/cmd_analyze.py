@@ -10,6 +10,7 @@ import numpy as np
 from core import corpus as corpora
 from core import cwb_solve, lincomb
 from core.cwb import DOMAINS, analyze, residual_mean
+from core.metrics import OBJECTIVES
 
 
 def register(sub):
@@ -39,6 +40,13 @@ def register(sub):
         help="lincomb model: tables-squared (each channel from all corpus tables and their "
         "squares; default, best from ~400 samples up), tables (the tables alone; best below) "
         "or materials (the paper's one coefficient per material)",
+    )
+    p.add_argument(
+        "--lincomb-objective",
+        choices=OBJECTIVES,
+        default="relative",
+        help="the error the lincomb plan minimises: relative (RMS of f, the paper's; default) or "
+        "cosine (RMS of f·cos θi·cos θo, by the light each bin reflects)",
     )
     p.add_argument("--seed", type=int, default=0, help="random seed of the lincomb selection")
     p.set_defaults(func=run)
@@ -83,10 +91,14 @@ def run(args, out) -> dict:
             c,
             args.lincomb_n,
             model=args.lincomb_model,
+            objective=args.lincomb_objective,
             rng=np.random.default_rng(args.seed),
             name=name,
         )
         lc_path = lc.save(dest / f"{name}.npz")
-        out.say(f"{name}: {lc.n_samples} samples, {args.lincomb_model} model -> {lc_path}")
+        out.say(
+            f"{name}: {lc.n_samples} samples, {args.lincomb_model} model, "
+            f"{args.lincomb_objective} objective -> {lc_path}"
+        )
         result["lincomb"] = {**lc.summary(), "file": str(lc_path)}
     return result

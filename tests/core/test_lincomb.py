@@ -14,6 +14,7 @@ from core.errors import ConfigError
 from core.grid import Grid
 from core.lincomb import _unit_rows, condition, fit, select_rows
 from core.reconstruct import reconstruct, sample
+from core.sampling import inclusion_probabilities
 
 
 @pytest.fixture
@@ -331,6 +332,9 @@ def test_analyze_writes_the_squared_tables_plan_that_evaluate_fits(small_corpus,
     assert code == 0 and 0 <= json.loads(capsys.readouterr().out)["relative_rms"] < 1.0
     assert main([*args, "--lincomb-n", "120", "--lincomb-model", "materials"]) == 0
     assert plans.load(out / "lincomb-120.npz").meta["model"] == "materials"
+    assert main([*args, "--lincomb-n", "90", "--lincomb-objective", "cosine"]) == 0
+    plan = plans.load(out / "lincomb-90.npz")
+    assert plan.meta["objective"] == "cosine" and plan.meta["model"] == "tables-squared"
 
 
 def test_leave_one_out_ridge_is_near_the_best_fixed_one_and_adapts_to_noise(
@@ -408,3 +412,94 @@ def test_squared_tables_combine_compiled_and_chunk_by_chunk(small_corpus, rng, m
     want = (W @ np.concatenate([flat, flat**2])).reshape(3, *SMALL.shape)
     got = lincomb.combine_tables(small_corpus, W, chunk=1000)
     np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-4 * np.abs(want).max())
+
+
+# -- the objective: which error a plan is made to minimise -------------------------------------
+
+
+def test_cosine_objective_weighs_bins_by_cosines_and_never_draws_a_zero_weight_bin(
+    small_corpus, rng
+):
+    c = metrics.objective_weights(SMALL, "cosine")
+    np.testing.assert_allclose(c, np.where(SMALL.valid, metrics.cosine_weights(SMALL), 0.0).ravel())
+    np.testing.assert_array_equal(metrics.objective_weights(SMALL, "relative"), SMALL.valid.ravel())
+    gram, norms = tables_prior.table_gram(small_corpus, objective="cosine")
+    flat = np.asarray(small_corpus.values, dtype=np.float64).reshape(3 * len(small_corpus), -1)
+    np.testing.assert_allclose(gram, (flat * c) @ (flat * c).T, rtol=1e-9)
+    plan = lincomb.build_plan(small_corpus, 200, objective="cosine", rng=rng)
+    rel = lincomb.build_plan(small_corpus, 200, rng=np.random.default_rng(0))
+    assert plan.meta["objective"] == "cosine" and rel.meta["objective"] == "relative"
+    assert (c[plan.bins] > 0).all()
+    np.testing.assert_allclose(plan.data["table_norms"], norms)
+    # Each fit weight is the draw's 1/√(πN/n) times the bin's cosines: a sketch of the
+    # cosine-weighted error.
+    every, p = lincomb.leverage_probabilities(small_corpus, mix=0.9, objective="cosine")
+    p = np.where(c[every % SMALL.size] > 0, p, 0.0)
+    pi = inclusion_probabilities(p / p.sum(), 200)
+    at = np.searchsorted(every, lincomb.plan_rows(plan))
+    expected = c[every[at] % SMALL.size] / np.sqrt(pi[at] * every.size / 200)
+    np.testing.assert_allclose(plan.data["weights"], expected, rtol=1e-12)
+    with pytest.raises(ConfigError, match="unknown objective 'log'"):
+        lincomb.build_plan(small_corpus, 20, objective="log", rng=rng)
+
+
+def test_each_objective_plan_wins_in_its_own_metric(small_corpus, tmp_path):
+    # Held out: synthetic material 12, boosted at grazing bins (cos θi·cos θo → 0) where no
+    # corpus material rises, as MERL tables do: most of ‖f‖² sits where little light goes.
+    base = corpus.build("synthetic:13", tmp_path / "c13", grid=SMALL).brdf(12)
+    grazing = 1.0 + 5.0 * np.exp(-metrics.cosine_weights(SMALL) / 0.05)
+    truth = TabulatedBrdf(base.values * grazing, name="grazing")
+    errs = {}
+    for objective in metrics.OBJECTIVES:
+        e = []
+        for seed in range(6):
+            plan = lincomb.build_plan(
+                small_corpus, 40, objective=objective, rng=np.random.default_rng(seed)
+            )
+            est = lincomb.lincomb_method(sample(truth, plan), plan=plan, corpus=small_corpus)
+            e.append([metrics.relative_rms(est, truth), metrics.cosine_weighted_rms(est, truth)])
+        errs[objective] = np.median(e, axis=0)
+    assert errs["cosine"][1] < 0.5 * errs["relative"][1]  # measured 6.5 vs 22.8 %
+    assert errs["relative"][0] < errs["cosine"][0]  # 33 vs 59 %
+
+
+# -- the trend: the prior centred on the nearest corpus material ----------------------------------
+
+
+def test_trend_recovers_a_scaled_corpus_material_and_old_plans_have_none(small_corpus, rng):
+    truth = TabulatedBrdf(1.3 * small_corpus.brdf(7).values, name="scaled")
+    plan = lincomb.build_plan(small_corpus, 30, rng=rng)
+    assert plan.meta["trend"] == "material"
+    est = lincomb.lincomb_method(sample(truth, plan), plan=plan, corpus=small_corpus)
+    assert est.meta["trend"] == small_corpus.names[7]
+    assert est.meta["trend_scale"] == pytest.approx(1.3, rel=1e-3)
+    assert metrics.relative_rms(est, truth) < 1e-3
+    old = plans.Plan(
+        plan.name,
+        plan.method,
+        plan.grid,
+        plan.bins,
+        plan.channels,
+        data=plan.data,
+        meta={k: v for k, v in plan.meta.items() if k != "trend"},
+    )
+    est = lincomb.lincomb_method(sample(truth, old), plan=old, corpus=small_corpus)
+    assert est.meta["trend"] is None and est.meta["trend_scale"] == 0.0
+    with pytest.raises(ConfigError, match="unknown trend 'mean'"):
+        lincomb.lincomb_method(sample(truth, plan), plan=plan, corpus=small_corpus, trend="mean")
+    with pytest.raises(ConfigError, match="unknown trend 'mean'"):
+        lincomb.build_plan(small_corpus, 30, trend="mean", rng=rng)
+
+
+def test_trend_lowers_the_error_on_a_held_out_material_from_few_samples(small_corpus, tmp_path):
+    truth = corpus.build("synthetic:13", tmp_path / "c13", grid=SMALL).brdf(12)
+    errs = {}
+    for trend in lincomb.TRENDS:
+        e = []
+        for seed in range(6):
+            plan = lincomb.build_plan(small_corpus, 40, rng=np.random.default_rng(seed))
+            m = sample(truth, plan)
+            est = lincomb.lincomb_method(m, plan=plan, corpus=small_corpus, trend=trend)
+            e.append(metrics.relative_rms(est, truth))
+        errs[trend] = float(np.median(e))
+    assert errs["material"] < 0.85 * errs["none"]  # measured 1.16 vs 1.56 %

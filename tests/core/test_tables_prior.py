@@ -66,3 +66,25 @@ def test_prior_factor_is_the_mixed_loo_covariance(tmp_path):
         np.testing.assert_allclose(F @ F.T, want, atol=1e-10 * np.trace(S))
     with pytest.raises(ConfigError, match="prior mix"):
         tables_prior.prior_factor(corp, mix=1.5)
+
+
+def test_nearest_material_finds_the_scaled_material_behind_the_rows(rng):
+    X = rng.normal(size=(30, 20))
+    o = rng.integers(0, 3, 30)
+    own = rng.lognormal(size=(30, 6))
+    b = 1.7 * own[:, 4] + 0.01 * rng.normal(size=30)
+    m, s = tables_prior.nearest_material(X, own, b, o, 0.1, channel_correlation=0.9)
+    assert m == 4 and s == pytest.approx(1.7, rel=0.02)
+    # The chosen material leaves the least generalised residual rᵀ(K + λI)⁻¹r.
+    K = (X @ X.T) * np.where(o[:, None] == o[None, :], 1.0, 0.9) + 0.1 * np.eye(30)
+    inv = np.linalg.inv(K)
+    resid = []
+    for k in range(6):
+        t = own[:, k]
+        r = b - (t @ inv @ b) / (t @ inv @ t) * t
+        resid.append(r @ inv @ r)
+    assert int(np.argmin(resid)) == m
+    assert tables_prior.nearest_material(X, own * 0, b, o, 0.1, channel_correlation=0.9) == (
+        -1,
+        0.0,
+    )
