@@ -22,6 +22,17 @@ plan's ``meta["model"]``, which ``evaluate`` and ``reconstruct`` follow):
   make: the bound falls from 1.43 to 0.88 %, and from 800 samples the median is 2.0 %.
   Below ~400 samples the extra unknowns cost more than they give (7.1 vs 6.3 % at 100).
 
+With few rows the tables models centre their prior on the corpus material that, scaled, best
+explains the rows (``trend="material"``, :func:`lincomb_method`;
+``core.tables_prior.nearest_material``) and fit only the rest: 6.7 → 6.0 % at 100 samples
+(mean over ten plans), no change at 800.
+
+A plan minimises one error (``objective``, ``core.metrics.OBJECTIVES``): the relative RMS of f,
+the paper's, or that of f·cos θi·cos θo. On MERL tables 79–93 % of ‖f‖² lies at θh < 4.4°,
+θd ≥ 80°, where little light is reflected (``benchmarks/study_energy.py``); a ``cosine`` plan
+spends its rows on the light instead, and from 800 samples reaches a cosine-weighted error of
+2.0 % against 10 % for a ``relative`` plan (whose relative RMS it trades: 8.6 vs 2.2 %).
+
 Rows are drawn with probability p = ``mix`` · score + (1 − ``mix``) · uniform, systematically
 along the table (``core.sampling``), and each equation is weighted by 1/√π (π its inclusion
 probability), which makes the fit a sketch of the full least-squares problem.
@@ -54,6 +65,7 @@ from .sampling import DRAWS, inclusion_probabilities, systematic_sample
 from .tables_prior import (
     PRIOR_MIX,
     atoms,
+    kernel_eig,
     nearest_material,
     prior_factor,
     ridge_scale,
@@ -919,11 +931,16 @@ def lincomb_method(
         if trend not in TRENDS:
             raise ConfigError(f"unknown trend {trend!r}; choose from {', '.join(TRENDS)}")
         channels = rows // size
-        white = X / norms if F is None else (X / norms) @ F
         dual = rows.size < 3 * X.shape[1]
+        white = eig = None
+        if dual and (ridge == LOO or trend == "material"):
+            # The rows in the prior's whitened coordinates and their kernel's eigenvectors,
+            # shared by the ridge's choice and the trend's.
+            white = X / norms if F is None else (X / norms) @ F
+            eig = kernel_eig(white, channels, channel_correlation=channel_correlation)
         if ridge == LOO:
             ridge = (
-                select_ridge(white, b, channels, channel_correlation=channel_correlation)
+                select_ridge(white, b, channels, channel_correlation=channel_correlation, eig=eig)
                 if dual
                 else TABLES_RIDGE
             )
@@ -933,7 +950,7 @@ def lincomb_method(
             own = X[np.arange(rows.size)[:, None], 3 * np.arange(len(corpus)) + channels[:, None]]
             lam = ridge * ridge_scale(white)
             m, s = nearest_material(
-                white, own, b, channels, lam, channel_correlation=channel_correlation
+                white, own, b, channels, lam, channel_correlation=channel_correlation, eig=eig
             )
             if m >= 0:
                 b = b - s * own[:, m]

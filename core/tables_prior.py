@@ -162,6 +162,19 @@ def _kernel(X: np.ndarray, channels: np.ndarray, rho: float) -> np.ndarray:
     return (X @ X.T) * np.where(same, 1.0, rho)
 
 
+def kernel_eig(
+    X: np.ndarray, channels: np.ndarray, *, channel_correlation: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvalues (n,) and eigenvectors (n, n) of the kernel (X Xᵀ) ∘ C[oᵢ, oⱼ] of rows X.
+
+    One decomposition serves :func:`select_ridge` and :func:`nearest_material` (pass it as
+    their ``eig``); it is the O(n³) part of both.
+    """
+    return np.linalg.eigh(
+        _kernel(np.asarray(X, dtype=np.float64), np.asarray(channels), channel_correlation)
+    )
+
+
 def _loo(ev: np.ndarray, V: np.ndarray, b: np.ndarray, lam: float) -> np.ndarray:
     """Leave-one-out residuals αᵢ / [(K + λI)⁻¹]ᵢᵢ from K = V diag(ev) Vᵀ."""
     inv = 1.0 / (np.maximum(ev, 0.0) + lam)
@@ -190,8 +203,7 @@ def loo_residuals(
     -------
     ndarray of float64, shape (n,)
     """
-    X = np.asarray(X, dtype=np.float64)
-    ev, V = np.linalg.eigh(_kernel(X, np.asarray(channels), channel_correlation))
+    ev, V = kernel_eig(X, channels, channel_correlation=channel_correlation)
     return _loo(ev, V, np.asarray(b, dtype=np.float64), lam)
 
 
@@ -202,6 +214,7 @@ def select_ridge(
     *,
     channel_correlation: float,
     grid: tuple[float, ...] = RIDGE_GRID,
+    eig: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> float:
     """The relative ridge of ``grid`` with the least leave-one-out squared error.
 
@@ -214,6 +227,8 @@ def select_ridge(
     channel_correlation : float, keyword-only
     grid : tuple of float, keyword-only
         Candidate relative ridges (> 0).
+    eig : (eigenvalues, eigenvectors) or None, keyword-only
+        :func:`kernel_eig` of the same rows, if already computed.
 
     Returns
     -------
@@ -221,7 +236,7 @@ def select_ridge(
     """
     X = np.asarray(X, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64)
-    ev, V = np.linalg.eigh(_kernel(X, np.asarray(channels), channel_correlation))
+    ev, V = kernel_eig(X, channels, channel_correlation=channel_correlation) if eig is None else eig
     scale = ridge_scale(X)
     scores = [float(np.sum(_loo(ev, V, b, r * scale) ** 2)) for r in grid]
     return float(grid[int(np.argmin(scores))])
@@ -235,6 +250,7 @@ def nearest_material(
     lam: float,
     *,
     channel_correlation: float,
+    eig: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[int, float]:
     """The corpus material that, scaled, best explains the rows as the prior's mean.
 
@@ -258,6 +274,8 @@ def nearest_material(
     lam : float
         Absolute ridge λ > 0 (relative ridge × :func:`ridge_scale`).
     channel_correlation : float, keyword-only
+    eig : (eigenvalues, eigenvectors) or None, keyword-only
+        :func:`kernel_eig` of X, if already computed.
 
     Returns
     -------
@@ -268,11 +286,8 @@ def nearest_material(
     """
     b = np.asarray(b, dtype=np.float64)
     own = np.asarray(own, dtype=np.float64)
-    ev, V = np.linalg.eigh(
-        _kernel(np.asarray(X, np.float64), np.asarray(channels), channel_correlation)
-    )
-    inv = (V / (np.maximum(ev, 0.0) + lam)) @ V.T
-    Km = inv @ own
+    ev, V = kernel_eig(X, channels, channel_correlation=channel_correlation) if eig is None else eig
+    Km = V @ ((V.T @ own) / (np.maximum(ev, 0.0) + lam)[:, None])  # (K + λI)⁻¹ tₘ
     norm2 = np.einsum("ik,ik->k", own, Km)
     ok = norm2 > 0
     if not ok.any():
