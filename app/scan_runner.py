@@ -57,6 +57,9 @@ from .rig_link import RigLink
 REFERENCE_ANGLE_DEG = 20.0
 #: ``exposures`` value that meters every arm angle (:func:`core.scan.scan`).
 AUTO_EXPOSURES = AUTO
+#: ``exposures`` value that asks for the rig's exposure ladder by name (the default of a new
+#: session; on resume it must be the session's bracket, as any other explicit bracket).
+LADDER = "ladder"
 #: The built-in plan that needs no file: every valid bin of the grid.
 DENSE = "dense"
 
@@ -251,8 +254,9 @@ def open_scan(
     plans_folder : path, keyword-only
     grid : Grid, keyword-only
         Grid of the built-in dense plan.
-    exposures : sequence of float or "auto", keyword-only
-        The bracket; default the rig's exposure ladder (resuming: the session's).
+    exposures : sequence of float, "auto" or "ladder", keyword-only
+        The bracket; default (None, or :data:`LADDER` by name) the rig's exposure ladder;
+        resuming, the session's, and a bracket asked for must be it.
         ``"auto"`` meters every arm angle (:func:`core.scan.scan`); the session then records
         ``exposure_mode: "auto"`` (a resume meters too), and the calibration and the
         planner's time estimate use the rig's ladder.
@@ -282,6 +286,9 @@ def open_scan(
     """
     say = log or (lambda _line: None)
     folder = Path(session_dir)
+    ladder = isinstance(exposures, str) and exposures == LADDER
+    if ladder:
+        exposures = None
     auto = exposures is not None and check_exposures(exposures)
     for name, value in (("min_samples", min_samples), ("min_gain", min_gain)):
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
@@ -297,7 +304,7 @@ def open_scan(
                     f"{folder}: plan {wanted.name} is not this session's plan "
                     f"{existing.plan.name}; resume without --plan or with the session's"
                 )
-        _check_bracket(existing, exposures, auto)
+        _check_bracket(existing, exposures, auto, ladder=ladder)
         if given is not None and existing.calibration is not None:
             before = existing.rig_calibration
             if before is None or before.to_dict() != given.to_dict():
@@ -320,6 +327,8 @@ def open_scan(
         if config is not None:
             if existing is not None:
                 _check_rig(existing, config)
+                if ladder:
+                    _check_bracket(existing, config.geometry.exposure_ladder_s, False)
             if given is not None:
                 check_rig(given, config.name, where=_where(calibration))
         config, devices = _connect(link, owns, material, given, _where(calibration), say)
@@ -407,11 +416,26 @@ def _where(source: object) -> str:
     return "calibration" if isinstance(source, RigCalibration) else str(source)
 
 
-def _check_bracket(session: Session, exposures: Sequence[float] | str | None, auto: bool) -> None:
-    """A resumed session keeps its bracket; asking for another one is an error, not ignored."""
-    if exposures is None:
-        return
+def _check_bracket(
+    session: Session,
+    exposures: Sequence[float] | str | None,
+    auto: bool,
+    *,
+    ladder: bool = False,
+) -> None:
+    """A resumed session keeps its bracket; asking for another one is an error, not ignored.
+
+    ``ladder`` (the rig's ladder asked for by name) is refused here for a metered session; the
+    caller compares it with a fixed bracket once the rig's ladder is known.
+    """
     metered = session.info.get("exposure_mode") == AUTO_EXPOSURES
+    if exposures is None:
+        if ladder and metered:
+            raise ConfigError(
+                f"{session.folder}: a resumed session keeps its bracket (auto); "
+                "resume without --exposures"
+            )
+        return
     same = metered if auto else not metered and [float(t) for t in exposures] == session.exposures_s
     if not same:
         have = "auto" if metered else ",".join(f"{t:g}" for t in session.exposures_s) + " s"

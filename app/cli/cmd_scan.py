@@ -17,7 +17,7 @@ from core.errors import ConfigError
 from core.grid import parse_grid
 from core.scan import Binned, Moved, Progress
 
-from ..scan_runner import open_scan
+from ..scan_runner import AUTO_EXPOSURES, LADDER, open_scan
 
 
 def register(sub):
@@ -54,10 +54,9 @@ def register(sub):
     )
     p.add_argument(
         "--exposures",
-        default="ladder",
         metavar="auto|ladder|T1,T2,...",
-        help="the bracket: 'ladder' (the rig's, default), 'auto' (meter every arm angle) "
-        "or exposure times in seconds",
+        help="the bracket: 'ladder' (the rig's; the default of a new session), 'auto' (meter "
+        "every arm angle) or exposure times in seconds; a resumed session keeps its own",
     )
     p.add_argument(
         "--calibration",
@@ -191,11 +190,13 @@ def _open(args, clock, log):
     )
 
 
-def parse_exposures(text: str) -> list[float] | str | None:
-    """``--exposures``: ``"auto"``, None for ``"ladder"``, or the listed seconds."""
+def parse_exposures(text: str | None) -> list[float] | str | None:
+    """``--exposures``: None when not given, ``"auto"``, ``"ladder"``, or the listed seconds."""
+    if text is None:
+        return None
     value = text.strip().lower()
-    if value in ("auto", "ladder"):
-        return None if value == "ladder" else "auto"
+    if value in (AUTO_EXPOSURES, LADDER):
+        return value
     try:
         times = [float(t) for t in value.split(",") if t.strip()]
     except ValueError:

@@ -206,6 +206,20 @@ def test_resume_refuses_another_bracket_instead_of_ignoring_it(source, tmp_path,
         err = one_line_error(capsys, [*resume, "--exposures", asked])
         assert "a resumed session keeps its bracket (0.001,0.004,0.016,0.064,0.25 s)" in err
     assert Session.open(folder).state == "paused"
+    # A metered session refuses the rig's ladder asked for by name, which once was the
+    # option's default and so went unnoticed.
+    info = json.loads((folder / "session.json").read_text())
+    (folder / "session.json").write_text(json.dumps({**info, "exposure_mode": "auto"}))
+    err = one_line_error(capsys, [*resume, "--exposures", "ladder"])
+    assert "a resumed session keeps its bracket (auto); resume without --exposures" in err
+    assert Session.open(folder).state == "paused"
+
+
+def test_resume_accepts_the_ladder_by_name_when_it_is_the_sessions(source, tmp_path, capsys):
+    folder = paused_copy(source[0], tmp_path / "s")
+    resume = commands(folder, tmp_path, source[1])["resume"]
+    assert main([*resume, "--exposures", "ladder"]) == 0
+    assert Session.open(folder).state == "finished"
 
 
 # -- calibration files edited by hand ----------------------------------------------------------
