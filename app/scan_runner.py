@@ -21,7 +21,6 @@ from __future__ import annotations
 import dataclasses
 import logging
 import shutil
-import tempfile
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,6 +29,7 @@ from typing import Any, Self
 import numpy as np
 
 from core import plans as plans_mod
+from core.atomic import staging_folder
 from core.calibrate import (
     DEFAULT_ARM_ANGLES,
     Calibrated,
@@ -555,8 +555,7 @@ def _new_session(
             for line in residual_lines(cal):
                 say(f"  {line}")
         else:
-            _remove_stale_staging(folder)
-            staging = Path(tempfile.mkdtemp(prefix=_staging_prefix(folder), dir=parent))
+            staging = staging_folder(parent, _staging_prefix(folder))
             cal = _measure(config, devices, staging, bracket, say)
         bench = cal.bench(nominal)
         limits = geometry.limits["turntable"]
@@ -605,17 +604,6 @@ def _new_session(
 def _staging_prefix(folder: Path) -> str:
     """Name prefix of the hidden sibling a new session's calibration is staged in."""
     return f".{folder.name}.calibrating-"
-
-
-def _remove_stale_staging(folder: Path) -> None:
-    """Drop staging folders a killed calibration of this session left behind.
-
-    Only a kill leaves one (any other exit removes its own). A second run starting the same
-    new session at this moment would collide anyway: one of the two fails to create it.
-    """
-    for stale in folder.parent.glob(f"{_staging_prefix(folder)}*"):
-        if stale.is_dir():
-            shutil.rmtree(stale, ignore_errors=True)
 
 
 def _measure(

@@ -1,12 +1,15 @@
 """Crash-safe file writes: write a temporary sibling, fsync, rename over the target.
 
-A reader (or a crash) sees either the old file or the whole new one, never a torn one.
+A reader (or a crash) sees either the old file or the whole new one, never a torn one. Sets of
+files are written into a hidden staging folder (:func:`staging_folder`) and moved in by renames.
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import shutil
+import tempfile
 from pathlib import Path
 
 from .errors import BrdflabError
@@ -55,3 +58,44 @@ def fsync_dir(path: str | os.PathLike) -> None:
     """Make a rename in ``path`` durable; a no-op where folders cannot be fsynced."""
     with contextlib.suppress(OSError):
         fsync_file(path)
+
+
+def staging_folder(parent: str | os.PathLike, prefix: str) -> Path:
+    """A new hidden staging folder ``parent/<prefix><pid>-…``, after sweeping stale ones.
+
+    A run that ends in any other way than a kill removes its own staging folder; a kill -9
+    leaves it. Folders of this prefix whose owner (the process id in the name) is no longer
+    running are removed first, so a crash leaves nothing behind for long, while a run staging
+    the same target at the same time keeps its folder.
+
+    Parameters
+    ----------
+    parent : path
+        Existing folder to stage in (the target's, so the final rename stays in one file
+        system).
+    prefix : str
+        Name prefix shared by every staging folder of one target, e.g. ``".out.rebin-"``.
+
+    Returns
+    -------
+    Path of the new, empty folder.
+    """
+    parent = Path(parent)
+    for stale in parent.glob(f"{prefix}*"):
+        owner = stale.name[len(prefix) :].partition("-")[0]
+        if stale.is_dir() and not (owner.isdigit() and _running(int(owner))):
+            shutil.rmtree(stale, ignore_errors=True)
+    return Path(tempfile.mkdtemp(prefix=f"{prefix}{os.getpid()}-", dir=parent))
+
+
+def _running(pid: int) -> bool:
+    """Whether a process ``pid`` exists (on this machine)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True  # someone else's, and running
+    except OSError:
+        return False
+    return True

@@ -35,7 +35,6 @@ import html
 import math
 import os
 import shutil
-import tempfile
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -44,7 +43,7 @@ import cv2
 import numpy as np
 
 from . import merl, metrics, preview
-from .atomic import atomic_write, fsync_dir
+from .atomic import atomic_write, fsync_dir, staging_folder
 from .brdf import TabulatedBrdf
 from .errors import BrdflabError, ConfigError
 from .hdr import write_exr
@@ -720,7 +719,7 @@ def export_all(
     session = _session(session)  # a folder that is not a session fails here, before writing
     folder = _folder(folder)
     say = progress or (lambda _message: None)
-    staging = Path(tempfile.mkdtemp(prefix=f".{stem}.export-", dir=folder))
+    staging = staging_folder(folder, f".{stem}.export-")
     try:
         say(f"writing {stem}.binary")
         written = [merl.save(table, staging / f"{stem}.binary")]

@@ -17,12 +17,11 @@ from __future__ import annotations
 import dataclasses
 import os
 import shutil
-import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
 
-from .atomic import fsync_dir, fsync_file
+from .atomic import fsync_dir, fsync_file, staging_folder
 from .binning import SphereGeometry, brdf_samples
 from .calibrate import check_rig, read_calibration
 from .calibration import RigCalibration
@@ -102,7 +101,7 @@ def rebin(
     cal = dataclasses.replace(calibration, radiometry=radiometry)
 
     target.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.rebin-", dir=target.parent))
+    staging = staging_folder(target.parent, f".{target.name}.rebin-")
     try:
         new = Session.create(
             staging,

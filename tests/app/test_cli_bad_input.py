@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import json
 import shutil
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -304,6 +306,31 @@ def test_export_killed_midway_leaves_no_partial_set(source, tmp_path, monkeypatc
     capsys.readouterr()
     assert main(["export", str(source[0]), "--out", str(target)]) == 130
     assert [p.name for p in target.iterdir()] == ["earlier.txt"]
+
+
+def test_staging_a_kill_left_is_swept_by_the_next_export_and_rebin(source, tmp_path, capsys):
+    # A kill -9 mid-export or mid-rebin leaves its hidden staging folder; the next run of
+    # the same target removes it (its owner's process id, in the name, is gone).
+    done = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True
+    )
+    dead = int(done.stdout)
+    target = tmp_path / "export"
+    stale_export = target / f".brdf.export-{dead}-abc"
+    stale_rebin = tmp_path / f".rb.rebin-{dead}-abc"
+    for stale in (stale_export, stale_rebin):
+        stale.mkdir(parents=True)
+        (stale / "torn.binary").write_bytes(b"torn")
+    capsys.readouterr()
+    assert main(["export", str(source[0]), "--out", str(target), "--name", "brdf"]) == 0
+    assert not stale_export.exists() and not list(target.glob(".*"))
+    assert (target / "brdf.binary").is_file()
+    out = tmp_path / "rb"
+    assert main(["rebin", str(source[0]), "--calibration", str(source[1]), "--out", str(out)]) == 0
+    assert not stale_rebin.exists() and sorted(p.name for p in tmp_path.iterdir()) == [
+        "export",
+        "rb",
+    ]
 
 
 def test_rebin_killed_midway_leaves_no_target(source, tmp_path, monkeypatch):
