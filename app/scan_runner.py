@@ -23,6 +23,7 @@ import logging
 import shutil
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any, Self
 
@@ -232,6 +233,7 @@ def open_scan(
     calibration: RigCalibration | str | Path | None = None,
     clock: Clock | None = None,
     log: Callable[[str], None] | None = None,
+    progress: Callable[[str, int, int], None] | None = None,
 ) -> ScanRun:
     """Check the request, connect the rig, calibrate, plan, create or open the session.
 
@@ -274,7 +276,11 @@ def open_scan(
     clock : Clock, keyword-only
         For the drivers and simulators (a FakeClock: simulated motion takes no time).
     log : callable, keyword-only
-        Receives a line for each setup step ("planning arm angles…").
+        Receives a line for each setup step ("planning arm angles…"). It may raise to abort
+        the setup (the GUI's worker does): devices are closed and nothing is left behind.
+    progress : callable(what, done, total), keyword-only
+        Progress of the long setup steps (``what`` = "planning arm angles"); raising from it
+        aborts as from ``log``.
 
     Returns
     -------
@@ -346,6 +352,7 @@ def open_scan(
                 min_gain,
                 given,
                 say,
+                progress,
             )
             if auto:
                 session.update(exposure_mode=AUTO_EXPOSURES)
@@ -537,6 +544,7 @@ def _new_session(
     min_gain: int,
     given: RigCalibration | None,
     say: Callable[[str], None],
+    progress: Callable[[str, int, int], None] | None,
 ) -> tuple[Session, ScanSchedule]:
     config = link.config
     geometry = config.geometry
@@ -569,6 +577,7 @@ def _new_session(
             min_gain=min_gain,
             start_deg=float(devices.turntable.position()),
             timing=Timing(speed_deg_s=speed, exposures_s=bracket),
+            progress=None if progress is None else partial(progress, "planning arm angles"),
         )
         if schedule.angles_deg.size == 0:
             if min_gain > 1:

@@ -20,7 +20,7 @@ fewer than ``min_samples`` times in total are *under-sampled*.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -135,6 +135,7 @@ def coverage(
     angles_deg: Sequence[float],
     *,
     options: BinningOptions | None = None,
+    progress: Callable[[int, int], None] | None = None,
 ) -> tuple[sparse.csr_matrix, np.ndarray]:
     """Expected samples of each plan bin at each angle.
 
@@ -145,6 +146,8 @@ def coverage(
     plan : Plan
     angles_deg : sequence of float
     options : BinningOptions, keyword-only
+    progress : callable(done, total), keyword-only
+        Called after each angle; an exception it raises (an abort) ends the work there.
 
     Returns
     -------
@@ -164,12 +167,13 @@ def coverage(
         mapped = map_pixels(geo, bench.arm.light_position(float(a)), plan.grid)
         c = column[mapped.bins]
         c = c[c >= 0]
-        if c.size == 0:
-            continue
-        u, n = np.unique(c, return_counts=True)
-        rows.append(np.full(u.size, i))
-        cols.append(u)
-        vals.append(n)
+        if c.size:
+            u, n = np.unique(c, return_counts=True)
+            rows.append(np.full(u.size, i))
+            cols.append(u)
+            vals.append(n)
+        if progress is not None:
+            progress(i + 1, len(angles_deg))
     if not rows:
         return sparse.csr_matrix((len(angles_deg), bins.size), dtype=np.int32), bins
     m = sparse.csr_matrix(
@@ -223,6 +227,7 @@ def plan_scan(
     start_deg: float = 0.0,
     timing: Timing | None = None,
     options: BinningOptions | None = None,
+    progress: Callable[[int, int], None] | None = None,
 ) -> ScanSchedule:
     """The fewest arm angles (greedy) that give each plan bin ``min_samples`` samples.
 
@@ -247,6 +252,9 @@ def plan_scan(
     timing : Timing, keyword-only
     options : BinningOptions, keyword-only
         Must match the scan's.
+    progress : callable(done, total), keyword-only
+        Called after each candidate angle is mapped (most of the work); an exception it
+        raises (an abort) ends the planning there.
 
     Returns
     -------
@@ -256,7 +264,7 @@ def plan_scan(
         raise ConfigError(f"min_samples must be at least 1, got {min_samples}")
     timing = timing or Timing()
     cands = candidate_angles(*limits_deg, step_deg=step_deg)
-    counts, bins = coverage(bench, plan, cands, options=options)
+    counts, bins = coverage(bench, plan, cands, options=options, progress=progress)
     total = np.asarray(counts.sum(axis=0)).ravel()
     need = np.minimum(total, min_samples)
     chosen = greedy_cover(counts, need, min_gain=min_gain)

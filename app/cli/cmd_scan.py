@@ -110,16 +110,21 @@ def run(args, out) -> dict:
         print(line, file=out.err)
 
     started = time.monotonic()
+    step_started: dict[str, float] = {}
+
+    def progress(what: str, done: int, total: int) -> None:
+        out.progress(done, total, what, started=step_started.setdefault(what, time.monotonic()))
+
     try:
-        run_ = _open(args, clock, log)
+        run_ = _open(args, clock, log, progress)
     except KeyboardInterrupt:
         # During setup (the white reference): a session folder may exist; say how to go on.
         if (Path(args.session) / "session.json").is_file():
             _say_paused(args, out, "before the first arm angle")
         elif not args.resume:
             print(
-                "\nbrdflab: scan stopped while setting up (calibrating), before the session "
-                "was created; nothing was measured: run the same command again",
+                "\nbrdflab: scan stopped while setting up (calibrating or planning), before "
+                "the session was created; nothing was measured: run the same command again",
                 file=out.err,
             )
         raise
@@ -172,7 +177,7 @@ def run(args, out) -> dict:
     return summary
 
 
-def _open(args, clock, log):
+def _open(args, clock, log, progress):
     return open_scan(
         args.rig,
         args.plan,
@@ -187,6 +192,7 @@ def _open(args, clock, log):
         calibration=args.calibration,
         clock=clock,
         log=log,
+        progress=progress,
     )
 
 

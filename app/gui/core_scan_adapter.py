@@ -97,7 +97,8 @@ class CoreScan:
             resume=resume,
             plans_folder=self.plans_folder,
             clock=self.clock,
-            log=lambda line: worker.report(ScanEvent("log", line)),
+            log=lambda line: _checked(worker, ScanEvent("log", line)),
+            progress=lambda what, done, total: _setup_progress(worker, what, done, total),
             **extra,
         )
         with self._run as run:
@@ -173,3 +174,21 @@ def source(plan: Plan, *, rig: Any = None, material: str | None = None, **kw: An
     keep = {k: kw[k] for k in names if k in kw}
     keep.setdefault("session", None)
     return CoreScan(plan, rig=rig, material=material, **keep)
+
+
+def _checked(worker: Any, event: ScanEvent) -> None:
+    """Report a setup event, then end the setup here if the operator aborted (or wait if paused).
+
+    The setup (calibration, planning) is one plain call, not a generator: its callbacks are
+    where an abort can land before the first arm angle.
+    """
+    worker.report(event)
+    worker.check()
+
+
+def _setup_progress(worker: Any, what: str, done: int, total: int) -> None:
+    """A long setup step's progress: a log line every tenth of it, an abort check each call."""
+    step = max(1, total // 10)
+    if done == total or done % step == 0:
+        worker.report(ScanEvent("log", f"{what}: {done}/{total}"))
+    worker.check()

@@ -260,3 +260,24 @@ def test_bad_charuco_requests_are_one_line(tmp_path, capsys, args, message):
         capsys, ["calibrate", "--rig", "sim", "--out", str(tmp_path / "c.json"), *args]
     )
     assert code == 2 and message in err and len(err.strip().splitlines()) == 1
+
+
+def test_an_abort_while_planning_leaves_nothing_and_closes_the_rig(tiny_plan, tmp_path):
+    from app.scan_runner import open_scan
+    from devices.clock import FakeClock
+
+    class Aborted(Exception):
+        pass
+
+    seen = []
+
+    def progress(what, done, total):
+        seen.append((what, done, total))
+        if done == 10:
+            raise Aborted
+
+    with pytest.raises(Aborted):
+        open_scan("sim", tiny_plan, tmp_path / "s", clock=FakeClock(), progress=progress)
+    assert seen[-1] == ("planning arm angles", 10, seen[0][2]) and seen[0][2] > 100
+    # Calibrated, then stopped before the session was created: no folder, no staging left.
+    assert list(tmp_path.iterdir()) == []

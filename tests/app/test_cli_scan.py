@@ -91,10 +91,10 @@ def test_ctrl_c_pauses_and_resume_gives_the_same_bins(
     folder = tmp_path / "parts"
     real = output.Output.progress
 
-    def interrupt(self, done, total, *a, **k):
-        real(self, done, total, *a, **k)
-        if done >= 2:
-            raise KeyboardInterrupt  # Ctrl-C after the second arm angle
+    def interrupt(self, done, total, what="", **k):
+        real(self, done, total, what, **k)
+        if done >= 2 and what.startswith("scan"):
+            raise KeyboardInterrupt  # Ctrl-C after the second arm angle (not while planning)
 
     monkeypatch.setattr(output.Output, "progress", interrupt)
     capsys.readouterr()

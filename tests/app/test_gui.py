@@ -341,3 +341,30 @@ def test_reopening_a_paused_session_offers_resume_and_finishes_it(
     assert page.filled == np.unique(plan_tiny.bins).size
     assert Session.open(folder).state == "finished"
     assert len(Session.open(folder).journal()) == 5
+
+
+def test_abort_while_the_scan_plans_its_arm_angles_ends_it_there(
+    window, qtbot, tmp_path, plan_tiny
+):
+    # Planning is one long plain call inside the setup; its progress is where an abort lands.
+    window.state.set_plan(plan_tiny)
+    page = window.show_page("scan")
+    folder = tmp_path / "session"
+    src = core_scan_adapter.source(
+        plan_tiny, rig="sim", session=folder, clock=FakeClock(), calibration=nominal_calibration()
+    )
+    lines = []
+
+    def on_event(ev):
+        lines.append(ev.message)
+        if ev.message.startswith("planning arm angles: "):
+            page.abort()
+
+    worker = page.start_source(src)
+    worker.yielded.connect(on_event)
+    qtbot.waitUntil(lambda: worker.done, timeout=SCAN_WAIT_MS)
+    assert worker.aborted and page.header_state == "error" and "aborted" in page.header.text()
+    planned = [line for line in lines if line.startswith("planning arm angles: ")]
+    done, total = map(int, planned[-1].split(": ")[1].split("/"))
+    assert done < total  # it stopped part-way, not after planning
+    assert list(tmp_path.iterdir()) == []  # no session, no staging

@@ -76,3 +76,23 @@ def test_a_sparse_plan_needs_few_angles(bench):
     s = plan_scan(bench, plan, min_samples=1, step_deg=2.0)
     assert s.unreachable.size == 0 and np.all(s.expected >= 1)
     assert len(s.angles_deg) < len(plan_scan(bench, dense, min_samples=1, step_deg=2.0).angles_deg)
+
+
+def test_planning_reports_progress_and_an_exception_from_it_aborts(bench):
+    plan = plans.dense(GRID)
+    seen = []
+    s = plan_scan(
+        bench, plan, step_deg=5.0, progress=lambda done, total: seen.append((done, total))
+    )
+    n = len(candidate_angles(-170.0, 170.0, step_deg=5.0))
+    assert seen == [(i, n) for i in range(1, n + 1)] and len(s.angles_deg) > 0
+
+    class Stop(Exception):
+        pass
+
+    def abort_at_three(done, total):
+        if done == 3:
+            raise Stop
+
+    with pytest.raises(Stop):
+        plan_scan(bench, plan, step_deg=5.0, progress=abort_at_three)
