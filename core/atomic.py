@@ -7,7 +7,9 @@ files are written into a hidden staging folder (:func:`staging_folder`) and move
 from __future__ import annotations
 
 import contextlib
+import glob
 import os
+import re
 import shutil
 import tempfile
 from pathlib import Path
@@ -81,21 +83,29 @@ def staging_folder(parent: str | os.PathLike, prefix: str) -> Path:
     Path of the new, empty folder.
     """
     parent = Path(parent)
-    for stale in parent.glob(f"{prefix}*"):
-        owner = stale.name[len(prefix) :].partition("-")[0]
-        if stale.is_dir() and not (owner.isdigit() and _running(int(owner))):
+    # <prefix><pid>-<mkdtemp's suffix, which has no "-">, or a name from before the pid.
+    ours = re.compile(re.escape(prefix) + r"(?:([0-9]+)-)?[^-]*")
+    for stale in parent.glob(f"{glob.escape(prefix)}*"):
+        name = ours.fullmatch(stale.name)
+        if name is None or not stale.is_dir():
+            continue  # another target's whose name starts like ours
+        if name[1] is None or not _running(int(name[1])):
             shutil.rmtree(stale, ignore_errors=True)
     return Path(tempfile.mkdtemp(prefix=f"{prefix}{os.getpid()}-", dir=parent))
 
 
 def _running(pid: int) -> bool:
-    """Whether a process ``pid`` exists (on this machine)."""
+    """Whether a process ``pid`` exists on this machine (0 and out-of-range ids: no).
+
+    Another machine's processes are not seen: staging in a folder that several machines write
+    at the same time is not supported.
+    """
+    if pid <= 0:
+        return False
     try:
         os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
     except PermissionError:
         return True  # someone else's, and running
-    except OSError:
-        return False
+    except (OSError, OverflowError):
+        return False  # ProcessLookupError: gone
     return True

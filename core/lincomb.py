@@ -607,7 +607,9 @@ def build_plan(
         reflect rather than at the grazing bins where MERL tables hold most of ‖f‖². With
         ``cosine`` the draw's scores, the prior and the table norms are computed on the
         cosine-weighted tables, rows at bins whose weight is 0 are never drawn, and every fit
-        weight carries its bin's cos θi·cos θo, so the reconstruction needs nothing else.
+        weight carries its bin's cos θi·cos θo, so the reconstruction needs nothing else
+        (with :func:`lincomb_method`'s default ``weighting="plan"``). The swap ``scaling``
+        sees these weighted rows: ``"cosine"`` would weigh them twice.
     sampling : {"leverage", "energy"}, keyword-only
         Score of the draw: the bin's ridge leverage (:func:`leverage_probabilities`) or the
         row's corpus energy (:func:`row_probabilities`).

@@ -259,8 +259,8 @@ def nearest_material(
     rows b = s·tₘ + r, tₘ[i] material m's own table of row i's channel at row i's bin, and
     the rest r the zero-mean prior's. For each m, s is the generalised-least-squares scale
     under the rows' covariance K + λI (K the kernel of X, :func:`loo_residuals`), and the
-    m with the least rᵀ(K + λI)⁻¹r — the most probable if the new material is one of the
-    corpus materials plus what the prior allows — is chosen.
+    m with the least rᵀ(K + λI)⁻¹r among those with s > 0 — the most probable if the new
+    material is one of the corpus materials plus what the prior allows — is chosen.
 
     Parameters
     ----------
@@ -280,19 +280,20 @@ def nearest_material(
     Returns
     -------
     m : int
-        Index of the material, or -1 if every tₘ is 0 at the rows.
+        Index of the material, or -1 if no tₘ explains the rows with a positive scale.
     s : float
-        Its scale (0.0 when m is -1).
+        Its scale, > 0 (0.0 when m is -1).
     """
     b = np.asarray(b, dtype=np.float64)
     own = np.asarray(own, dtype=np.float64)
     ev, V = kernel_eig(X, channels, channel_correlation=channel_correlation) if eig is None else eig
     Km = V @ ((V.T @ own) / (np.maximum(ev, 0.0) + lam)[:, None])  # (K + λI)⁻¹ tₘ
     norm2 = np.einsum("ik,ik->k", own, Km)
-    ok = norm2 > 0
+    s = np.where(norm2 > 0, Km.T @ b, 0.0) / np.where(norm2 > 0, norm2, 1.0)
+    # A BRDF is a positive multiple of a material, never a negative one.
+    ok = (norm2 > 0) & (s > 0)
     if not ok.any():
         return -1, 0.0
-    s = np.where(ok, Km.T @ b, 0.0) / np.where(ok, norm2, 1.0)
     # rᵀ(K+λI)⁻¹r = bᵀ(K+λI)⁻¹b − s²·tₘᵀ(K+λI)⁻¹tₘ at the GLS scale; the first term is common.
     gain = np.where(ok, s**2 * norm2, -np.inf)
     m = int(np.argmax(gain))

@@ -37,6 +37,19 @@ def test_staging_folder_sweeps_what_dead_runs_left_and_keeps_live_ones(tmp_path)
     assert staging_folder(tmp_path, prefix) != new and new.is_dir()  # its own run's: kept
 
 
+def test_staging_folder_sweeps_only_its_own_targets_folders(tmp_path):
+    dead = _dead_pid()
+    # Glob characters in the target's name, and a target whose name starts like this one's.
+    like = tmp_path / f".sample1.export-{dead}-x1"  # what an unescaped "[1]" would match
+    longer = tmp_path / f".out.rebin-1.rebin-{dead}-x2"  # target "out.rebin-1"'s folder
+    huge = tmp_path / f".out.rebin-{2**40}-x3"  # no such process id
+    for folder in (like, longer, huge):
+        folder.mkdir()
+    staging_folder(tmp_path, ".sample[1].export-")
+    staging_folder(tmp_path, ".out.rebin-")
+    assert like.is_dir() and longer.is_dir() and not huge.exists()
+
+
 def test_atomic_write_replaces_whole_or_not_at_all(tmp_path):
     target = tmp_path / "a.bin"
     atomic_write(target, b"old")

@@ -88,3 +88,9 @@ def test_nearest_material_finds_the_scaled_material_behind_the_rows(rng):
         -1,
         0.0,
     )
+    # A material that explains the rows only with a negative scale is never the trend.
+    flipped = own.copy()
+    flipped[:, 4] *= -1
+    m, s = tables_prior.nearest_material(X, flipped, b, o, 0.1, channel_correlation=0.9)
+    assert m != 4 and s > 0
+    assert tables_prior.nearest_material(X, -own, b, o, 0.1, channel_correlation=0.9) == (-1, 0.0)
