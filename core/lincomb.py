@@ -31,7 +31,7 @@ A plan minimises one error (``objective``, ``core.metrics.OBJECTIVES``): the rel
 the paper's, or that of f·cos θi·cos θo. On MERL tables 79–93 % of ‖f‖² lies at θh < 4.4°,
 θd ≥ 80°, where little light is reflected (``benchmarks/study_energy.py``); a ``cosine`` plan
 spends its rows on the light instead, and from 800 samples reaches a cosine-weighted error of
-2.0 % against 10 % for a ``relative`` plan (whose relative RMS it trades: 8.6 vs 2.2 %).
+2.0 % against 10 % for a ``relative`` plan (whose relative RMS it trades: 8.1 vs 2.2 %).
 
 Rows are drawn with probability p = ``mix`` · score + (1 − ``mix``) · uniform, systematically
 along the table (``core.sampling``), and each equation is weighted by 1/√π (π its inclusion
