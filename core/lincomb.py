@@ -408,6 +408,7 @@ def fit_tables(
     ridge: float = TABLES_RIDGE,
     channel_correlation: float = CHANNEL_CORRELATION,
     prior: np.ndarray | None = None,
+    whitened: np.ndarray | None = None,
 ) -> np.ndarray:
     """Per-channel table coefficients W (3, 3·M) of the MAP fit f_o(row) ≈ W_o · a_row.
 
@@ -437,6 +438,9 @@ def fit_tables(
         ρ in [0, 1): 0 fits the channels independently.
     prior : ndarray, shape (3·M, 3·M), or None, keyword-only
         F of the prior covariance F Fᵀ (``core.tables_prior.prior_factor``); None: I.
+    whitened : ndarray, shape (n, q), or None, keyword-only
+        (A / norms) @ F when the caller has it already (it is the costly product); ignored
+        without a prior.
 
     Returns
     -------
@@ -449,9 +453,8 @@ def fit_tables(
     if prior is not None:  # fit the whitened rows X F, then map back: u_o = F u'_o
         F = np.asarray(prior, dtype=np.float64)
         ones = np.ones(F.shape[1])
-        U = fit_tables(
-            X @ F, b, channels, ones, ridge=ridge, channel_correlation=channel_correlation
-        )
+        XF = X @ F if whitened is None else np.asarray(whitened, dtype=np.float64)
+        U = fit_tables(XF, b, channels, ones, ridge=ridge, channel_correlation=channel_correlation)
         return U @ F.T / norms
     b = np.asarray(b, dtype=np.float64)
     o = np.asarray(channels, dtype=np.intp)
@@ -957,7 +960,14 @@ def lincomb_method(
             if m >= 0:
                 b = b - s * own[:, m]
         W = fit_tables(
-            X, b, channels, norms, ridge=ridge, channel_correlation=channel_correlation, prior=F
+            X,
+            b,
+            channels,
+            norms,
+            ridge=ridge,
+            channel_correlation=channel_correlation,
+            prior=F,
+            whitened=white,
         )
         if m >= 0:
             W[np.arange(3), 3 * m + np.arange(3)] += s

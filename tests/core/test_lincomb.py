@@ -503,3 +503,16 @@ def test_trend_lowers_the_error_on_a_held_out_material_from_few_samples(small_co
             e.append(metrics.relative_rms(est, truth))
         errs[trend] = float(np.median(e))
     assert errs["material"] < 0.85 * errs["none"]  # measured 1.16 vs 1.56 %
+
+
+def test_fit_tables_with_the_whitened_rows_given_is_the_same_fit(rng):
+    A = rng.lognormal(size=(30, 12))
+    b = A @ rng.uniform(0, 1, 12)
+    o = rng.integers(0, 3, 30)
+    norms = np.linalg.norm(A, axis=0)
+    F = np.linalg.qr(rng.normal(size=(12, 12)))[0] * rng.uniform(0.5, 2, 12)
+    plain = lincomb.fit_tables(A, b, o, norms, ridge=1e-3, prior=F)
+    given = lincomb.fit_tables(A, b, o, norms, ridge=1e-3, prior=F, whitened=(A / norms) @ F)
+    np.testing.assert_allclose(given, plain, rtol=1e-12)
+    wrong = lincomb.fit_tables(A, b, o, norms, ridge=1e-3, prior=F, whitened=A / norms)
+    assert not np.allclose(wrong, plain)  # it is used, not recomputed
