@@ -14,6 +14,10 @@ residuals of the measured rows, in closed form from one eigendecomposition of th
 
 Together (and the systematic draw of ``core.sampling``) they took the median held-out error
 from 2.58 to 2.28 % at 800 samples and from 8.1 to 6.4 % at 100 (``docs/study-lincomb-pca.md``).
+
+With few rows the prior does better centred on a corpus material than on 0:
+:func:`nearest_material` picks the one that, scaled, best explains the rows (6.5 → 5.8 % at
+100 samples; over the whole corpus left out one material at a time, 7.6 → 6.5 %).
 """
 
 from __future__ import annotations
