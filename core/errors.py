@@ -11,3 +11,11 @@ class FormatError(BrdflabError, ValueError):
 
 class ConfigError(BrdflabError, ValueError):
     """A configuration value or command option is wrong."""
+
+
+def check_choice(what: str, value: object, options) -> None:
+    """Raise ConfigError "unknown <what> <value>; choose from …" unless ``value`` is one of
+    ``options`` (any iterable of names, listed in its own order)."""
+    options = list(options)
+    if value not in options:
+        raise ConfigError(f"unknown {what} {value!r}; choose from {', '.join(options)}")

@@ -57,7 +57,7 @@ import numpy as np
 
 from .brdf import TabulatedBrdf
 from .compiled import kernel
-from .errors import ConfigError
+from .errors import ConfigError, check_choice
 from .metrics import OBJECTIVES, cosine_weights, objective_weights
 from .plans import ALL_CHANNELS, Plan
 from .reconstruct import method
@@ -285,8 +285,7 @@ def scale_rows(X: np.ndarray, rows: np.ndarray, grid: Any, scaling: str) -> np.n
     ``raw`` and ``unit``: f (``unit`` is normalised by :func:`select_rows`);
     ``cosine``: f·cosθi·cosθo; ``log``: ln(1 + f·cosθi·cosθo), then normalised.
     """
-    if scaling not in SCALINGS:
-        raise ConfigError(f"unknown scaling {scaling!r}; choose from {', '.join(SCALINGS)}")
+    check_choice("scaling", scaling, SCALINGS)
     if scaling in ("raw", "unit"):
         return X
     w = cosine_weights(grid).ravel()[np.asarray(rows) % grid.size][:, None]
@@ -671,20 +670,13 @@ def build_plan(
     ConfigError
         Unknown model, sampling, draw, prior or scaling; swaps asked for with the tables model.
     """
-    if model not in MODELS:
-        raise ConfigError(f"unknown model {model!r}; choose from {', '.join(MODELS)}")
-    if draw not in DRAWS:
-        raise ConfigError(f"unknown draw {draw!r}; choose from {', '.join(DRAWS)}")
-    if prior not in PRIORS:
-        raise ConfigError(f"unknown prior {prior!r}; choose from {', '.join(PRIORS)}")
-    if sampling not in SAMPLINGS:
-        raise ConfigError(f"unknown sampling {sampling!r}; choose from {', '.join(SAMPLINGS)}")
-    if scaling not in SCALINGS:
-        raise ConfigError(f"unknown scaling {scaling!r}; choose from {', '.join(SCALINGS)}")
-    if objective not in OBJECTIVES:
-        raise ConfigError(f"unknown objective {objective!r}; choose from {', '.join(OBJECTIVES)}")
-    if trend not in TRENDS:
-        raise ConfigError(f"unknown trend {trend!r}; choose from {', '.join(TRENDS)}")
+    check_choice("model", model, MODELS)
+    check_choice("draw", draw, DRAWS)
+    check_choice("prior", prior, PRIORS)
+    check_choice("sampling", sampling, SAMPLINGS)
+    check_choice("scaling", scaling, SCALINGS)
+    check_choice("objective", objective, OBJECTIVES)
+    check_choice("trend", trend, TRENDS)
     if model in TABLE_MODELS and swaps:
         raise ConfigError("swaps apply to the materials model only")
     grid = corpus.grid
@@ -899,12 +891,10 @@ def lincomb_method(
         and the ``trend`` material's name and ``trend_scale``, or None and 0).
     """
     check_corpus(corpus, plan, measured.grid)
-    if weighting not in WEIGHTINGS:
-        raise ConfigError(f"unknown weighting {weighting!r}; choose from {', '.join(WEIGHTINGS)}")
+    check_choice("weighting", weighting, WEIGHTINGS)
     pm = plan.meta if plan is not None else {}
     model = model or pm.get("model", "materials")
-    if model not in MODELS:
-        raise ConfigError(f"unknown model {model!r}; choose from {', '.join(MODELS)}")
+    check_choice("model", model, MODELS)
     if ridge is None:
         ridge = pm.get("ridge", TABLES_RIDGE if model in TABLE_MODELS else 0.0)
     ridge = _ridge_option(ridge)
@@ -933,8 +923,7 @@ def lincomb_method(
             channel_correlation = float(pm.get("channel_correlation", CHANNEL_CORRELATION))
         F = plan.data.get("prior_factor") if plan is not None else None
         trend = trend or pm.get("trend", "none")
-        if trend not in TRENDS:
-            raise ConfigError(f"unknown trend {trend!r}; choose from {', '.join(TRENDS)}")
+        check_choice("trend", trend, TRENDS)
         channels = rows // size
         dual = rows.size < 3 * X.shape[1]
         white = eig = None

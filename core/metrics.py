@@ -21,7 +21,7 @@ import numpy as np
 
 from .brdf import TabulatedBrdf
 from .coords import cosines
-from .errors import ConfigError
+from .errors import ConfigError, check_choice
 from .grid import Grid
 
 BrdfLike = TabulatedBrdf | np.ndarray
@@ -71,8 +71,7 @@ def objective_weights(grid: Grid, objective: str) -> np.ndarray:
     ConfigError
         Unknown objective.
     """
-    if objective not in OBJECTIVES:
-        raise ConfigError(f"unknown objective {objective!r}; choose from {', '.join(OBJECTIVES)}")
+    check_choice("objective", objective, OBJECTIVES)
     c = grid.valid.ravel().astype(np.float64)
     if objective == "cosine":
         c = c * cosine_weights(grid).ravel()

@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from .brdf import TabulatedBrdf
-from .errors import ConfigError
+from .errors import ConfigError, check_choice
 from .lincomb import (
     Progress,
     check_corpus,
@@ -114,8 +114,7 @@ def basis(corpus: Any, *, mapping: str = "njr", eps: float = EPS, chunk: int = 1
     Basis
         With ``len(corpus) − 1`` components at most (those of non-zero variance).
     """
-    if mapping not in MAPPINGS:
-        raise ConfigError(f"unknown mapping {mapping!r}; choose from {', '.join(MAPPINGS)}")
+    check_choice("mapping", mapping, MAPPINGS)
     fixed_eps, use_median = MAPPINGS[mapping]
     eps = float(fixed_eps if fixed_eps is not None else eps)
     key = (corpus.identity, mapping, eps)

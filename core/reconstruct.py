@@ -15,7 +15,7 @@ import numpy as np
 
 from .brdf import TabulatedBrdf
 from .cwb import from_domain, to_domain
-from .errors import ConfigError
+from .errors import ConfigError, check_choice
 from .plans import Plan
 from .pullpush import pull_push
 
@@ -49,8 +49,7 @@ def reconstruct(
         Unknown method, or a method missing what it needs (a plan, a corpus).
     """
     load_methods()
-    if name not in METHODS:
-        raise ConfigError(f"unknown method {name!r}; choose from {', '.join(sorted(METHODS))}")
+    check_choice("method", name, sorted(METHODS))
     out = METHODS[name](measured, plan=plan, corpus=corpus, **options)
     values = np.where(measured.grid.valid, out.values, np.nan)
     return TabulatedBrdf(values, name=measured.name, meta={**out.meta, "method": name})

@@ -11,8 +11,6 @@ from __future__ import annotations
 
 import json
 import shutil
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -24,6 +22,7 @@ from core.calibrate import read_calibration, write_calibration
 from core.grid import Grid
 from core.session import Session
 
+from ..files import dead_pid
 from . import sim_plan
 from .cli_run import scan_args
 
@@ -311,10 +310,7 @@ def test_export_killed_midway_leaves_no_partial_set(source, tmp_path, monkeypatc
 def test_staging_a_kill_left_is_swept_by_the_next_export_and_rebin(source, tmp_path, capsys):
     # A kill -9 mid-export or mid-rebin leaves its hidden staging folder; the next run of
     # the same target removes it (its owner's process id, in the name, is gone).
-    done = subprocess.run(
-        [sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True
-    )
-    dead = int(done.stdout)
+    dead = dead_pid()
     target = tmp_path / "export"
     stale_export = target / f".brdf.export-{dead}-abc"
     stale_rebin = tmp_path / f".rb.rebin-{dead}-abc"

@@ -3,26 +3,18 @@
 from __future__ import annotations
 
 import os
-import subprocess
-import sys
 
 import pytest
 
 from core.atomic import atomic_write, staging_folder
 from core.errors import BrdflabError
 
-
-def _dead_pid() -> int:
-    """The id of a process that has exited."""
-    done = subprocess.run(
-        [sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, check=True
-    )
-    return int(done.stdout)
+from ..files import dead_pid
 
 
 def test_staging_folder_sweeps_what_dead_runs_left_and_keeps_live_ones(tmp_path):
     prefix = ".out.rebin-"
-    dead = tmp_path / f"{prefix}{_dead_pid()}-x1"
+    dead = tmp_path / f"{prefix}{dead_pid()}-x1"
     unnamed = tmp_path / f"{prefix}abc123"  # made before folders carried their owner
     live = tmp_path / f"{prefix}{os.getppid()}-x2"  # another run, still going
     other = tmp_path / ".other.rebin-1-x3"  # another target's
@@ -38,7 +30,7 @@ def test_staging_folder_sweeps_what_dead_runs_left_and_keeps_live_ones(tmp_path)
 
 
 def test_staging_folder_sweeps_only_its_own_targets_folders(tmp_path):
-    dead = _dead_pid()
+    dead = dead_pid()
     # Glob characters in the target's name, and a target whose name starts like this one's.
     like = tmp_path / f".sample1.export-{dead}-x1"  # what an unescaped "[1]" would match
     longer = tmp_path / f".out.rebin-1.rebin-{dead}-x2"  # target "out.rebin-1"'s folder
