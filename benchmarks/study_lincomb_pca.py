@@ -38,13 +38,11 @@ PAPER = {
 }  # linear combination from 800 samples, %
 
 
-def oracles(corp, truths, *, chunk: int = 1 << 16) -> dict[str, dict[str, float]]:
-    """Best possible fits, least squares over *every* row, of both models (relative RMS).
-
-    One chunked float64 pass gathers the Gram matrix G of the 3·M tables over the valid bins and
-    their products h with each truth channel; the error of coefficients W (3, 3·M) is then
-    Σ_o (W_o G W_o − 2 W_o h_o + ‖t_o‖²) without forming any table.
-    """
+def gram_products(corp, truths, *, chunk: int = 1 << 16):
+    """One chunked float64 pass over the valid bins: the Gram matrix G (3·M, 3·M) of the corpus
+    tables, their products h[name] (3, 3·M) with each truth channel, and ‖t_o‖² tt[name] (3,).
+    The error of table coefficients W (3, 3·M) is then Σ_o (W_o G W_o − 2 W_o h_o + ‖t_o‖²)
+    without forming any table."""
     flat = corp.values.reshape(3 * len(corp), -1)
     valid = corp.grid.valid.ravel()
     T = {k: np.nan_to_num(t.values).reshape(3, -1) for k, t in truths.items()}
@@ -57,8 +55,17 @@ def oracles(corp, truths, *, chunk: int = 1 << 16) -> dict[str, dict[str, float]
         B[:, ~valid[s : s + chunk]] = 0.0
         G += B @ B.T
         for k, t in T.items():
-            h[k] += t[:, s : s + chunk] @ B.T
-            tt[k] += np.sum(t[:, s : s + chunk] ** 2, axis=1)
+            tk = np.where(valid[s : s + chunk], t[:, s : s + chunk], 0.0)
+            h[k] += tk @ B.T
+            tt[k] += np.sum(tk**2, axis=1)
+    return G, h, tt
+
+
+def oracles(corp, truths) -> dict[str, dict[str, float]]:
+    """Best possible fits, least squares over *every* row, of both models (relative RMS)."""
+    G, h, tt = gram_products(corp, truths)
+    p = G.shape[0]
+    T = truths
 
     def err(k, W):
         e = sum(W[o] @ G @ W[o] - 2 * W[o] @ h[k][o] + tt[k][o] for o in range(3))
