@@ -827,9 +827,14 @@ def check_corpus(corpus: Any, plan: Plan | None, grid: Any) -> None:
         raise ConfigError("this method needs a corpus (build one with corpus build)")
     if corpus.grid != grid:
         raise ConfigError(f"corpus on {corpus.grid}, the scan on {grid}")
-    if plan is not None and plan.meta.get("corpus") not in (None, corpus.identity):
+    if plan is None:
+        return
+    # Lincomb and PCA plans keep the identity under "corpus"; `brdflab analyze`'s CWB plans keep
+    # the folder there and the identity under "corpus_identity".
+    made_from = plan.meta.get("corpus_identity", plan.meta.get("corpus"))
+    if made_from not in (None, corpus.identity):
         raise ConfigError(
-            f"plan {plan.name} was made from corpus {str(plan.meta['corpus'])[:12]}…, "
+            f"plan {plan.name} was made from corpus {str(made_from)[:12]}…, "
             f"not from {corpus.path} ({corpus.identity[:12]}…)"
         )
 

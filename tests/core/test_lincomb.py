@@ -140,6 +140,20 @@ def test_corpus_mismatch_and_bad_options_are_config_errors(small_corpus, rng):
         lincomb.build_plan(small_corpus, 20, scaling="bogus", rng=rng)
 
 
+def test_a_session_scanned_with_an_analyze_cwb_plan_reconstructs_with_lincomb(small_corpus, rng):
+    # `brdflab analyze` keeps the corpus folder under "corpus" and the identity under
+    # "corpus_identity"; the identity is what decides.
+    bins = rng.choice(np.flatnonzero(SMALL.valid.ravel()), 400, replace=False)
+    ident = {"corpus": str(small_corpus.path), "corpus_identity": small_corpus.identity}
+    plan = plans.Plan(name="cwb", method="cwb", grid=SMALL, bins=np.sort(bins), meta=ident)
+    truth = _combination(small_corpus, rng.uniform(0.0, 0.3, len(small_corpus)))
+    est = reconstruct("lincomb", sample(truth, plan), plan=plan, corpus=small_corpus)
+    assert metrics.relative_rms(est, truth) < 1e-3
+    plan.meta["corpus_identity"] = "0" * 64
+    with pytest.raises(ConfigError, match="made from corpus 000000000000…"):
+        reconstruct("lincomb", sample(truth, plan), plan=plan, corpus=small_corpus)
+
+
 # -- the tables model: each output channel a combination of all 3·M corpus tables ------------------
 
 
