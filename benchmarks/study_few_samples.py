@@ -6,7 +6,9 @@ Two measurements on the paper's four held-out materials (relative RMS, median ov
    channel's coefficients are restricted to the k leading directions of the learned prior
    (``core.tables_prior.prior_factor``), with and without the best single scaled corpus
    material as a trend beside them. A fit from n scalar samples cannot determine more than n
-   directions, so the k ≈ n rows bound any method in this family from n samples.
+   directions, so the k ≈ n rows bound any method in this family from n samples. Beside it,
+   the best fit from only s corpus tables, the support chosen knowing the truth (orthogonal
+   matching pursuit): the best a sparse-recovery method could find.
 2. **What the error is made of.** An n-sample plan (``core.lincomb.build_plan``, defaults) is
    reconstructed, then corrected *knowing the truth* (oracles): one scale per (θh, θd) cell,
    per (θh, θd, 20° of φd), and a log-linear correction f·exp(c + v·x) in the network inputs x
@@ -74,6 +76,30 @@ def subspace_bounds(G, h, tt, F, *, dims=DIMENSIONS, trend: bool) -> dict[int, l
                 best = min(best, e)
             errs.append(100 * float(np.sqrt(max(best, 0.0) / tt[name].sum())))
         out[k] = errs
+    return out
+
+
+def sparse_bounds(G, h, tt, *, sizes=DIMENSIONS[:-1]) -> dict[int, list[float]]:
+    """Relative RMS (%) per test material of the best s-table fit found by orthogonal matching
+    pursuit over every valid bin, the support shared by the three channels (chosen knowing the
+    truth: what a sparse-recovery method could at best find)."""
+    norms = np.sqrt(np.diag(G))
+    norms = np.where(norms > 0, norms, 1.0)
+    Gu = G / np.outer(norms, norms)
+    out: dict[int, list[float]] = {s: [] for s in sizes}
+    for name in TESTS:
+        hu = h[name] / norms  # (3, q)
+        support: list[int] = []
+        U = np.zeros((0, 3))
+        for s in range(1, max(sizes) + 1):
+            score = np.sum((hu - (Gu[:, support] @ U).T) ** 2, axis=0)
+            score[support] = -1.0
+            support.append(int(np.argmax(score)))
+            A = Gu[np.ix_(support, support)]
+            U = np.linalg.solve(A + 1e-12 * np.eye(len(support)), hu[:, support].T)  # (s, 3)
+            if s in out:
+                e = tt[name].sum() - np.sum(hu[:, support] * U.T)
+                out[s].append(100 * float(np.sqrt(max(e, 0.0) / tt[name].sum())))
     return out
 
 
@@ -169,6 +195,8 @@ def main(argv: list[str] | None = None) -> int:
     for trend in (False, True):
         for k, errs in subspace_bounds(G, h, tt, F, trend=trend).items():
             print(_row(f"k = {k}" + (" + trend" if trend else ""), errs))
+    for k, errs in sparse_bounds(G, h, tt).items():
+        print(_row(f"{k} tables (oracle OMP)", errs))
     print(f"\n2. {args.n}-sample plan ({args.model}, seed {args.seed}) and oracle corrections (%)")
     print(header)
     plan = lincomb.build_plan(
