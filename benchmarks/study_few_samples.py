@@ -32,7 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from study_lincomb_pca import TESTS, gram_products
 
 from core import corpus as corpus_mod
-from core import lincomb, nbrdf, tables_prior
+from core import lincomb, metrics, nbrdf, tables_prior
 from core.reconstruct import reconstruct, sample
 
 DIMENSIONS = (10, 20, 40, 60, 100, 150, 200, 288)
@@ -179,6 +179,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--n", type=int, default=100, help="samples of the plan in part 2")
     ap.add_argument("--model", default="tables", choices=lincomb.MODELS)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument(
+        "--objective",
+        default="relative",
+        choices=metrics.OBJECTIVES,
+        help="part 1's metric: relative RMS, or cosine-weighted RMS with the prior learned there",
+    )
+    ap.add_argument("--part", default="1,2", help="which parts to run")
     args = ap.parse_args(argv)
     path = Path(args.corpus)
     if not (path / corpus_mod.JSON_NAME).is_file():
@@ -186,17 +193,22 @@ def main(argv: list[str] | None = None) -> int:
     corp = corpus_mod.load(path)
     truths = {n: nbrdf.decode(nbrdf.load_network(args.zip, n)) for n in TESTS}
     t0 = time.perf_counter()
-    G, h, tt = gram_products(corp, truths)
-    F = tables_prior.prior_factor(corp)
-    print(f"Gram pass and prior: {time.perf_counter() - t0:.0f} s\n")
+    parts = set(args.part.split(","))
     header = f"{'':28s}" + "".join(f"{n[:7]:>8s}" for n in TESTS)
-    print("1. All-bins fit in the k leading prior directions (relative RMS %)")
-    print(header)
-    for trend in (False, True):
-        for k, errs in subspace_bounds(G, h, tt, F, trend=trend).items():
-            print(_row(f"k = {k}" + (" + trend" if trend else ""), errs))
-    for k, errs in sparse_bounds(G, h, tt).items():
-        print(_row(f"{k} tables (oracle OMP)", errs))
+    if "1" in parts:
+        G, h, tt = gram_products(corp, truths, objective=args.objective)
+        F = tables_prior.prior_factor(corp, objective=args.objective)
+        print(f"Gram pass and prior: {time.perf_counter() - t0:.0f} s\n")
+        metric = "relative RMS" if args.objective == "relative" else "cosine-weighted RMS"
+        print(f"1. All-bins fits in the k leading prior directions, and of s tables ({metric} %)")
+        print(header)
+        for trend in (False, True):
+            for k, errs in subspace_bounds(G, h, tt, F, trend=trend).items():
+                print(_row(f"k = {k}" + (" + trend" if trend else ""), errs))
+        for k, errs in sparse_bounds(G, h, tt).items():
+            print(_row(f"{k} tables (oracle OMP)", errs))
+    if "2" not in parts:
+        return 0
     print(f"\n2. {args.n}-sample plan ({args.model}, seed {args.seed}) and oracle corrections (%)")
     print(header)
     plan = lincomb.build_plan(

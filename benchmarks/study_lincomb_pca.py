@@ -38,24 +38,28 @@ PAPER = {
 }  # linear combination from 800 samples, %
 
 
-def gram_products(corp, truths, *, chunk: int = 1 << 16):
+def gram_products(corp, truths, *, objective: str = "relative", chunk: int = 1 << 16):
     """One chunked float64 pass over the valid bins: the Gram matrix G (3·M, 3·M) of the corpus
     tables, their products h[name] (3, 3·M) with each truth channel, and ‖t_o‖² tt[name] (3,).
     The error of table coefficients W (3, 3·M) is then Σ_o (W_o G W_o − 2 W_o h_o + ‖t_o‖²)
-    without forming any table."""
+    without forming any table. ``objective="cosine"``: every bin weighted by cos θi·cos θo
+    (``core.metrics.objective_weights``), so the errors are cosine-weighted RMS."""
     flat = corp.values.reshape(3 * len(corp), -1)
-    valid = corp.grid.valid.ravel()
+    weight = metrics.objective_weights(corp.grid, objective)
+    valid = weight > 0
     T = {k: np.nan_to_num(t.values).reshape(3, -1) for k, t in truths.items()}
     p = flat.shape[0]
     G = np.zeros((p, p))
     h = {k: np.zeros((3, p)) for k in T}
     tt = {k: np.zeros(3) for k in T}
     for s in range(0, flat.shape[1], chunk):
+        w = weight[s : s + chunk]
         B = np.array(flat[:, s : s + chunk], dtype=np.float64)
         B[:, ~valid[s : s + chunk]] = 0.0
+        B *= w
         G += B @ B.T
         for k, t in T.items():
-            tk = np.where(valid[s : s + chunk], t[:, s : s + chunk], 0.0)
+            tk = np.where(valid[s : s + chunk], t[:, s : s + chunk], 0.0) * w
             h[k] += tk @ B.T
             tt[k] += np.sum(tk**2, axis=1)
     return G, h, tt
