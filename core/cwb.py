@@ -15,6 +15,7 @@ import numpy as np
 import pywt
 
 from .coords import cosines
+from .errors import ConfigError
 from .grid import Grid
 from .wavelets import coefficient_level, haar3, ihaar3
 
@@ -50,15 +51,25 @@ def to_domain(values: np.ndarray, grid: Grid, domain: str) -> np.ndarray:
 
 
 def from_domain(mapped: np.ndarray, grid: Grid, domain: str) -> np.ndarray:
-    """Inverse of :func:`to_domain` on valid bins (NaN at invalid bins, and where cos·cos = 0)."""
+    """Inverse of :func:`to_domain` on valid bins, NaN at invalid ones.
+
+    A valid bin whose tabulation position has cos θi·cos θo ≈ 0 (on the MERL grid, 45 bins at
+    θd's last lower edges) holds no information in the cosine and log domains; it takes the
+    value of the nearest such-free bin below it in θd (same θh, φd).
+    """
     m = np.asarray(mapped, dtype=np.float64)
     if domain == "linear":
-        out = m
-    else:
-        w = _cos_weight(grid).astype(np.float64)
-        num = np.expm1(m) if domain == "log" else m
-        with np.errstate(divide="ignore", invalid="ignore"):
-            out = np.where(w > 1e-6, num / w, np.nan)
+        return np.where(grid.valid, m, np.nan)
+    w = _cos_weight(grid).astype(np.float64)
+    num = np.expm1(m) if domain == "log" else m
+    known = w > 1e-6
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = np.where(known, num / w, np.nan)
+    if (grid.valid & ~known).any():
+        # Index of the last known θd at or below each bin, per (θh, φd): a forward fill.
+        idx = np.where(known, np.arange(grid.n_td)[None, :, None], 0)
+        idx = np.maximum.accumulate(idx, axis=1)
+        out = np.take_along_axis(out, np.broadcast_to(idx, out.shape), axis=2)
     return np.where(grid.valid, out, np.nan)
 
 
@@ -216,6 +227,8 @@ def analyze_many(
     progress: Callable[[int, str], None] | None = None,
 ) -> list[CwbAnalysis]:
     """:func:`analyze` at several precisions from one pass (one transform per BRDF)."""
+    if bad := [p for p in precisions if not 0.0 < p < 1.0]:
+        raise ConfigError(f"a CWB precision is a relative error in (0, 1), not {bad[0]:g}")
     n = cube_side(grid)
     transform = Transform(n, wavelet)
     unions = [np.zeros(n**3, dtype=bool) for _ in precisions]

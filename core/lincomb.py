@@ -668,7 +668,8 @@ def build_plan(
     Raises
     ------
     ConfigError
-        Unknown model, sampling, draw, prior or scaling; swaps asked for with the tables model.
+        Unknown model, sampling, draw, prior or scaling; swaps asked for with the tables model;
+        more rows than the grid holds, or fewer than the materials model's unknowns.
     """
     check_choice("model", model, MODELS)
     check_choice("draw", draw, DRAWS)
@@ -680,6 +681,17 @@ def build_plan(
     if model in TABLE_MODELS and swaps:
         raise ConfigError("swaps apply to the materials model only")
     grid = corpus.grid
+    rows_there = 3 * int(np.count_nonzero(grid.valid))
+    if not 0 < n <= rows_there:
+        raise ConfigError(
+            f"a lincomb plan needs 1 to {rows_there:,} rows (3 channels × the grid's valid "
+            f"bins), not {n:,}"
+        )
+    if model == "materials" and n < len(corpus):
+        raise ConfigError(
+            f"the materials model needs at least one row per corpus material ({len(corpus)}), "
+            f"not {n}"
+        )
     if mix is None:
         mix = 0.9 if sampling == "leverage" else 0.5
     if sampling == "leverage":
@@ -692,6 +704,10 @@ def build_plan(
     if objective != "relative":  # a row of weight 0 would be measured and then ignored
         p = np.where(c[every % grid.size] > 0, p, 0.0)
         p = p / p.sum()
+        if n > (left := int(np.count_nonzero(p > 0))):
+            raise ConfigError(
+                f"the {objective} objective leaves {left:,} rows of weight > 0, not {n:,}"
+            )
     if pool is None:
         pool = SWAP_POOL if swaps else n
     k = min(max(pool, n), every.size)
@@ -897,9 +913,14 @@ def lincomb_method(
     """
     check_corpus(corpus, plan, measured.grid)
     check_choice("weighting", weighting, WEIGHTINGS)
-    pm = plan.meta if plan is not None else {}
-    model = model or pm.get("model", "materials")
+    plan_model = plan.meta.get("model", "materials") if plan is not None else None
+    model = model or plan_model or "materials"
     check_choice("model", model, MODELS)
+    # The plan's fit options, norms and prior belong to its own model; another model asked
+    # for gets its defaults (its draw weights still apply: they are the rows').
+    own = plan is not None and model == plan_model
+    pm = plan.meta if own else {}
+    pdata = plan.data if own else {}
     if ridge is None:
         ridge = pm.get("ridge", TABLES_RIDGE if model in TABLE_MODELS else 0.0)
     ridge = _ridge_option(ridge)
@@ -919,14 +940,14 @@ def lincomb_method(
         X, b = X * scale[:, None], b * scale
     meta: dict[str, Any] = {"model": model, "rows": int(rows.size)}
     if model in TABLE_MODELS:
-        if plan is not None and "table_norms" in plan.data:
-            norms = np.asarray(plan.data["table_norms"], dtype=np.float64)
+        if "table_norms" in pdata:
+            norms = np.asarray(pdata["table_norms"], dtype=np.float64)
         else:  # the tables' norms over the fitted rows stand in for the whole table's
             norms = np.linalg.norm(X, axis=0)
             norms = np.where(norms > 0, norms, 1.0)
         if channel_correlation is None:
             channel_correlation = float(pm.get("channel_correlation", CHANNEL_CORRELATION))
-        F = plan.data.get("prior_factor") if plan is not None else None
+        F = pdata.get("prior_factor")
         trend = trend or pm.get("trend", "none")
         check_choice("trend", trend, TRENDS)
         channels = rows // size

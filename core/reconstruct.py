@@ -43,6 +43,10 @@ def reconstruct(
 ) -> TabulatedBrdf:
     """Run the reconstruction method ``name`` (see :data:`METHODS`).
 
+    The result is clipped at 0 (``meta["negatives_clipped"]`` counts the valid bins a
+    combination or an interpolation had taken below it) and keeps the measured table's meta
+    (its plan, session) beside the method's.
+
     Raises
     ------
     ConfigError
@@ -51,8 +55,12 @@ def reconstruct(
     load_methods()
     check_choice("method", name, sorted(METHODS))
     out = METHODS[name](measured, plan=plan, corpus=corpus, **options)
-    values = np.where(measured.grid.valid, out.values, np.nan)
-    return TabulatedBrdf(values, name=measured.name, meta={**out.meta, "method": name})
+    valid = measured.grid.valid
+    # A BRDF is not negative, and a MERL file would store a negative value as "unmeasured".
+    negative = int(np.count_nonzero(valid & (out.values < 0)))
+    values = np.where(valid, np.maximum(out.values, 0.0), np.nan)
+    meta = {**measured.meta, **out.meta, "method": name, "negatives_clipped": negative}
+    return TabulatedBrdf(values, name=measured.name, meta=meta)
 
 
 def load_methods() -> None:
@@ -81,6 +89,8 @@ def sample(
     """
     if plan.grid != truth.grid:
         raise ConfigError(f"plan {plan.name} is on a {plan.grid} grid, the BRDF on {truth.grid}")
+    if not noise >= 0:
+        raise ConfigError(f"noise is a relative standard deviation ≥ 0, not {noise:g}")
     mask = plan.channel_mask()
     values = np.where(mask, truth.values, np.nan)
     if noise > 0:
@@ -120,6 +130,10 @@ def pullpush_method(
     """
     grid = measured.grid
     w = np.isfinite(measured.values) & grid.valid
+    if not w.any():
+        raise ConfigError("nothing measured to interpolate")
+    if empty := [name for c, name in enumerate("RGB") if not w[c].any()]:
+        raise ConfigError(f"nothing measured in channel {', '.join(empty)}: pull-push needs some")
     opts = {"extrapolate": extrapolate, "passes": passes}
     if domain == "log-offset":
         if not eps > 0:

@@ -45,8 +45,11 @@ def inclusion_probabilities(p: np.ndarray, n: int) -> np.ndarray:
         raise ValueError(f"cannot draw {n} rows from {np.count_nonzero(p > 0)} with p > 0")
     certain = np.zeros(p.shape, dtype=bool)
     while True:  # each pass fixes at least one more certain row, or stops
+        left = n - certain.sum()
+        if left == 0:  # every row with p > 0 is certain; the rest are never drawn
+            return certain.astype(np.float64)
         rest = p[~certain].sum()
-        pi = np.where(certain, 1.0, p * (n - certain.sum()) / rest)
+        pi = np.where(certain, 1.0, p * left / rest)
         over = ~certain & (pi >= 1.0)
         if not over.any():
             return pi

@@ -5,6 +5,8 @@ from __future__ import annotations
 import pytest
 
 from app.cli.main import main
+from core import plans
+from core.grid import Grid
 
 from .cli_run import run_json
 
@@ -60,3 +62,27 @@ def test_evaluate_errors_are_one_line(tmp_path, capsys, monkeypatch):
     )
     assert code == 2 and "no plan named 'nope'" in err and err.count("\n") == 1
     assert res == {"error": err.split("error: ", 1)[1].strip()}
+
+
+def test_out_of_range_precision_and_noise_are_one_line_errors(
+    small_corpus, tmp_path, capsys, monkeypatch
+):
+    monkeypatch.setenv("BRDFLAB_PLANS", str(tmp_path))
+    for bad in ("2", "0", "-1"):
+        code, _, err = run_json(
+            capsys,
+            ["analyze", "--corpus", str(small_corpus), "--out", str(tmp_path / "p"),
+             "--precision", bad, "--lincomb-n", "0"],
+        )  # fmt: skip
+        assert code == 2 and "precision" in err and err.count("\n") == 1, (bad, err)
+    assert not (tmp_path / "p" / "cwb.npz").exists()
+    truth = tmp_path / "t.binary"
+    assert main(["synth", "lambert", "--grid", "16x16x32", "--out", str(truth)]) == 0
+    dense = plans.dense(Grid(16, 16, 32)).save(tmp_path / "dense.npz")
+    capsys.readouterr()
+    code, _, err = run_json(
+        capsys,
+        ["evaluate", "--truth", str(truth), "--plan", str(dense), "--method", "pullpush",
+         "--noise", "-0.5"],
+    )  # fmt: skip
+    assert code == 2 and "noise" in err and err.count("\n") == 1

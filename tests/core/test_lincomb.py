@@ -530,3 +530,27 @@ def test_fit_tables_with_the_whitened_rows_given_is_the_same_fit(rng):
     np.testing.assert_allclose(given, plain, rtol=1e-12)
     wrong = lincomb.fit_tables(A, b, o, norms, ridge=1e-3, prior=F, whitened=A / norms)
     assert not np.allclose(wrong, plain)  # it is used, not recomputed
+
+
+def test_another_model_than_the_plans_fits_with_its_own_defaults(small_corpus, rng):
+    # The plan's norms, prior and ridge belong to its model; asking for another one used to
+    # mix them (a broadcast error, or "ridge 'loo' applies to the tables model only").
+    truth = _combination(small_corpus, rng.uniform(0.0, 0.3, len(small_corpus)))
+    squared = lincomb.build_plan(small_corpus, 200, model="tables-squared", rng=rng)
+    tables = lincomb.build_plan(small_corpus, 200, model="tables", rng=rng)
+    for plan, other in ((squared, "tables"), (tables, "tables-squared"), (tables, "materials")):
+        est = reconstruct(
+            "lincomb", sample(truth, plan), plan=plan, corpus=small_corpus, model=other
+        )
+        assert est.meta["model"] == other
+        assert metrics.relative_rms(est, truth) < 0.05, (plan.meta["model"], other)
+
+
+def test_plan_sizes_outside_what_the_grid_and_model_allow_are_config_errors(small_corpus, rng):
+    rows = 3 * int(SMALL.valid.sum())
+    with pytest.raises(ConfigError, match=f"1 to {rows:,} rows"):
+        lincomb.build_plan(small_corpus, rows + 1, rng=rng)
+    with pytest.raises(ConfigError, match="at least one row per corpus material"):
+        lincomb.build_plan(small_corpus, len(small_corpus) - 1, model="materials", rng=rng)
+    every = lincomb.build_plan(small_corpus, rows, rng=rng)  # the whole grid is a plan too
+    assert every.n_samples == rows

@@ -18,6 +18,10 @@ def test_inclusion_probabilities_sum_to_n_and_take_heavy_rows_for_certain(rng):
     np.testing.assert_allclose(ratio, ratio[0])
     with pytest.raises(ValueError, match="cannot draw 9 rows from 8"):
         inclusion_probabilities(np.r_[np.ones(8), np.zeros(4)], 9)
+    # Every row of p > 0 asked for: those are certain, the zero rows never drawn (no 0/0).
+    np.testing.assert_array_equal(inclusion_probabilities([1.0, 3.0, 0.0], 2), [1.0, 1.0, 0.0])
+    rows = systematic_sample(np.asarray([1.0, 1.0, 0.0]), rng=rng)
+    np.testing.assert_array_equal(rows, [0, 1])
 
 
 def test_systematic_draw_keeps_each_rows_inclusion_probability():

@@ -1,0 +1,72 @@
+"""What every reconstruction guarantees, whatever the method: a BRDF (never negative) that a
+MERL file stores whole, the measurement's provenance, and clear errors on empty input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from core import corpus, lincomb, merl, metrics, plans
+from core.brdf import TabulatedBrdf
+from core.cwb import from_domain, to_domain
+from core.errors import ConfigError
+from core.grid import Grid
+from core.reconstruct import METHODS, reconstruct, sample
+
+SMALL = Grid(16, 16, 32)
+
+
+@pytest.fixture(scope="module")
+def corpora(tmp_path_factory):
+    """The synthetic corpus, and the same without two of its materials (held out)."""
+    root = tmp_path_factory.mktemp("c")
+    whole = corpus.build("synthetic:12", root / "whole", grid=SMALL)
+    held = [whole.names[5], whole.names[8]]
+    return whole, corpus.build("synthetic:12", root / "rest", grid=SMALL, exclude=held)
+
+
+def test_reconstructions_are_clipped_at_zero_and_survive_a_merl_file(corpora, tmp_path):
+    whole, rest = corpora
+    plan = lincomb.build_plan(rest, 200, model="tables-squared", rng=np.random.default_rng(0))
+    truth = whole.brdf(5)
+    measured = sample(truth, plan)
+    raw = METHODS["lincomb"](measured, plan=plan, corpus=rest)
+    est = reconstruct("lincomb", measured, plan=plan, corpus=rest)
+    valid = SMALL.valid
+    negative = int(np.count_nonzero(valid & (raw.values < 0)))
+    assert negative > 0  # a held-out material makes the combination dip below 0 somewhere
+    assert est.meta["negatives_clipped"] == negative
+    assert np.all(est.values[:, valid] >= 0)
+    # Clipping can only bring a non-negative truth closer.
+    assert metrics.relative_rms(est, truth) <= metrics.relative_rms(raw, truth)
+    back = merl.load(merl.save(est, tmp_path / "e.binary"))
+    assert np.all(np.isfinite(back.values[:, valid]))  # no bin turned into "unmeasured"
+    assert est.meta["plan"] == plan.name  # the measurement's provenance is kept
+
+
+def test_cosine_and_log_domains_leave_no_hole_at_valid_bins():
+    grid = Grid()  # MERL: 45 valid bins have cos θi·cos θo = 0 at their tabulation position
+    ones = np.ones((3, *grid.shape), np.float32)
+    for domain in ("cosine", "log"):
+        back = from_domain(to_domain(ones, grid, domain), grid, domain)
+        assert np.all(np.isfinite(back[:, grid.valid])), domain
+        np.testing.assert_allclose(back[:, grid.valid], 1.0, rtol=1e-5)
+        assert np.all(np.isnan(back[:, ~grid.valid]))
+
+
+def test_pullpush_refuses_empty_channels_instead_of_inventing_them():
+    rng = np.random.default_rng(3)
+    values = np.where(SMALL.valid, rng.uniform(0.1, 1.0, (3, *SMALL.shape)), np.nan)
+    keep = rng.random(SMALL.shape) < 0.2
+    measured = np.where(keep, values, np.nan)
+    measured[2] = np.nan
+    with pytest.raises(ConfigError, match="nothing measured in channel B"):
+        reconstruct("pullpush", TabulatedBrdf(measured, name="m"))
+    with pytest.raises(ConfigError, match="nothing measured"):
+        reconstruct("pullpush", TabulatedBrdf(np.full_like(values, np.nan), name="m"))
+
+
+def test_sampling_noise_must_not_be_negative():
+    truth = TabulatedBrdf(np.where(SMALL.valid, 0.5, np.nan) * np.ones((3, 1, 1, 1)), name="t")
+    with pytest.raises(ConfigError, match="noise"):
+        sample(truth, plans.dense(SMALL), noise=-0.5, rng=np.random.default_rng(0))
