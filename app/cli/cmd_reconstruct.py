@@ -13,12 +13,12 @@ import time
 import numpy as np
 
 from core import corpus as corpora
-from core import merl
+from core import merl, plans
 from core.errors import ConfigError
 from core.reconstruct import METHODS, load_methods, reconstruct
 from core.session import Session, measured_table
 
-from ..scan_runner import resolve_plan
+from ..scan_runner import DENSE, resolve_plan
 
 
 def register(sub):
@@ -41,7 +41,13 @@ def register(sub):
 
 def run(args, out) -> dict:
     session = Session.open(args.session)
-    plan = session.plan if args.plan is None else resolve_plan(args.plan, folder=args.plans)
+    # The built-in dense plan is made on the session's grid; a plan file brings its own.
+    dense = args.plan == DENSE and not (plans.plan_folder(args.plans) / f"{DENSE}.npz").is_file()
+    plan = (
+        session.plan
+        if args.plan is None
+        else resolve_plan(args.plan, folder=args.plans, grid=session.grid if dense else None)
+    )
     if plan.grid != session.grid:
         raise ConfigError(
             f"plan {plan.name} is on a {plan.grid} grid, the session on {session.grid}"

@@ -75,6 +75,13 @@ def test_scan_writes_the_session_and_reconstruct_reads_it(
     ratio = got / want
     assert np.all((ratio > 1 / BIN_FACTOR) & (ratio < BIN_FACTOR)), ratio.min()
     assert abs(np.median(ratio) - 1) < 0.1
+    # The built-in dense plan is taken on the session's grid (it used to be MERL's).
+    code, res, err = run_json(
+        capsys,
+        ["reconstruct", str(scanned), "--method", "pullpush", "--plan", "dense", "--out", str(out)],
+    )
+    assert code == 0, err
+    np.testing.assert_array_equal(merl.load(out).values, rec.values)
 
 
 def test_json_summary_of_a_scan(tiny_plan, tmp_path, capsys):
