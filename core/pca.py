@@ -306,12 +306,16 @@ def pca_method(
     """
     check_corpus(corpus, plan, measured.grid)
     pm = plan.meta if plan is not None else {}
-    b = basis(
-        corpus,
-        mapping=mapping or pm.get("mapping", "njr"),
-        eps=float(eps if eps is not None else pm.get("eps", EPS)),
-    )
-    k = min(int(k or pm.get("k") or b.sigma.size), b.sigma.size)
+    if k is not None and k < 1:
+        raise ConfigError(f"k is a number of components ≥ 1, not {k}")
+    if not eta >= 0:
+        raise ConfigError(f"eta is a noise variance ≥ 0, not {eta}")
+    plan_mapping = pm.get("mapping", "njr")
+    mapping = mapping or plan_mapping
+    if eps is None:  # the plan's ε belongs to the plan's mapping
+        eps = pm.get("eps", EPS) if mapping == plan_mapping else EPS
+    b = basis(corpus, mapping=mapping, eps=float(eps))
+    k = min(int(k if k is not None else (pm.get("k") or b.sigma.size)), b.sigma.size)
     flat = measured.values.reshape(-1)
     rows = plan_rows(plan) if plan is not None else b.rows
     rows = rows[np.isfinite(flat[rows])]

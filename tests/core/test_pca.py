@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from core import corpus, metrics, pca, plans
+from core.errors import ConfigError
 from core.grid import Grid
 from core.models.library import synthetic_materials
 from core.reconstruct import reconstruct, sample
@@ -83,3 +84,16 @@ def test_plan_round_trip(small_corpus, rng, tmp_path):
     b = pca.pca_method(sample(truth, back), plan=back, corpus=small_corpus)
     np.testing.assert_array_equal(a.values, b.values)
     assert a.meta["k"] == 8
+
+
+def test_options_override_the_plans_and_bad_ones_are_config_errors(small_corpus, rng):
+    plan = pca.build_plan(small_corpus, 12, k=8, mapping="log1p", rng=rng)
+    m = sample(small_corpus.brdf(1), plan)
+    # Another mapping than the plan's takes its own ε (the default), not the plan's (1).
+    njr = pca.pca_method(m, plan=plan, corpus=small_corpus, mapping="njr")
+    ref = pca.pca_method(m, corpus=small_corpus, mapping="njr", eps=pca.EPS, k=8)
+    np.testing.assert_array_equal(njr.values, ref.values)
+    with pytest.raises(ConfigError, match="k is a number of components"):
+        pca.pca_method(m, plan=plan, corpus=small_corpus, k=0)
+    with pytest.raises(ConfigError, match="eta"):
+        pca.pca_method(m, plan=plan, corpus=small_corpus, eta=-1.0)
