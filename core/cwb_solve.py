@@ -450,6 +450,8 @@ def cwb_method(
     if not 0.0 <= prior_weight <= 1.0:
         raise ConfigError(f"prior_weight must be in [0, 1], got {prior_weight}")
     rows, indices, n, domain = _plan_parts(plan)
+    if low_levels == "collapse" and n < 16:
+        raise ConfigError(f"low_levels collapse reads a 16³ collapse; this grid's cube is {n}³")
     grid = measured.grid
     if grid != plan.grid:
         raise ConfigError(f"plan {plan.name} is on a {plan.grid} grid, the data on {grid}")

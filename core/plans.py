@@ -127,6 +127,8 @@ class Plan:
 def load(path: str | os.PathLike) -> Plan:
     """Read a plan file; a FormatError names the file and what is wrong."""
     path = Path(path)
+    if path.is_dir():
+        raise FormatError(f"{path}: a folder, not a plan file")
     if not path.is_file():
         raise FormatError(f"{path}: no such plan file")
     if not zipfile.is_zipfile(path):

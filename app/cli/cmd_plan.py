@@ -7,6 +7,7 @@ import argparse
 import numpy as np
 
 from core import plans
+from core.errors import FormatError
 
 
 def register(sub):
@@ -32,16 +33,21 @@ def register(sub):
 
 def run_list(args, out) -> dict:
     folder = plans.plan_folder(getattr(args, "plans", None))
-    found = []
+    found, unreadable = [], []
     for path in plans.list_plans(folder):
-        p = plans.load(path)
+        try:
+            p = plans.load(path)
+        except FormatError as err:  # one broken file does not hide the others
+            unreadable.append({"file": str(path), "error": str(err)})
+            out.say(f"{path.stem:16s} unreadable: {err}")
+            continue
         found.append({**p.summary(), "file": str(path)})
         out.say(f"{p.name:16s} {p.method:8s} {p.n_samples:>9,} samples  {path}")
-    if not found:
+    if not found and not unreadable:
         out.say(
             f"no plans in {folder} (make some with: brdflab analyze --corpus DIR --out {folder})"
         )
-    return {"folder": str(folder), "plans": found}
+    return {"folder": str(folder), "plans": found, "unreadable": unreadable}
 
 
 def run_show(args, out) -> dict:

@@ -32,6 +32,15 @@ def test_analyze_writes_a_cwb_plan_that_evaluate_uses(small_corpus, tmp_path, ca
     assert res["cwb"]["method"] == "cwb" and res["cwb"]["bins"] > 0
     code, listing, _ = run_json(capsys, ["plan", "list"])
     assert code == 0 and [p["name"] for p in listing["plans"]] == ["cwb"]
+    # A broken file beside it is named, and does not hide the others.
+    (plans_dir / "broken.npz").write_bytes((plans_dir / "cwb.npz").read_bytes()[:100])
+    code, listing, _ = run_json(capsys, ["plan", "list"])
+    assert code == 0 and [p["name"] for p in listing["plans"]] == ["cwb"]
+    assert [u["file"] for u in listing["unreadable"]] == [str(plans_dir / "broken.npz")]
+    assert "not a plan file" in listing["unreadable"][0]["error"]
+    (plans_dir / "broken.npz").unlink()
+    code, _, err = run_json(capsys, ["plan", "show", str(plans_dir)])
+    assert code == 2 and "a folder, not a plan file" in err
     code, shown, _ = run_json(capsys, ["plan", "show", "cwb"])
     assert code == 0 and sum(shown["bins_per_theta_h"]) == shown["bins"]
 

@@ -10,6 +10,7 @@ from core import cwb_solve, plans
 from core.brdf import TabulatedBrdf
 from core.cwb import analyze, residual_energy, residual_mean, residual_stats
 from core.errors import ConfigError
+from core.grid import Grid
 from core.reconstruct import reconstruct, sample
 from core.wavelets import ihaar3
 
@@ -107,6 +108,15 @@ def test_missing_plan_bins_and_wrong_plans_are_clear_errors(analysis, small_grid
         reconstruct("cwb", measured)
     with pytest.raises(ConfigError, match="unknown method"):
         reconstruct("nope", measured)
+
+
+def test_the_papers_collapse_needs_a_cube_of_16_and_says_so(rng):
+    tiny = Grid(4, 4, 8)  # an 8³ cube: a 16³ collapse has no cells to read
+    plan = cwb_solve.build_plan(analyze(list(_corpus(tiny, rng)), tiny, precision=0.03))
+    measured = sample(TabulatedBrdf(next(_corpus(tiny, rng))[1]), plan)
+    assert np.all(np.isfinite(reconstruct("cwb", measured, plan=plan).values[:, tiny.valid]))
+    with pytest.raises(ConfigError, match="16³ collapse; this grid's cube is 8³"):
+        reconstruct("cwb", measured, plan=plan, low_levels="collapse")
 
 
 @pytest.fixture
