@@ -44,6 +44,7 @@ from core.calibrate import (
 from core.calibration import RigCalibration
 from core.errors import BrdflabError, ConfigError
 from core.grid import Grid
+from core.models.registry import parse_spec
 from core.plans import Plan
 from core.scan import AUTO, Event, ScanDevices, check_exposures, scan
 from core.scan_planner import ScanSchedule, Timing, plan_scan
@@ -78,7 +79,11 @@ class PlanMismatchError(ConfigError):
 
 
 def resolve_plan(
-    spec: str | Path | Plan, *, folder: str | Path | None = None, grid: Grid | None = None
+    spec: str | Path | Plan,
+    *,
+    folder: str | Path | None = None,
+    grid: Grid | None = None,
+    dense_grid: Grid | None = None,
 ) -> Plan:
     """A ``--plan`` argument as a :class:`Plan`.
 
@@ -92,6 +97,9 @@ def resolve_plan(
     grid : Grid, keyword-only
         Grid of the built-in dense plan (default MERL's); an error with any other plan,
         whose file fixes its grid.
+    dense_grid : Grid, keyword-only
+        Grid of the built-in dense plan when no ``grid`` is given (the data's, for commands
+        that have data); ignored for plan files.
     """
     if isinstance(spec, Plan):
         return spec
@@ -100,7 +108,7 @@ def resolve_plan(
     except ConfigError:
         if str(spec) != DENSE:
             raise
-        return plans_mod.dense(grid or Grid())
+        return plans_mod.dense(grid or dense_grid or Grid())
     if grid is not None:
         raise ConfigError(f"--grid goes only with the built-in dense plan, not with {path}")
     return plans_mod.load(path)
@@ -514,6 +522,10 @@ def _with_material(config: RigConfig, material: str) -> RigConfig:
             f"--material sets the simulated camera's sample; rig {config.name}'s camera is "
             f"{camera.driver!r}"
         )
+    try:  # named here, not later as the rig file's camera.material
+        parse_spec(material)
+    except ConfigError as err:
+        raise ConfigError(f"--material {material.strip()!r}: {err}") from None
     return config.with_settings("camera", material=material.strip())
 
 

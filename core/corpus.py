@@ -417,13 +417,24 @@ def build(
         if n not in plan.origins:
             close = difflib.get_close_matches(n, plan.names, n=3)
             hint = f" (did you mean {', '.join(close)}?)" if close else ""
-            raise ConfigError(f"--exclude {n!r}: source {src} has no such material{hint}")
+            raise ConfigError(f"cannot leave out {n!r}: source {src} has no such material{hint}")
     names = [n for n in plan.names if n not in set(excluded)]
     if not names:
         raise ConfigError(f"source {src}: every material is excluded, nothing to build")
     if out_dir.exists() and not out_dir.is_dir():
         raise ConfigError(f"{out_dir}: exists and is not a folder")
+    created = not out_dir.exists()
     out_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        return _write(src, out_dir, plan, names, excluded, grid, progress)
+    except BaseException:
+        if created and not any(out_dir.iterdir()):
+            out_dir.rmdir()  # a failed first build leaves no empty folder behind
+        raise
+
+
+def _write(src, out_dir: Path, plan, names, excluded, grid: Grid, progress) -> Corpus:
+    """:func:`build`'s writing part, into an existing folder."""
     _remove_stale_temporaries(out_dir)
 
     token = f"{os.getpid()}-{secrets.token_hex(4)}"

@@ -375,7 +375,9 @@ def _plan_parts(plan: Plan) -> tuple[CwbRows, np.ndarray, int, str]:
         rows = CwbRows(plan.data["row_level"], plan.data["row_pos"], plan.data["row_measured"])
         return rows, plan.data["cwb_indices"], int(plan.data["cube_side"][0]), plan.meta["domain"]
     except KeyError as err:
-        raise ConfigError(f"plan {plan.name} is not a CWB plan (no {err.args[0]})") from None
+        raise ConfigError(
+            f"plan {plan.name} is a {plan.method} plan, not a CWB plan (no {err.args[0]})"
+        ) from None
 
 
 def collapse_low_levels(
@@ -457,10 +459,13 @@ def cwb_method(
         raise ConfigError(f"plan {plan.name} is on a {plan.grid} grid, the data on {grid}")
     meas = rows.pos[rows.measured]
     mapped = to_domain(measured.values, grid, domain)[:, meas[:, 0], meas[:, 1], meas[:, 2]]
-    finite = np.all(np.isfinite(measured.values[:, meas[:, 0], meas[:, 1], meas[:, 2]]))
-    if not finite:
-        missing = int(np.sum(~np.isfinite(measured.values[:, meas[:, 0], meas[:, 1], meas[:, 2]])))
-        raise ConfigError(f"the cwb solve needs every plan bin measured; {missing} values missing")
+    at = measured.values[:, meas[:, 0], meas[:, 1], meas[:, 2]]
+    if not np.all(np.isfinite(at)):
+        short = int(np.sum(~np.all(np.isfinite(at), axis=0)))
+        raise ConfigError(
+            f"the cwb solve needs every plan bin measured in R, G and B; {short:,} of "
+            f"{meas.shape[0]:,} are not (pullpush, lincomb and pca take what was measured)"
+        )
     H = design_matrix(rows, indices, n).tocsc()
     lu = spla.splu(H)
     out = np.empty((3, *grid.shape))

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import base64
 import datetime as _dt
+import hashlib
 import html
 import math
 import os
@@ -140,9 +141,23 @@ def _phi_tag(deg: float) -> str:
 # -- EXR ----------------------------------------------------------------------------------------
 
 
+def provenance_path(reconstruction: str | os.PathLike) -> Path:
+    """Where ``brdflab reconstruct`` notes what made a reconstruction: beside it, ``.json``."""
+    return Path(reconstruction).with_suffix(".json")
+
+
+def file_sha256(path: str | os.PathLike) -> str:
+    """SHA-256 of a file's bytes, hex."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
 def _provenance(table: TabulatedBrdf) -> dict[str, Any]:
     """JSON-able provenance from the table's meta (only plain strings and numbers)."""
-    keep = ("source", "session", "method", "plan")
+    keep = ("source", "session", "method", "plan", "corpus")
     out = {}
     for k in keep:
         v = table.meta.get(k)

@@ -565,6 +565,28 @@ def _mixed(score: np.ndarray, mix: float) -> np.ndarray:
     return p / p.sum()
 
 
+def check_plan_size(corpus: Any, n: int, *, model: str, prior: str = "corpus") -> None:
+    """Raise ConfigError unless a plan of ``n`` rows of ``model`` can be drawn from ``corpus``:
+    1 to 3 × the grid's valid bins, at least one row per material for the materials model, and
+    two materials or more for a learned prior (each is fitted from the others)."""
+    rows_there = 3 * int(np.count_nonzero(corpus.grid.valid))
+    if not 0 < n <= rows_there:
+        raise ConfigError(
+            f"a lincomb plan needs 1 to {rows_there:,} rows (3 channels × the grid's valid "
+            f"bins), not {n:,}"
+        )
+    if model == "materials" and n < len(corpus):
+        raise ConfigError(
+            f"the materials model needs at least one row per corpus material ({len(corpus)}), "
+            f"not {n}"
+        )
+    if model in TABLE_MODELS and prior == "corpus" and len(corpus) < 2:
+        raise ConfigError(
+            "the learned prior fits each corpus material from the others: it needs 2 materials "
+            f"or more, this corpus has {len(corpus)}"
+        )
+
+
 def build_plan(
     corpus: Any,
     n: int = 800,
@@ -681,17 +703,7 @@ def build_plan(
     if model in TABLE_MODELS and swaps:
         raise ConfigError("swaps apply to the materials model only")
     grid = corpus.grid
-    rows_there = 3 * int(np.count_nonzero(grid.valid))
-    if not 0 < n <= rows_there:
-        raise ConfigError(
-            f"a lincomb plan needs 1 to {rows_there:,} rows (3 channels × the grid's valid "
-            f"bins), not {n:,}"
-        )
-    if model == "materials" and n < len(corpus):
-        raise ConfigError(
-            f"the materials model needs at least one row per corpus material ({len(corpus)}), "
-            f"not {n}"
-        )
+    check_plan_size(corpus, n, model=model, prior=prior)
     if mix is None:
         mix = 0.9 if sampling == "leverage" else 0.5
     if sampling == "leverage":
@@ -725,6 +737,7 @@ def build_plan(
         ridge = LOO if model in TABLE_MODELS else 0.0
     meta: dict[str, Any] = {
         "corpus": corpus.identity,
+        "corpus_identity": corpus.identity,  # the key CWB plans keep it under too
         "corpus_names": list(corpus.names),
         "n": int(n),
         "model": model,
@@ -840,9 +853,16 @@ def _row_weights(
 def check_corpus(corpus: Any, plan: Plan | None, grid: Any) -> None:
     """Raise ConfigError if there is no corpus, or it is not the plan's or on ``grid``."""
     if corpus is None:
-        raise ConfigError("this method needs a corpus (build one with corpus build)")
+        made = (
+            f" (the plan was made from {plan.meta['corpus']})"
+            if plan and "/" in str(plan.meta.get("corpus", ""))
+            else ""
+        )
+        raise ConfigError(
+            f"this method needs a corpus: --corpus DIR{made}; brdflab corpus build makes one"
+        )
     if corpus.grid != grid:
-        raise ConfigError(f"corpus on {corpus.grid}, the scan on {grid}")
+        raise ConfigError(f"the corpus is on a {corpus.grid} grid, the measurement on {grid}")
     if plan is None:
         return
     # Lincomb and PCA plans keep the identity under "corpus"; `brdflab analyze`'s CWB plans keep

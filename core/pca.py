@@ -253,6 +253,7 @@ def build_plan(
     bins = b.rows[cand[picked]] % size
     meta = {
         "corpus": corpus.identity,
+        "corpus_identity": corpus.identity,  # the key CWB plans keep it under too
         "corpus_names": list(corpus.names),
         "n": int(n),
         "k": int(k),

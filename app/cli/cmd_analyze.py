@@ -10,6 +10,7 @@ import numpy as np
 from core import corpus as corpora
 from core import cwb_solve, lincomb
 from core.cwb import DOMAINS, analyze, residual_mean
+from core.errors import ConfigError
 from core.metrics import OBJECTIVES
 
 
@@ -55,7 +56,15 @@ def register(sub):
 
 def run(args, out) -> dict:
     c = corpora.load(args.corpus)
+    if args.lincomb_n < 0:
+        raise ConfigError(
+            f"--lincomb-n is a number of rows ≥ 0 (0: no lincomb plan), not {args.lincomb_n}"
+        )
+    if args.lincomb_n > 0:  # before anything is written
+        lincomb.check_plan_size(c, args.lincomb_n, model=args.lincomb_model)
     dest = Path(args.out)
+    if dest.exists() and not dest.is_dir():
+        raise ConfigError(f"--out {dest} exists and is not a folder")
     dest.mkdir(parents=True, exist_ok=True)
     started = time.monotonic()
 
@@ -67,7 +76,11 @@ def run(args, out) -> dict:
         materials, c.grid, precision=args.precision, domain=args.domain, progress=progress
     )
     t_analysis = time.monotonic() - started
-    ident = {"corpus": str(c.path), "corpus_identity": c.identity, "materials": len(c)}
+    ident = {
+        "corpus": str(Path(c.path).resolve()),
+        "corpus_identity": c.identity,
+        "materials": len(c),
+    }
     prior = None
     if args.cwb_outside == "prior":
         materials = ((name, c.values[i]) for i, name in enumerate(c.names))

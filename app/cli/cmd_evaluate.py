@@ -6,9 +6,11 @@ import time
 
 import numpy as np
 
-from core import corpus as corpora
-from core import merl, metrics, plans
+from core import merl, metrics
 from core.reconstruct import METHODS, load_methods, reconstruct, sample
+
+from ..scan_runner import resolve_plan
+from . import corpus_arg
 
 
 def register(sub):
@@ -33,8 +35,8 @@ def register(sub):
 
 def run(args, out) -> dict:
     truth = merl.load(args.truth)
-    plan = plans.load(plans.resolve(args.plan, folder=args.plans))
-    c = corpora.load(args.corpus) if args.corpus else None
+    plan = resolve_plan(args.plan, folder=args.plans, dense_grid=truth.grid)
+    c = corpus_arg.load_for(args.method, args.corpus, plan)
     measured = sample(truth, plan, noise=args.noise, rng=np.random.default_rng(args.seed))
     started = time.perf_counter()
     estimate = reconstruct(args.method, measured, plan=plan, corpus=c)

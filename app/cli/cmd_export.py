@@ -14,7 +14,8 @@ from pathlib import Path
 
 from core import export, merl
 from core.brdf import TabulatedBrdf
-from core.errors import BrdflabError, ConfigError
+from core.errors import BrdflabError, ConfigError, FormatError
+from core.jsonfile import read_json_object
 from core.reconstruct import METHODS, load_methods
 from core.session import Session, measured_table
 
@@ -93,6 +94,16 @@ def session_table(session: Session, *, method: str | None = None) -> tuple[Tabul
     table = merl.load(path)
     # Keep the file body (byte-identical export); name it for the material, not the file.
     meta = {**table.meta, "method": path.stem, "session": str(session.folder)}
+    made = export.provenance_path(path)
+    if made.is_file():  # written by brdflab reconstruct: the plan and corpus it used
+        try:
+            info = read_json_object(made, what="a reconstruction's provenance")
+        except FormatError as err:
+            info = {"plan": f"unknown ({err})"}
+        else:
+            if info.get("sha256") != export.file_sha256(path):
+                info = {}  # about an earlier file of that name
+        meta.update({k: info[k] for k in ("plan", "corpus") if isinstance(info.get(k), str)})
     return dataclasses.replace(table, name=material, meta=meta), f"reconstruction {path.stem}"
 
 

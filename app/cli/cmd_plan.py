@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 import numpy as np
 
 from core import plans
-from core.errors import FormatError
+from core.errors import ConfigError, FormatError
+from core.grid import Grid
+
+from ..scan_runner import DENSE
 
 
 def register(sub):
@@ -32,7 +36,12 @@ def register(sub):
 
 
 def run_list(args, out) -> dict:
-    folder = plans.plan_folder(getattr(args, "plans", None))
+    given = getattr(args, "plans", None)
+    folder = plans.plan_folder(given)
+    if given is not None and not folder.is_dir():
+        raise ConfigError(
+            f"--plans {folder}: " + ("not a folder" if folder.exists() else "no such folder")
+        )
     found, unreadable = [], []
     for path in plans.list_plans(folder):
         try:
@@ -51,8 +60,13 @@ def run_list(args, out) -> dict:
 
 
 def run_show(args, out) -> dict:
-    path = plans.resolve(args.plan, folder=args.plans)
-    p = plans.load(path)
+    try:
+        path: Path | str = plans.resolve(args.plan, folder=args.plans)
+        p = plans.load(path)
+    except ConfigError:
+        if args.plan != DENSE:
+            raise
+        path, p = "(built in: every valid bin of the MERL grid)", plans.dense(Grid())
     i_th, _, _ = p.grid.unravel(p.bins)
     th_edges = np.degrees(p.grid.theta_h_edges())
     per_th = np.bincount(i_th, minlength=p.grid.n_th)

@@ -8,17 +8,20 @@ The result goes to ``--out`` and into the session's ``reconstructions/`` folder.
 
 from __future__ import annotations
 
+import json
 import time
+from pathlib import Path
 
 import numpy as np
 
-from core import corpus as corpora
-from core import merl, plans
+from core import export, merl
+from core.atomic import atomic_write
 from core.errors import ConfigError
 from core.reconstruct import METHODS, load_methods, reconstruct
 from core.session import Session, measured_table
 
-from ..scan_runner import DENSE, resolve_plan
+from ..scan_runner import resolve_plan
+from . import corpus_arg
 
 
 def register(sub):
@@ -41,12 +44,10 @@ def register(sub):
 
 def run(args, out) -> dict:
     session = Session.open(args.session)
-    # The built-in dense plan is made on the session's grid; a plan file brings its own.
-    dense = args.plan == DENSE and not (plans.plan_folder(args.plans) / f"{DENSE}.npz").is_file()
     plan = (
         session.plan
         if args.plan is None
-        else resolve_plan(args.plan, folder=args.plans, grid=session.grid if dense else None)
+        else resolve_plan(args.plan, folder=args.plans, dense_grid=session.grid)
     )
     if plan.grid != session.grid:
         raise ConfigError(
@@ -56,12 +57,25 @@ def run(args, out) -> dict:
     n_bins = int(np.sum(np.any(np.isfinite(measured.values), axis=0)))
     if n_bins == 0:
         raise ConfigError(f"{session.folder}: no measured bins yet (scan first)")
-    c = corpora.load(args.corpus) if args.corpus else None
+    c = corpus_arg.load_for(args.method, args.corpus, plan)
     started = time.perf_counter()
     estimate = reconstruct(args.method, measured, plan=plan, corpus=c)
     seconds = time.perf_counter() - started
     written = merl.save(estimate, args.out)
     kept = merl.save(estimate, session.reconstruction_path(args.method))
+    # What made it, beside it: export's report names the plan and corpus actually used.
+    made = {
+        "method": args.method,
+        "plan": f"{plan.name} ({plan.method}), {plan.bins.size:,} bins",
+        "corpus": str(Path(c.path).resolve()) if c is not None else None,
+        "corpus_identity": c.identity if c is not None else None,
+        "measured_bins": n_bins,
+        "session_state": session.state,
+        "negatives_clipped": estimate.meta.get("negatives_clipped", 0),
+        "when": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "sha256": export.file_sha256(kept),  # a later file of the same name is not this one
+    }
+    atomic_write(export.provenance_path(kept), (json.dumps(made, indent=1) + "\n").encode())
     if session.state != "finished":
         out.say(f"note: the session is {session.state}; this uses the bins measured so far")
     out.say(

@@ -238,7 +238,7 @@ def test_corpus_build_synthetic_and_default_json_placement(capsys, tmp_path):
                 "--out",
                 "{tmp}/c",
             ],
-            "--exclude 'nope'",
+            "cannot leave out 'nope'",
         ),
         (["corpus", "build", "--source", "bogus", "--out", "{tmp}/c"], "source 'bogus'"),
     ],

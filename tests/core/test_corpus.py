@@ -138,7 +138,7 @@ def test_summary_is_json_able(nbrdf_corpus):
 
 
 def test_exclude_unknown_name_is_an_error_naming_it(nbrdf_zip, tmp_path):
-    with pytest.raises(ConfigError, match=r"--exclude 'gold-pant'.*did you mean gold-paint"):
+    with pytest.raises(ConfigError, match=r"cannot leave out 'gold-pant'.*did you mean gold-paint"):
         corpus.build(
             f"nbrdf:{nbrdf_zip}", tmp_path / "c", exclude=["chrome", "gold-pant"], grid=TINY
         )
@@ -265,12 +265,16 @@ def test_failure_midway_leaves_no_corpus_and_no_temporaries(nbrdf_zip, tmp_path,
 
     def flaky(*args, **kwargs):
         count["n"] += 1
-        if count["n"] == 3:
+        if count["n"] % 3 == 0:
             raise RuntimeError("power cut")
         return real(*args, **kwargs)
 
     monkeypatch.setattr(nbrdf, "decode_values", flaky)
     out = tmp_path / "c"
+    with pytest.raises(RuntimeError, match="power cut"):
+        corpus.build(f"nbrdf:{nbrdf_zip}", out, grid=TINY)
+    assert not out.exists()  # the build made the folder, and takes it away again
+    out.mkdir()  # a folder that was there stays, empty
     with pytest.raises(RuntimeError, match="power cut"):
         corpus.build(f"nbrdf:{nbrdf_zip}", out, grid=TINY)
     assert out.is_dir() and os.listdir(out) == []

@@ -128,9 +128,13 @@ def test_without_a_plan_fits_every_measured_row(small_corpus, rng):
 
 def test_corpus_mismatch_and_bad_options_are_config_errors(small_corpus, rng):
     plan = lincomb.build_plan(small_corpus, 20, model="materials", pool=2000, rng=rng)
-    plan.meta["corpus"] = "0" * 64
     truth = small_corpus.brdf(0)
-    with pytest.raises(ConfigError, match="made from corpus"):
+    plan.meta["corpus_identity"] = "0" * 64
+    with pytest.raises(ConfigError, match="made from corpus 000000000000"):
+        lincomb.lincomb_method(sample(truth, plan), plan=plan, corpus=small_corpus)
+    del plan.meta["corpus_identity"]  # a plan from before that key: the identity is "corpus"
+    plan.meta["corpus"] = "1" * 64
+    with pytest.raises(ConfigError, match="made from corpus 111111111111"):
         lincomb.lincomb_method(sample(truth, plan), plan=plan, corpus=small_corpus)
     with pytest.raises(ConfigError, match="needs a corpus"):
         lincomb.lincomb_method(truth, corpus=None)

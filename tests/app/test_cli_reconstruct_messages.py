@@ -1,0 +1,137 @@
+"""The reconstruction commands' provenance and their one-line errors (a review's findings):
+export names the plan and corpus a reconstruction used; options are checked before anything
+is written; the messages name what the user typed."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from app.cli.main import main
+from core import corpus, export, plans
+from core.errors import FormatError
+from core.grid import Grid
+
+from . import sim_plan
+from .cli_run import run_json, scan_args
+
+GRID = sim_plan.GRID
+
+
+@pytest.fixture(scope="module")
+def corpus_dir(tmp_path_factory):
+    d = tmp_path_factory.mktemp("corpus") / "c"
+    corpus.build("synthetic:12", d, grid=GRID)
+    return d
+
+
+@pytest.fixture(scope="module")
+def scanned(tmp_path_factory):
+    root = tmp_path_factory.mktemp("scan")
+    plan = sim_plan.tiny_plan().save(root / "tiny.npz")
+    assert main(scan_args(plan, root / "s")) == 0
+    return root / "s"
+
+
+def one_line(code, err, *needles):
+    assert code == 2 and err.count("\n") == 1, err
+    for n in needles:
+        assert n in err, (n, err)
+
+
+def test_export_names_the_plan_and_corpus_the_reconstruction_used(
+    scanned, corpus_dir, tmp_path, capsys
+):
+    other = plans.dense(GRID, name="everything").save(tmp_path / "everything.npz")
+    code, _, err = run_json(
+        capsys,
+        ["reconstruct", str(scanned), "--method", "lincomb", "--plan", str(other),
+         "--corpus", str(corpus_dir), "--out", str(tmp_path / "r.binary")],
+    )  # fmt: skip
+    assert code == 0, err
+    kept = scanned / "reconstructions" / "lincomb.binary"
+    made = export.provenance_path(kept)
+    assert made.is_file()
+    code, _, err = run_json(capsys, ["export", str(scanned), "--out", str(tmp_path / "e")])
+    assert code == 0, err
+    page = next((tmp_path / "e").glob("*-report.html")).read_text()
+    assert "everything (dense)" in page and str(corpus_dir.resolve()) in page
+    # A later file of the same name (here: written by other means) is not described by it.
+    kept.write_bytes((tmp_path / "r.binary").read_bytes()[:-4] + b"\0\0\0\0")
+    code, _, err = run_json(capsys, ["export", str(scanned), "--out", str(tmp_path / "e2")])
+    assert code == 0, err
+    page = next((tmp_path / "e2").glob("*-report.html")).read_text()
+    assert "everything (dense)" not in page
+
+
+def test_analyze_checks_the_lincomb_options_before_writing(corpus_dir, tmp_path, capsys):
+    out = tmp_path / "p"
+    base = ["analyze", "--corpus", str(corpus_dir), "--out", str(out)]
+    code, _, err = run_json(capsys, [*base, "--lincomb-n", "-3"])
+    one_line(code, err, "--lincomb-n", "-3")
+    code, _, err = run_json(capsys, [*base, "--lincomb-n", "5", "--lincomb-model", "materials"])
+    one_line(code, err, "one row per corpus material (12)")
+    code, _, err = run_json(capsys, [*base, "--lincomb-n", "100000"])
+    one_line(code, err, "1 to 18,522 rows")
+    assert not out.exists()  # nothing written, not even the CWB plan
+    (tmp_path / "file").write_text("x")
+    code, _, err = run_json(capsys, [*base[:3], "--out", str(tmp_path / "file")])
+    one_line(code, err, "exists and is not a folder")
+    single = tmp_path / "one"
+    corpus.build("synthetic:1", single, grid=GRID)
+    code, _, err = run_json(capsys, ["analyze", "--corpus", str(single), "--out", str(out)])
+    one_line(code, err, "needs 2 materials or more, this corpus has 1")
+
+
+def test_messages_name_what_was_typed(scanned, corpus_dir, tmp_path, capsys):
+    truth = tmp_path / "t.binary"
+    assert main(["synth", "ggx", "--grid", "16x16x32", "--out", str(truth)]) == 0
+    # The built-in dense plan on the truth's grid, for evaluate and plan show too.
+    code, res, err = run_json(
+        capsys, ["evaluate", "--truth", str(truth), "--plan", "dense", "--method", "pullpush"]
+    )
+    assert code == 0 and res["relative_rms"] < 1e-6, err
+    code, res, err = run_json(capsys, ["plan", "show", "dense"])
+    assert code == 0 and res["bins"] == int(Grid().valid.sum())
+    code, _, err = run_json(
+        capsys, ["evaluate", "--truth", str(truth), "--plan", "dense", "--method", "lincomb"]
+    )
+    one_line(code, err, "--method lincomb needs --corpus DIR")
+    code, _, err = run_json(capsys, ["plan", "list", "--plans", str(tmp_path / "nope")])
+    one_line(code, err, "no such folder")
+    code, _, err = run_json(capsys, ["plan", "list", "--plans", str(truth)])
+    one_line(code, err, "not a folder")
+    code, _, err = run_json(
+        capsys,
+        ["reconstruct", str(tmp_path / "nosession"), "--method", "pullpush",
+         "--out", str(tmp_path / "x.binary")],
+    )  # fmt: skip
+    one_line(code, err, "no such session folder")
+    code, _, err = run_json(
+        capsys,
+        ["reconstruct", str(scanned), "--method", "cwb", "--plan", "dense",
+         "--out", str(tmp_path / "x.binary")],
+    )  # fmt: skip
+    one_line(code, err, "plan dense is a dense plan, not a CWB plan")
+    code, _, err = run_json(
+        capsys,
+        ["scan", "--rig", "sim", "--plan", "dense", "--grid", "8x8x16", "--session",
+         str(tmp_path / "s"), "--instant", "--material", "ggx(rough=0.2)"],
+    )  # fmt: skip
+    one_line(code, err, "--material 'ggx(rough=0.2)': ggx: unknown parameter 'rough'")
+    assert not (tmp_path / "s").exists()
+    code, _, err = run_json(
+        capsys,
+        ["corpus", "build", "--source", "synthetic:4", "--grid", "16x16x32", "--paper-holdout",
+         "--out", str(tmp_path / "c")],
+    )  # fmt: skip
+    one_line(code, err, "cannot leave out 'dark-red-paint'")
+
+
+def test_a_failed_first_corpus_build_leaves_no_folder(tmp_path):
+    src = tmp_path / "merl"
+    src.mkdir()
+    (src / "broken.binary").write_bytes(np.asarray([90, 90, 180], np.int32).tobytes() + b"\0" * 8)
+    with pytest.raises(FormatError, match=r"broken\.binary"):
+        corpus.build(f"merl:{src}", tmp_path / "out", grid=GRID)
+    assert not (tmp_path / "out").exists()
