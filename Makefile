@@ -56,14 +56,16 @@ run-cli: setup
 	else echo "($(SHARED) not found: skipping the MERL material)"; fi
 	@echo "== A measurement on the simulated rig (Modbus turntable, Zaber stage, DNG camera) on a 16x16x32 grid"
 	$(BIN)/brdflab corpus build --source synthetic:12 --grid 16x16x32 --out $(OUT)/corpus
-	$(BIN)/brdflab analyze --corpus $(OUT)/corpus --out $(OUT)/plans --lincomb-n 0
+	$(BIN)/brdflab analyze --corpus $(OUT)/corpus --out $(OUT)/plans --lincomb-n 0 --rig sim
 	rm -rf $(OUT)/session
 	$(BIN)/brdflab scan --rig sim --plan $(OUT)/plans/cwb.npz --session $(OUT)/session --instant \
 	  --material "ggx(roughness=0.2,fresnel=gold)"
-	$(BIN)/brdflab reconstruct $(OUT)/session --method pullpush --out $(OUT)/scanned.binary
+	@echo "== The paper's CWB solve, over the bins the rig reaches; pull-push fills the whole table"
+	$(BIN)/brdflab reconstruct $(OUT)/session --method cwb --out $(OUT)/scanned.binary
+	$(BIN)/brdflab reconstruct $(OUT)/session --method pullpush --out $(OUT)/scanned-pullpush.binary
 	$(BIN)/brdflab synth ggx --param roughness=0.2 --param fresnel=gold --grid 16x16x32 --out $(OUT)/scanned-truth.binary
 	$(BIN)/brdflab compare $(OUT)/scanned.binary $(OUT)/scanned-truth.binary
-	$(BIN)/brdflab render $(OUT)/scanned.binary --view sphere --out $(OUT)/scanned-sphere.png
+	$(BIN)/brdflab render $(OUT)/scanned-pullpush.binary --view sphere --out $(OUT)/scanned-sphere.png
 	@echo "Results in $(OUT)/ (the GUI: make run on a machine with a screen, or $(BIN)/brdflab gui --rig sim)"
 
 lint: setup

@@ -333,7 +333,9 @@ def build_plan(
 ) -> Plan:
     """A CWB plan: the measured rows' bins, plus what the solve needs in ``plan.data``.
 
-    ``measurable`` restricts the measured rows to the bins a rig reaches, and ``score``
+    ``measurable`` restricts the measured rows to the bins a rig reaches
+    (``core.scan_planner.reach``; analyse tables zeroed outside it), and the reconstruction
+    to those bins (NaN elsewhere; ``data["reach_bins"]``); ``score``
     (:func:`core.cwb.residual_energy`) places them where the corpus says a box is best read
     off one bin; without it, at box centres (:func:`select_rows`). ``prior``
     (:func:`core.cwb.residual_mean`, shape ``grid.shape``, analysis domain, per unit table
@@ -351,6 +353,9 @@ def build_plan(
         "row_pos": rows.pos,
         "row_measured": rows.measured,
     }
+    if measurable is not None:  # what the solve reconstructs; the rest has no value
+        reach = np.asarray(measurable, dtype=bool) & cwb.grid.valid
+        data["reach_bins"] = np.flatnonzero(reach).astype(np.int32)
     if prior is not None:
         prior = np.asarray(prior, dtype=np.float32)
         if prior.shape != cwb.grid.shape or not np.all(np.isfinite(prior)):
@@ -500,4 +505,9 @@ def cwb_method(
     meta = {"low_levels": low_levels, "outside": "prior" if prior is not None else "zero"}
     if prior is not None:
         meta["prior_weight"] = prior_weight
+    if "reach_bins" in plan.data:  # the analysis saw 0 beyond the rig's reach: no value there
+        beyond = np.ones(grid.size, dtype=bool)
+        beyond[np.asarray(plan.data["reach_bins"], dtype=np.int64)] = False
+        values = np.where(beyond.reshape(grid.shape), np.nan, values)
+        meta["reach_bins"] = int(np.asarray(plan.data["reach_bins"]).size)
     return TabulatedBrdf(values, name=measured.name, meta=meta)

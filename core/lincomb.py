@@ -607,6 +607,7 @@ def build_plan(
     candidates: int = 64,
     screen: int = 1024,
     pool: int | None = None,
+    reach: np.ndarray | None = None,
     rng: np.random.Generator,
     progress: Progress | None = None,
     name: str = "lincomb-800",
@@ -670,6 +671,9 @@ def build_plan(
     pool : int or None, keyword-only
         Candidate rows drawn before choosing ``n`` of them at random or by swaps; None draws
         the ``n`` rows directly (no swaps) or :data:`SWAP_POOL` candidates (swaps).
+    reach : ndarray of bool, shape ``corpus.grid.shape``, or None, keyword-only
+        Bins a rig measures (``core.scan_planner.reach``): rows are drawn there only, and the
+        fit still reconstructs the whole table. ``meta["reach_bins"]`` counts them.
     rng : numpy Generator, keyword-only
     progress : callable(done, total, condition), keyword-only
     name : str, keyword-only
@@ -712,17 +716,24 @@ def build_plan(
         )
     else:
         every, p = row_probabilities(corpus, mix=mix, objective=objective)
+    # Rows never drawn: of weight 0 under the objective (they would be measured and then
+    # ignored), and outside the rig's reach.
     c = objective_weights(grid, objective)
-    if objective != "relative":  # a row of weight 0 would be measured and then ignored
-        p = np.where(c[every % grid.size] > 0, p, 0.0)
-        p = p / p.sum()
+    usable = c[every % grid.size] > 0
+    if reach is not None:
+        reach = np.asarray(reach, dtype=bool)
+        if reach.shape != grid.shape:
+            raise ConfigError(f"the reach mask must be of shape {grid.shape}, not {reach.shape}")
+        usable &= reach.ravel()[every % grid.size]
+    if not usable.all():
+        p = np.where(usable, p, 0.0)
         if n > (left := int(np.count_nonzero(p > 0))):
-            raise ConfigError(
-                f"the {objective} objective leaves {left:,} rows of weight > 0, not {n:,}"
-            )
+            where = "in the rig's reach" if reach is not None else f"of {objective} weight > 0"
+            raise ConfigError(f"a lincomb plan of {n:,} rows: only {left:,} rows lie {where}")
+        p = p / p.sum()
     if pool is None:
         pool = SWAP_POOL if swaps else n
-    k = min(max(pool, n), every.size)
+    k = min(max(pool, n), int(np.count_nonzero(p > 0)))
     if draw == "random":
         pick = rng.choice(every.size, size=k, replace=False, p=p)
         pick = pick[np.argsort(every[pick])]
@@ -747,6 +758,8 @@ def build_plan(
         "draw": draw,
         "ridge": _ridge_option(ridge),
     }
+    if reach is not None:
+        meta["reach_bins"] = int(np.count_nonzero(reach & grid.valid))
     if sampling == "leverage":
         meta["leverage_ridge"] = float(leverage_ridge)
     if model in TABLE_MODELS:

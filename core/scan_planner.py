@@ -15,11 +15,13 @@ into one monotonic sweep starting from the end nearest the arm's current positio
 
 Bins the candidates never see are *unreachable* (e.g. large θd needs the light behind the
 sphere, beyond the soft limits; θd near 0 needs the light in front of the camera); bins seen
-fewer than ``min_samples`` times in total are *under-sampled*.
+fewer than ``min_samples`` times in total are *under-sampled*. :func:`reach` is the set of
+bins a rig measures well, for plans made to be measured on it.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -28,8 +30,9 @@ from scipy import sparse
 
 from .binning import BinningOptions, SphereGeometry, map_pixels
 from .errors import ConfigError
+from .grid import Grid
 from .hdr import binned_camera
-from .plans import Plan
+from .plans import Plan, dense
 from .rig import Bench
 
 
@@ -291,3 +294,45 @@ def plan_scan(
         short=bins[expected < need],
         min_gain=int(min_gain),
     )
+
+
+def reach(
+    bench: Bench,
+    grid: Grid,
+    *,
+    min_samples: int = 4,
+    limits_deg: tuple[float, float] = (-170.0, 170.0),
+    step_deg: float = 0.5,
+    options: BinningOptions | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> np.ndarray:
+    """The bins a rig measures well: where a plan made for it should put its bins.
+
+    A bin is in reach when every candidate arm angle together gives it at least
+    ``min_samples`` samples (so a scan planned with that ``min_samples`` covers it) and its
+    upper θd edge lies within the binning's grazing limit acos(``min_cos``): above that only
+    part of the bin is observable, and the mean of its samples is that part's, not the bin's.
+
+    Parameters
+    ----------
+    bench : Bench
+        The rig's geometry (nominal or calibrated).
+    grid : Grid
+    min_samples, limits_deg, step_deg, options, progress : keyword-only
+        As :func:`plan_scan`.
+
+    Returns
+    -------
+    ndarray of bool, shape ``grid.shape``; only valid bins are True.
+    """
+    if min_samples < 1:
+        raise ConfigError(f"min_samples must be at least 1, got {min_samples}")
+    options = options or BinningOptions()
+    cands = candidate_angles(*limits_deg, step_deg=step_deg)
+    counts, bins = coverage(bench, dense(grid), cands, options=options, progress=progress)
+    total = np.asarray(counts.sum(axis=0)).ravel()
+    seen = np.zeros(grid.size, dtype=bool)
+    seen[bins[total >= min_samples]] = True
+    upper_td = (np.arange(grid.n_td) + 1) / grid.n_td * 90.0
+    inside = upper_td <= math.degrees(math.acos(options.min_cos)) + 1e-9
+    return seen.reshape(grid.shape) & inside[None, :, None] & grid.valid

@@ -8,10 +8,11 @@ from pathlib import Path
 import numpy as np
 
 from core import corpus as corpora
-from core import cwb_solve, lincomb
+from core import cwb_solve, lincomb, scan_planner
 from core.cwb import DOMAINS, analyze, residual_mean
 from core.errors import ConfigError
 from core.metrics import OBJECTIVES
+from devices.config import load_rig
 
 
 def register(sub):
@@ -50,6 +51,15 @@ def register(sub):
         "cosine (RMS of f·cos θi·cos θo, by the light each bin reflects)",
     )
     p.add_argument("--seed", type=int, default=0, help="random seed of the lincomb selection")
+    p.add_argument(
+        "--rig",
+        metavar="RIG",
+        help="make the plans for this rig ('sim' or a rig file): bins its nominal geometry "
+        "gives at least --min-samples samples, within the grazing limit. The CWB plan then "
+        "reconstructs those bins (no value elsewhere); the lincomb plan draws its rows there "
+        "and still fills the whole table",
+    )
+    p.add_argument("--min-samples", type=int, default=4, help="with --rig: samples a bin needs (4)")
     p.set_defaults(func=run)
     return p
 
@@ -65,27 +75,52 @@ def run(args, out) -> dict:
     dest = Path(args.out)
     if dest.exists() and not dest.is_dir():
         raise ConfigError(f"--out {dest} exists and is not a folder")
+    reach, ident = (
+        None,
+        {
+            "corpus": str(Path(c.path).resolve()),
+            "corpus_identity": c.identity,
+            "materials": len(c),
+        },
+    )
+    if args.rig:
+        config = load_rig(args.rig)
+        t = time.monotonic()
+        reach = scan_planner.reach(
+            config.geometry.bench(),
+            c.grid,
+            min_samples=args.min_samples,
+            progress=lambda done, total: out.progress(done, total, "rig reach", started=t),
+        )
+        valid = int(np.count_nonzero(c.grid.valid))
+        out.say(
+            f"rig {config.name}: {int(reach.sum()):,} of {valid:,} valid bins in reach "
+            f"(≥ {args.min_samples} samples, within the grazing limit)"
+        )
+        if not reach.any():
+            raise ConfigError(f"rig {config.name} reaches no bin of the {c.grid} grid")
+        if 0 < (rows := 3 * int(reach.sum())) < args.lincomb_n:
+            raise ConfigError(
+                f"--lincomb-n {args.lincomb_n}: rig {config.name} reaches {rows:,} rows"
+            )
+        ident.update(rig=config.name, reach_bins=int(reach.sum()))
     dest.mkdir(parents=True, exist_ok=True)
     started = time.monotonic()
 
     def progress(done: int, name: str) -> None:
         out.progress(done, len(c), "CWB analysis", started=started)
 
-    materials = ((name, c.values[i]) for i, name in enumerate(c.names))
+    def materials():
+        # With a rig, the analysis sees the tables as 0 beyond its reach (what it measures).
+        for i, name in enumerate(c.names):
+            yield name, c.values[i] if reach is None else np.where(reach, c.values[i], 0.0)
+
     cwb = analyze(
-        materials, c.grid, precision=args.precision, domain=args.domain, progress=progress
+        materials(), c.grid, precision=args.precision, domain=args.domain, progress=progress
     )
     t_analysis = time.monotonic() - started
-    ident = {
-        "corpus": str(Path(c.path).resolve()),
-        "corpus_identity": c.identity,
-        "materials": len(c),
-    }
-    prior = None
-    if args.cwb_outside == "prior":
-        materials = ((name, c.values[i]) for i, name in enumerate(c.names))
-        prior = residual_mean(materials, cwb)
-    plan = cwb_solve.build_plan(cwb, name="cwb", meta=ident, prior=prior)
+    prior = residual_mean(materials(), cwb) if args.cwb_outside == "prior" else None
+    plan = cwb_solve.build_plan(cwb, name="cwb", meta=ident, prior=prior, measurable=reach)
     cwb_path = plan.save(dest / "cwb.npz")
     out.say(
         f"cwb: {plan.meta['cwb_size']:,} coefficients (median {np.median(cwb.counts):,.0f} per "
@@ -105,6 +140,7 @@ def run(args, out) -> dict:
             args.lincomb_n,
             model=args.lincomb_model,
             objective=args.lincomb_objective,
+            reach=reach,
             rng=np.random.default_rng(args.seed),
             name=name,
         )

@@ -48,7 +48,7 @@ from core.reconstruct import reconstruct, sample
 from core.rig import Bench
 from core.scan import ScanDevices
 from core.scan import scan as core_scan
-from core.scan_planner import plan_scan
+from core.scan_planner import reach
 from core.session import Session, measured_table
 from core.tabulate import tabulate
 from devices.clock import FakeClock
@@ -75,14 +75,8 @@ class Setup:
 
 
 def reachable(bench: Bench, *, options: BinningOptions | None = None) -> np.ndarray:
-    """Bins the sim rig measures well: ≥ MIN_SAMPLES samples, θd bin inside the grazing limit."""
-    options = options or BinningOptions()
-    sched = plan_scan(bench, plans.dense(GRID), min_samples=MIN_SAMPLES, options=options)
-    reach = np.zeros(GRID.size, bool)
-    reach[sched.bins[sched.expected >= MIN_SAMPLES]] = True
-    upper_td = (np.arange(GRID.n_td) + 1) / GRID.n_td * 90.0
-    inside = upper_td <= math.degrees(math.acos(options.min_cos))
-    return reach.reshape(GRID.shape) & inside[None, :, None]
+    """Bins the sim rig measures well (:func:`core.scan_planner.reach`, ≥ MIN_SAMPLES)."""
+    return reach(bench, GRID, min_samples=MIN_SAMPLES, options=options)
 
 
 def bin_mean_truth(spec: str, reach: np.ndarray) -> TabulatedBrdf:

@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from app.cli.main import main
-from core import plans
+from core import corpus as corpus_mod
+from core import merl, plans
 from core.grid import Grid
+from core.scan_planner import reach
+from devices.config import load_rig
 
 from .cli_run import run_json
 
@@ -95,3 +99,40 @@ def test_out_of_range_precision_and_noise_are_one_line_errors(
          "--noise", "-0.5"],
     )  # fmt: skip
     assert code == 2 and "noise" in err and err.count("\n") == 1
+
+
+def test_analyze_for_a_rig_plans_only_bins_it_reaches(tmp_path, capsys):
+    grid = Grid(8, 8, 16)
+    c = corpus_mod.build("synthetic:12", tmp_path / "c", grid=grid)
+    out = tmp_path / "p"
+    code, res, err = run_json(
+        capsys,
+        ["analyze", "--corpus", str(c.path), "--out", str(out), "--rig", "sim",
+         "--lincomb-n", "100"],
+    )  # fmt: skip
+    assert code == 0, err
+    near = reach(load_rig("sim").geometry.bench(), grid, min_samples=4)
+    cwb, lc = plans.load(out / "cwb.npz"), plans.load(out / "lincomb-100.npz")
+    assert cwb.meta["rig"] == "sim" and cwb.meta["reach_bins"] == int(near.sum())
+    assert near.ravel()[cwb.bins].all() and near.ravel()[lc.bins].all()
+    assert lc.meta["reach_bins"] == int(near.sum())
+    # The CWB plan reconstructs the bins in reach, and says nothing of the others.
+    truth = tmp_path / "t.binary"
+    assert main(["synth", "ggx", "--param", "roughness=0.3", "--grid", "8x8x16",
+                 "--out", str(truth)]) == 0  # fmt: skip
+    rec = tmp_path / "r.binary"
+    code, res, err = run_json(
+        capsys,
+        ["evaluate", "--truth", str(truth), "--plan", str(out / "cwb.npz"), "--method", "cwb",
+         "--out", str(rec)],
+    )  # fmt: skip
+    assert code == 0, err
+    values = merl.load(rec).values
+    assert np.all(np.isfinite(values[:, near])) and np.all(np.isnan(values[:, ~near]))
+    assert res["bins"] == int(near.sum()) and res["relative_rms"] < 0.1
+    code, _, err = run_json(
+        capsys,
+        ["analyze", "--corpus", str(c.path), "--out", str(out), "--rig", "sim",
+         "--lincomb-n", "2000"],
+    )  # fmt: skip
+    assert code == 2 and "rig sim reaches 1,902 rows" in err

@@ -558,3 +558,23 @@ def test_plan_sizes_outside_what_the_grid_and_model_allow_are_config_errors(smal
         lincomb.build_plan(small_corpus, len(small_corpus) - 1, model="materials", rng=rng)
     every = lincomb.build_plan(small_corpus, rows, rng=rng)  # the whole grid is a plan too
     assert every.n_samples == rows
+
+
+def test_a_plan_for_a_rigs_reach_draws_there_and_fills_the_whole_table(small_corpus, rng):
+    near = SMALL.valid & (np.arange(SMALL.n_td) < 12)[None, :, None]  # no grazing θd
+    plan = lincomb.build_plan(small_corpus, 200, reach=near, rng=rng)
+    assert near.ravel()[plan.bins].all() and plan.meta["reach_bins"] == int(near.sum())
+    truth = _combination(small_corpus, rng.uniform(0.0, 0.3, len(small_corpus)))
+    est = reconstruct("lincomb", sample(truth, plan), plan=plan, corpus=small_corpus)
+    beyond = SMALL.valid & ~near
+    assert np.all(np.isfinite(est.values[:, beyond]))  # extrapolated by the corpus
+    assert metrics.relative_rms(est, truth) < 0.05
+    with pytest.raises(ConfigError, match="only 3 rows lie in the rig's reach"):
+        lincomb.build_plan(
+            small_corpus,
+            4,
+            reach=np.eye(1, SMALL.size, 100, dtype=bool).reshape(SMALL.shape),
+            rng=rng,
+        )
+    with pytest.raises(ConfigError, match="reach mask must be of shape"):
+        lincomb.build_plan(small_corpus, 20, reach=np.ones(5, bool), rng=rng)

@@ -11,7 +11,14 @@ from core.binning import SphereGeometry, map_pixels
 from core.grid import Grid
 from core.hdr import binned_camera
 from core.rig import Bench
-from core.scan_planner import Timing, candidate_angles, coverage, greedy_cover, plan_scan
+from core.scan_planner import (
+    Timing,
+    candidate_angles,
+    coverage,
+    greedy_cover,
+    plan_scan,
+    reach,
+)
 
 from .scan_rig import sim_bench
 
@@ -96,3 +103,15 @@ def test_planning_reports_progress_and_an_exception_from_it_aborts(bench):
 
     with pytest.raises(Stop):
         plan_scan(bench, plan, step_deg=5.0, progress=abort_at_three)
+
+
+def test_reach_is_what_a_scan_planned_for_it_covers(bench):
+    near = reach(bench, GRID, min_samples=4)
+    assert near.any() and not (near & ~GRID.valid).any()
+    # Nothing above the grazing limit: θd bins whose upper edge passes acos(0.2) = 78.5°.
+    upper = (np.arange(GRID.n_td) + 1) / GRID.n_td * 90.0
+    assert not near[:, upper > 78.5, :].any() and near[:, upper <= 78.5, :].any()
+    sched = plan_scan(bench, plans.Plan("r", "test", GRID, np.flatnonzero(near)), min_samples=4)
+    assert sched.unreachable.size == 0 and np.all(sched.expected >= 4)
+    loose = reach(bench, GRID, min_samples=1)
+    assert np.all(loose[near]) and loose.sum() > near.sum()
