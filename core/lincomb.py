@@ -871,9 +871,7 @@ def check_corpus(corpus: Any, plan: Plan | None, grid: Any) -> None:
             if plan and "/" in str(plan.meta.get("corpus", ""))
             else ""
         )
-        raise ConfigError(
-            f"this method needs a corpus: --corpus DIR{made}; brdflab corpus build makes one"
-        )
+        raise ConfigError(f"this method needs a corpus{made} (brdflab corpus build makes one)")
     if corpus.grid != grid:
         raise ConfigError(f"the corpus is on a {corpus.grid} grid, the measurement on {grid}")
     if plan is None:
