@@ -26,7 +26,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from core import corpus as corpus_mod
-from core import lincomb, metrics, nbrdf, pca
+from core import lincomb, metrics, nbrdf, pca, plans
 from core.reconstruct import reconstruct, sample
 
 TESTS = ("dark-red-paint", "gold-paint", "specular-orange-phenolic", "alum-bronze")
@@ -110,6 +110,11 @@ def main(argv: list[str] | None = None) -> int:
         "--pca-n", default="20,50,100,200,400", help="bins (3 samples each); empty: no PCA"
     )
     ap.add_argument("--noise", default="0,0.02")
+    ap.add_argument(
+        "--rgb",
+        action="store_true",
+        help="also fit each lincomb plan from R, G and B at its bins, as a scan measures them",
+    )
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--out", type=Path, help="write the rows as JSON here")
     args = ap.parse_args(argv)
@@ -123,10 +128,10 @@ def main(argv: list[str] | None = None) -> int:
     truths = {n: nbrdf.decode(nbrdf.load_network(args.zip, n)) for n in TESTS}
     rows: list[dict] = []
 
-    def evaluate(label: str, plan, n_samples: int, noise: float, **opts) -> None:
+    def evaluate(label: str, plan, n_samples: int, noise: float, *, at=None, **opts) -> None:
         for name, truth in truths.items():
             rng = np.random.default_rng(args.seed + 100)
-            measured = sample(truth, plan, noise=noise, rng=rng)
+            measured = sample(truth, at or plan, noise=noise, rng=rng)
             t = time.perf_counter()
             est = reconstruct(plan.method, measured, plan=plan, corpus=corp, **opts)
             dt = time.perf_counter() - t
@@ -181,6 +186,9 @@ def main(argv: list[str] | None = None) -> int:
                 default = (model, sampling, objective) == ("tables", "leverage", "relative")
                 label = f"lincomb-{model}-{sampling}" + ("" if not rest else f"-{objective}")
                 evaluate("lincomb" if default else label, plan, n, noise)
+                if args.rgb:  # what a scan gives: R, G and B at every plan bin
+                    scan = plans.Plan(plan.name, "scan", plan.grid, np.unique(plan.bins))
+                    evaluate(f"{label}-rgb", plan, 3 * scan.bins.size, noise, at=scan)
     if args.pca_n:
         t = time.perf_counter()
         pca.basis(corp)

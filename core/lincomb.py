@@ -835,12 +835,17 @@ def _subset(
 def _measured_rows(
     measured: TabulatedBrdf, plan: Plan | None, rng: np.random.Generator | None
 ) -> np.ndarray:
-    """Rows to fit: the plan's where measured, else every finite valid row (capped)."""
+    """Rows to fit: every channel measured at the plan's bins, else every finite valid row
+    (capped). A scan measures R, G and B wherever it measures: the channels the plan did not
+    draw come free, and fitting them lowered the error (docs/study-lincomb-pca.md)."""
     flat = measured.values.reshape(-1)
     if plan is not None:
         if plan.grid != measured.grid:
             raise ConfigError(f"plan {plan.name} is on {plan.grid}, the scan on {measured.grid}")
-        rows = plan_rows(plan)
+        size = plan.grid.size
+        bins = np.unique(plan_rows(plan) % size)
+        rows = (np.arange(3)[:, None] * size + bins[None, :]).ravel()
+        rows = np.sort(rows)
         return rows[np.isfinite(flat[rows])]
     rows = valid_rows(measured.grid)
     rows = rows[np.isfinite(flat[rows])]
@@ -858,8 +863,17 @@ def _row_weights(
         norms = np.linalg.norm(X, axis=1)
         return 1.0 / np.where(norms > 0, norms, 1.0)
     if weighting == "plan" and plan is not None and "weights" in plan.data:
-        all_rows = plan_rows(plan)
-        return np.asarray(plan.data["weights"], dtype=np.float64)[np.searchsorted(all_rows, rows)]
+        drawn = plan_rows(plan)
+        w = np.asarray(plan.data["weights"], dtype=np.float64)
+        # A channel the plan did not draw takes the mean weight of its bin's drawn rows.
+        size = plan.grid.size
+        bins, where = np.unique(drawn % size, return_inverse=True)
+        per_bin = np.bincount(where, weights=w) / np.bincount(where)
+        out = per_bin[np.searchsorted(bins, rows % size)]
+        at = np.minimum(np.searchsorted(drawn, rows), drawn.size - 1)
+        own = drawn[at] == rows
+        out[own] = w[at[own]]
+        return out
     return None
 
 
@@ -907,8 +921,9 @@ def lincomb_method(
     measured : TabulatedBrdf
         Values at measured (bin, channel) rows, NaN elsewhere.
     plan : Plan, keyword-only
-        Its rows are fitted (where finite); without a plan every finite valid row is
-        (at most :data:`MAX_FIT_ROWS`, drawn with ``rng``).
+        Every channel measured (finite) at its bins is fitted: its own rows, and the channels
+        a scan measured beside them (weighted like their bin's drawn rows). Without a plan,
+        every finite valid row is (at most :data:`MAX_FIT_ROWS`, drawn with ``rng``).
     corpus : Corpus, keyword-only
         Required; must be the plan's corpus.
     model : {"materials", "tables", "tables-squared"} or None, keyword-only

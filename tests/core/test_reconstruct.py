@@ -70,3 +70,20 @@ def test_sampling_noise_must_not_be_negative():
     truth = TabulatedBrdf(np.where(SMALL.valid, 0.5, np.nan) * np.ones((3, 1, 1, 1)), name="t")
     with pytest.raises(ConfigError, match="noise"):
         sample(truth, plans.dense(SMALL), noise=-0.5, rng=np.random.default_rng(0))
+
+
+@pytest.mark.parametrize(
+    ("model", "n", "factor"), [("tables-squared", 120, 0.85), ("tables", 60, 0.95)]
+)
+def test_lincomb_fits_every_channel_a_scan_measured_at_the_plans_bins(corpora, model, n, factor):
+    whole, rest = corpora
+    plan = lincomb.build_plan(rest, n, model=model, rng=np.random.default_rng(1))
+    every_channel = plans.Plan("scan", "lincomb", SMALL, np.unique(plan.bins))
+    for held_out in (5, 8):
+        truth = whole.brdf(held_out)
+        drawn = sample(truth, plan)  # what `evaluate` gives: the plan's (bin, channel) rows
+        scanned = sample(truth, every_channel)  # what a scan gives: R, G and B at those bins
+        a = reconstruct("lincomb", drawn, plan=plan, corpus=rest)
+        b = reconstruct("lincomb", scanned, plan=plan, corpus=rest)
+        assert a.meta["rows"] == n and b.meta["rows"] == 3 * every_channel.bins.size
+        assert metrics.relative_rms(b, truth) < factor * metrics.relative_rms(a, truth)
