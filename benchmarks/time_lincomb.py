@@ -1,7 +1,8 @@
 """Time a full-resolution linear-combination reconstruction (fit and whole-table combination).
 
 Builds an 800-sample plan of the given model on the corpus, samples gold-paint from the shared
-Neural-BRDF zip at it, and reconstructs it ``--repeat`` times. Prints best and median.
+Neural-BRDF zip at it (``--rgb``: in R, G and B at every plan bin, as a scan measures), and
+reconstructs it ``--repeat`` times. Prints best and median.
 
     .venv/bin/python benchmarks/time_lincomb.py --corpus /tmp/corpus96 [--model tables]
 """
@@ -19,7 +20,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from core import corpus as corpus_mod
-from core import lincomb, nbrdf
+from core import lincomb, nbrdf, plans
 from core.reconstruct import reconstruct, sample
 
 
@@ -29,6 +30,9 @@ def main() -> None:
     ap.add_argument("--model", default="tables-squared", choices=lincomb.MODELS)
     ap.add_argument("--n", type=int, default=800)
     ap.add_argument("--repeat", type=int, default=7)
+    ap.add_argument(
+        "--rgb", action="store_true", help="R, G and B at every plan bin, as a scan measures"
+    )
     args = ap.parse_args()
     corp = corpus_mod.load(args.corpus)
     net = nbrdf.load_network(corpus_mod.SHARED_NBRDF_ZIP, "gold-paint")
@@ -36,7 +40,8 @@ def main() -> None:
     t = time.perf_counter()
     plan = lincomb.build_plan(corp, args.n, model=args.model, rng=np.random.default_rng(1))
     print(f"plan ({args.model}, n={args.n}, first of the process): {time.perf_counter() - t:.1f} s")
-    measured = sample(truth, plan)
+    at = plans.Plan(plan.name, "scan", plan.grid, np.unique(plan.bins)) if args.rgb else plan
+    measured = sample(truth, at)
     reconstruct("lincomb", measured, plan=plan, corpus=corp)  # compiles the kernel, if any
     times = []
     for _ in range(args.repeat):
