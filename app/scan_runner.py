@@ -44,11 +44,11 @@ from core.calibrate import (
 from core.calibration import RigCalibration
 from core.errors import BrdflabError, ConfigError
 from core.grid import Grid
-from core.models.registry import parse_spec
 from core.plans import Plan
 from core.scan import AUTO, Event, ScanDevices, check_exposures, scan
 from core.scan_planner import ScanSchedule, Timing, plan_scan
 from core.session import Session
+from devices.cameras.sim_camera import load_material
 from devices.config import RigConfig, load_rig
 from devices.protocols import Clock
 
@@ -523,8 +523,8 @@ def _with_material(config: RigConfig, material: str) -> RigConfig:
             f"{camera.driver!r}"
         )
     try:  # named here, not later as the rig file's camera.material
-        parse_spec(material)
-    except ConfigError as err:
+        load_material(material)
+    except BrdflabError as err:
         raise ConfigError(f"--material {material.strip()!r}: {err}") from None
     return config.with_settings("camera", material=material.strip())
 

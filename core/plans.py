@@ -147,6 +147,8 @@ def load(path: str | os.PathLike) -> Plan:
         grid = Grid(*(int(g) for g in arrays["grid"]))
     except (ValueError, TypeError) as err:
         raise FormatError(f"{path}: bad plan metadata ({err})") from None
+    if not isinstance(meta, dict):
+        raise FormatError(f"{path}: bad plan metadata (not a JSON object)")
     if meta.get("schema") != SCHEMA:
         raise FormatError(
             f"{path}: plan schema {meta.get('schema')!r}, this brdflab reads {SCHEMA}"

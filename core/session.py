@@ -214,8 +214,10 @@ class Session:
         """
         folder = Path(folder)
         path = folder / "session.json"
-        if not folder.is_dir():
+        if not folder.exists():
             raise FormatError(f"{folder}: no such session folder")
+        if not folder.is_dir():
+            raise FormatError(f"{folder}: a file, not a session folder")
         if not path.is_file():
             raise FormatError(f"{folder}: not a brdflab session (no session.json)")
         info = read_json_object(path, what="a brdflab session file")

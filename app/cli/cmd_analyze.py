@@ -84,12 +84,16 @@ def run(args, out) -> dict:
         },
     )
     if args.rig:
+        if args.min_samples < 1:
+            raise ConfigError(f"--min-samples must be at least 1, not {args.min_samples}")
         config = load_rig(args.rig)
         t = time.monotonic()
+        turntable = config.geometry.limits["turntable"]  # the scan plans within these too
         reach = scan_planner.reach(
             config.geometry.bench(),
             c.grid,
             min_samples=args.min_samples,
+            limits_deg=(turntable.low, turntable.high),
             progress=lambda done, total: out.progress(done, total, "rig reach", started=t),
         )
         valid = int(np.count_nonzero(c.grid.valid))

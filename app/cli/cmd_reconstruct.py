@@ -66,7 +66,7 @@ def run(args, out) -> dict:
     # What made it, beside it: export's report names the plan and corpus actually used.
     made = {
         "method": args.method,
-        "plan": f"{plan.name} ({plan.method}), {plan.bins.size:,} bins",
+        "plan": f"{plan.name} ({plan.method}), {np.unique(plan.bins).size:,} bins",
         "corpus": str(Path(c.path).resolve()) if c is not None else None,
         "corpus_identity": c.identity if c is not None else None,
         "measured_bins": n_bins,

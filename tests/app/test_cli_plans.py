@@ -9,9 +9,10 @@ from app.cli.main import main
 from core import corpus as corpus_mod
 from core import merl, plans
 from core.grid import Grid
-from core.scan_planner import reach
+from core.scan_planner import plan_scan, reach
 from devices.config import load_rig
 
+from ..conftest import REPO
 from .cli_run import run_json
 
 
@@ -136,3 +137,26 @@ def test_analyze_for_a_rig_plans_only_bins_it_reaches(tmp_path, capsys):
          "--lincomb-n", "2000"],
     )  # fmt: skip
     assert code == 2 and "rig sim reaches 1,902 rows" in err
+
+
+def test_analyze_for_a_rig_keeps_to_its_turntable_limits(tmp_path, capsys):
+    grid = Grid(8, 8, 16)
+    c = corpus_mod.build("synthetic:12", tmp_path / "c", grid=grid)
+    text = (REPO / "resources" / "rigs" / "sim.toml").read_text()
+    narrow = tmp_path / "narrow.toml"
+    narrow.write_text(text.replace("turntable = [-170.0, 170.0]", "turntable = [-60.0, 60.0]"))
+    config = load_rig(narrow)
+    assert config.geometry.limits["turntable"].high == 60.0
+    out = tmp_path / "p"
+    code, _, err = run_json(
+        capsys,
+        ["analyze", "--corpus", str(c.path), "--out", str(out), "--rig", str(narrow),
+         "--lincomb-n", "0"],
+    )  # fmt: skip
+    assert code == 0, err
+    cwb = plans.load(out / "cwb.npz")
+    bench = config.geometry.bench()
+    wide = reach(bench, grid, min_samples=4)
+    assert cwb.meta["reach_bins"] < int(wide.sum())  # the ±60° arm sees less than ±170°
+    sched = plan_scan(bench, cwb, limits_deg=(-60.0, 60.0), min_samples=4)
+    assert sched.unreachable.size == 0 and np.all(sched.expected >= 4)

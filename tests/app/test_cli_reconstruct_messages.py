@@ -8,9 +8,11 @@ import numpy as np
 import pytest
 
 from app.cli.main import main
+from app.scan_runner import _with_material
 from core import corpus, export, plans
-from core.errors import FormatError
+from core.errors import ConfigError, FormatError
 from core.grid import Grid
+from devices.config import load_rig
 
 from . import sim_plan
 from .cli_run import run_json, scan_args
@@ -135,3 +137,35 @@ def test_a_failed_first_corpus_build_leaves_no_folder(tmp_path):
     with pytest.raises(FormatError, match=r"broken\.binary"):
         corpus.build(f"merl:{src}", tmp_path / "out", grid=GRID)
     assert not (tmp_path / "out").exists()
+
+
+def test_material_is_checked_as_the_camera_reads_it_analytic_or_a_merl_file(tmp_path):
+    config = load_rig("sim")
+    table = tmp_path / "m.binary"
+    assert main(["synth", "lambert", "--grid", "8x8x16", "--out", str(table)]) == 0
+    assert _with_material(config, str(table)).roles["camera"].settings["material"] == str(table)
+    assert _with_material(config, " ggx(roughness=0.3)").roles["camera"].settings["material"] == (
+        "ggx(roughness=0.3)"
+    )
+    with pytest.raises(ConfigError, match=r"--material 'ggx\(rough=0.2\)': ggx: unknown"):
+        _with_material(config, "ggx(rough=0.2)")
+    with pytest.raises(ConfigError, match=r"--material .*nope\.binary"):
+        _with_material(config, str(tmp_path / "nope.binary"))
+
+
+def test_a_file_given_as_a_session_and_a_plan_with_bad_metadata_are_named(tmp_path, capsys):
+    (tmp_path / "f").write_text("x")
+    code, _, err = run_json(
+        capsys,
+        ["reconstruct", str(tmp_path / "f"), "--method", "pullpush", "--out", str(tmp_path / "x")],
+    )
+    one_line(code, err, "a file, not a session folder")
+    folder = tmp_path / "plans"
+    folder.mkdir()
+    plans.dense(Grid(8, 8, 16)).save(folder / "good.npz")
+    np.savez(folder / "odd.npz", bins=np.arange(3), channels=np.full(3, -1, np.int8),
+             grid=np.asarray([8, 8, 16]), meta=np.asarray("[1]"))  # fmt: skip
+    code, res, err = run_json(capsys, ["plan", "list", "--plans", str(folder)])
+    assert code == 0, err
+    assert [p["name"] for p in res["plans"]] == ["dense"]
+    assert "not a JSON object" in res["unreadable"][0]["error"]

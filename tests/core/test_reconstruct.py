@@ -8,6 +8,7 @@ import pytest
 
 from core import corpus, lincomb, merl, metrics, plans
 from core.brdf import TabulatedBrdf
+from core.cwb import _cos_weight as cos_weight
 from core.cwb import from_domain, to_domain
 from core.errors import ConfigError
 from core.grid import Grid
@@ -46,12 +47,20 @@ def test_reconstructions_are_clipped_at_zero_and_survive_a_merl_file(corpora, tm
 
 def test_cosine_and_log_domains_leave_no_hole_at_valid_bins():
     grid = Grid()  # MERL: 45 valid bins have cos θi·cos θo = 0 at their tabulation position
-    ones = np.ones((3, *grid.shape), np.float32)
+    rng = np.random.default_rng(4)
+    f = rng.uniform(0.1, 2.0, (3, *grid.shape)).astype(np.float32)
+    w = cos_weight(grid)
+    holes = np.argwhere(grid.valid & (w <= 1e-6))
+    assert len(holes) == 45
     for domain in ("cosine", "log"):
-        back = from_domain(to_domain(ones, grid, domain), grid, domain)
+        back = from_domain(to_domain(f, grid, domain), grid, domain)
         assert np.all(np.isfinite(back[:, grid.valid])), domain
-        np.testing.assert_allclose(back[:, grid.valid], 1.0, rtol=1e-5)
         assert np.all(np.isnan(back[:, ~grid.valid]))
+        known = grid.valid & (w > 1e-6)
+        np.testing.assert_allclose(back[:, known], f[:, known], rtol=1e-4)
+        for i, j, k in holes:  # the nearest known bin below in θd, same θh and φd
+            below = max(jj for jj in range(j) if w[i, jj, k] > 1e-6)
+            np.testing.assert_allclose(back[:, i, j, k], f[:, i, below, k], rtol=1e-4)
 
 
 def test_pullpush_refuses_empty_channels_instead_of_inventing_them():
