@@ -64,7 +64,11 @@ def test_connecting_the_sim_rig_and_moving_the_turntable_updates_the_status(wind
     panel.move.click()
     qtbot.waitUntil(lambda: "4.00 deg" in panel.status.text(), timeout=WAIT_MS)
     qtbot.waitUntil(lambda: not window.pool.busy("move-turntable"), timeout=WAIT_MS)
-    assert any("move-turntable: done at 4" in t for t in window.pages["rig"].messages.texts())
+    # The message arrives through the GUI thread's queue, maybe after the worker is done.
+    qtbot.waitUntil(
+        lambda: any("move-turntable: done at 4" in t for t in window.pages["rig"].messages.texts()),
+        timeout=WAIT_MS,
+    )
     qtbot.waitUntil(lambda: "idle" in panel.status.text(), timeout=WAIT_MS)
     panel.step.setValue(1.0)
     panel.minus.click()
