@@ -844,8 +844,7 @@ def _measured_rows(
             raise ConfigError(f"plan {plan.name} is on {plan.grid}, the scan on {measured.grid}")
         size = plan.grid.size
         bins = np.unique(plan_rows(plan) % size)
-        rows = (np.arange(3)[:, None] * size + bins[None, :]).ravel()
-        rows = np.sort(rows)
+        rows = (np.arange(3)[:, None] * size + bins[None, :]).ravel()  # sorted: channel-major
         return rows[np.isfinite(flat[rows])]
     rows = valid_rows(measured.grid)
     rows = rows[np.isfinite(flat[rows])]

@@ -23,6 +23,8 @@ from .pullpush import pull_push
 
 Method = Callable[..., TabulatedBrdf]
 METHODS: dict[str, Method] = {}
+#: Methods that combine corpus tables, and so need a corpus.
+CORPUS_METHODS = ("lincomb", "pca")
 
 
 def method(name: str) -> Callable[[Method], Method]:

@@ -6,16 +6,14 @@ from typing import Any
 
 from core import corpus as corpora
 from core.errors import ConfigError
-
-#: Methods that combine corpus tables, and so need ``--corpus``.
-NEEDS_CORPUS = ("lincomb", "pca")
+from core.reconstruct import CORPUS_METHODS
 
 
 def load_for(method: str, folder: str | None, plan: Any) -> Any:
     """The corpus ``--corpus`` names, or None; a one-line error when ``method`` needs one."""
     if folder:
         return corpora.load(folder)
-    if method in NEEDS_CORPUS:
+    if method in CORPUS_METHODS:
         made = plan.meta.get("corpus") if plan is not None else None
         hint = f" (the plan was made from {made})" if made and "/" in str(made) else ""
         raise ConfigError(f"--method {method} needs --corpus DIR{hint}")

@@ -28,7 +28,7 @@ from core import merl, metrics, preview
 from core.brdf import TabulatedBrdf
 from core.grid import MERL_GRID, Grid
 from core.plans import Plan
-from core.reconstruct import METHODS, load_methods, reconstruct, sample
+from core.reconstruct import CORPUS_METHODS, METHODS, load_methods, reconstruct, sample
 
 from ..images import ImagePane, SlicePane, polar_rgb8, sphere_rgb8
 from ..state import AppState
@@ -37,7 +37,6 @@ from ..workers import WorkerPool
 from .base import Page
 
 #: Methods that fit a database of measured BRDFs; the page asks for a corpus for these.
-CORPUS_METHODS = ("lincomb", "pca")
 FROM_SCAN, FROM_FILE = "the scan's measured bins", "a MERL .binary file"
 
 
