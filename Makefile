@@ -60,12 +60,13 @@ run-cli: setup
 	rm -rf $(OUT)/session
 	$(BIN)/brdflab scan --rig sim --plan $(OUT)/plans/cwb.npz --session $(OUT)/session --instant \
 	  --material "ggx(roughness=0.2,fresnel=gold)"
-	@echo "== The paper's CWB solve, over the bins the rig reaches; pull-push fills the whole table"
+	@echo "== The paper's CWB solve over the bins the rig reaches, extrapolated beyond them by pull-push"
 	$(BIN)/brdflab reconstruct $(OUT)/session --method cwb --out $(OUT)/scanned.binary
-	$(BIN)/brdflab reconstruct $(OUT)/session --method pullpush --out $(OUT)/scanned-pullpush.binary
 	$(BIN)/brdflab synth ggx --param roughness=0.2 --param fresnel=gold --grid 16x16x32 --out $(OUT)/scanned-truth.binary
+	@echo "== Scored where the rig measures (θd below the 78.5° grazing limit), then over every bin"
+	$(BIN)/brdflab compare $(OUT)/scanned.binary $(OUT)/scanned-truth.binary --max-theta-d 78.5
 	$(BIN)/brdflab compare $(OUT)/scanned.binary $(OUT)/scanned-truth.binary
-	$(BIN)/brdflab render $(OUT)/scanned-pullpush.binary --view sphere --out $(OUT)/scanned-sphere.png
+	$(BIN)/brdflab render $(OUT)/scanned.binary --view sphere --out $(OUT)/scanned-sphere.png
 	@echo "Results in $(OUT)/ (the GUI: make run on a machine with a screen, or $(BIN)/brdflab gui --rig sim)"
 
 lint: setup

@@ -48,7 +48,7 @@ from .cwb import CwbAnalysis, from_domain, to_domain
 from .errors import ConfigError
 from .grid import Grid
 from .plans import Plan
-from .reconstruct import method
+from .reconstruct import method, pullpush_method
 from .wavelets import haar3, ihaar3, max_levels
 
 _POPCOUNT = np.array([bin(i).count("1") for i in range(8)])
@@ -334,8 +334,9 @@ def build_plan(
     """A CWB plan: the measured rows' bins, plus what the solve needs in ``plan.data``.
 
     ``measurable`` restricts the measured rows to the bins a rig reaches
-    (``core.scan_planner.reach``; analyse tables zeroed outside it), and the reconstruction
-    to those bins (NaN elsewhere; ``data["reach_bins"]``); ``score``
+    (``core.scan_planner.reach``; analyse tables zeroed outside it). The solve then covers
+    those bins (``data["reach_bins"]``) and pull-push extrapolates them into the rest;
+    ``score``
     (:func:`core.cwb.residual_energy`) places them where the corpus says a box is best read
     off one bin; without it, at box centres (:func:`select_rows`). ``prior``
     (:func:`core.cwb.residual_mean`, shape ``grid.shape``, analysis domain, per unit table
@@ -505,9 +506,13 @@ def cwb_method(
     meta = {"low_levels": low_levels, "outside": "prior" if prior is not None else "zero"}
     if prior is not None:
         meta["prior_weight"] = prior_weight
-    if "reach_bins" in plan.data:  # the analysis saw 0 beyond the rig's reach: no value there
-        beyond = np.ones(grid.size, dtype=bool)
-        beyond[np.asarray(plan.data["reach_bins"], dtype=np.int64)] = False
-        values = np.where(beyond.reshape(grid.shape), np.nan, values)
-        meta["reach_bins"] = int(np.asarray(plan.data["reach_bins"]).size)
+    if "reach_bins" in plan.data:
+        # The analysis saw 0 beyond the rig's reach, so the solve says nothing there; the table
+        # must still be whole: pull-push extrapolates the solved bins into the rest.
+        inside = np.zeros(grid.size, dtype=bool)
+        inside[np.asarray(plan.data["reach_bins"], dtype=np.int64)] = True
+        inside = inside.reshape(grid.shape)
+        solved = TabulatedBrdf(np.where(inside, values, np.nan), name=measured.name)
+        values = np.where(inside, values, pullpush_method(solved).values)
+        meta.update(reach_bins=int(inside.sum()), beyond_reach="pull-push of the solved bins")
     return TabulatedBrdf(values, name=measured.name, meta=meta)

@@ -3,9 +3,7 @@
 Every method has the same signature, ``fn(measured, *, plan, corpus, **options)``:
 ``measured`` is a :class:`TabulatedBrdf` holding values where they were measured and
 NaN elsewhere (per channel), and the result is a full table on the same grid, NaN
-only at physically invalid bins — except a CWB plan made for a rig's reach
-(``brdflab analyze --rig``), whose solve leaves the bins beyond it NaN. Methods register
-themselves in :data:`METHODS`.
+only at physically invalid bins. Methods register themselves in :data:`METHODS`.
 """
 
 from __future__ import annotations

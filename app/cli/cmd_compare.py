@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
+import dataclasses
+
+import numpy as np
+
 from core import merl, metrics
+from core.errors import ConfigError
 
 # Rows of the table: metric key, label, and how a value is shown.
 _ROWS = (
@@ -21,6 +26,13 @@ def register(sub):
     )
     p.add_argument("estimate", metavar="A", help="MERL .binary file to judge")
     p.add_argument("truth", metavar="B", help="MERL .binary file taken as the truth")
+    p.add_argument(
+        "--max-theta-d",
+        type=float,
+        metavar="DEG",
+        help="only bins whose θd range ends at or below DEG, e.g. 78.5: the binning's grazing "
+        "limit, beyond which a rig measures nothing and a reconstruction only extrapolates",
+    )
     p.set_defaults(func=run)
     return p
 
@@ -28,8 +40,18 @@ def register(sub):
 def run(args, out) -> dict:
     estimate = merl.load(args.estimate)
     truth = merl.load(args.truth)
+    where = ""
+    if args.max_theta_d is not None:
+        if not 0.0 < args.max_theta_d <= 90.0:
+            raise ConfigError(f"--max-theta-d is in (0, 90] degrees, not {args.max_theta_d:g}")
+        g = truth.grid
+        upper = (np.arange(g.n_td) + 1) / g.n_td * 90.0
+        keep = (upper <= args.max_theta_d + 1e-9)[None, :, None]
+        truth = dataclasses.replace(truth, values=np.where(keep, truth.values, np.nan))
+        where = f" with θd ≤ {args.max_theta_d:g}°"
     result = {"estimate": args.estimate, "truth": args.truth, **metrics.compare(estimate, truth)}
-    out.say(f"{args.estimate} against {args.truth} (truth), {result['bins']:,} bins")
+    result["max_theta_d"] = args.max_theta_d
+    out.say(f"{args.estimate} against {args.truth} (truth), {result['bins']:,} bins{where}")
     out.say(f"  {'metric':<18}{'all':>12}{'R':>12}{'G':>12}{'B':>12}")
     for key, label, fmt in _ROWS:
         cells = [result[key], *result["per_channel"][key]]

@@ -117,7 +117,7 @@ def test_analyze_for_a_rig_plans_only_bins_it_reaches(tmp_path, capsys):
     assert cwb.meta["rig"] == "sim" and cwb.meta["reach_bins"] == int(near.sum())
     assert near.ravel()[cwb.bins].all() and near.ravel()[lc.bins].all()
     assert lc.meta["reach_bins"] == int(near.sum())
-    # The CWB plan reconstructs the bins in reach, and says nothing of the others.
+    # The CWB plan solves the bins in reach; pull-push extrapolates them into the rest.
     truth = tmp_path / "t.binary"
     assert main(["synth", "ggx", "--param", "roughness=0.3", "--grid", "8x8x16",
                  "--out", str(truth)]) == 0  # fmt: skip
@@ -129,8 +129,19 @@ def test_analyze_for_a_rig_plans_only_bins_it_reaches(tmp_path, capsys):
     )  # fmt: skip
     assert code == 0, err
     values = merl.load(rec).values
-    assert np.all(np.isfinite(values[:, near])) and np.all(np.isnan(values[:, ~near]))
-    assert res["bins"] == int(near.sum()) and res["relative_rms"] < 0.1
+    assert np.all(np.isfinite(values[:, grid.valid]))  # a whole table, as every method gives
+    assert res["bins"] == int(grid.valid.sum())
+    t = merl.load(truth).values
+    inside = float(np.linalg.norm((values - t)[:, near]) / np.linalg.norm(t[:, near]))
+    assert inside < 0.1  # what the solve itself covers
+    # compare --max-theta-d: the bins below the grazing limit, where the reach lies.
+    code, cmp, err = run_json(capsys, ["compare", str(rec), str(truth), "--max-theta-d", "78.75"])
+    upper = (np.arange(grid.n_td) + 1) / grid.n_td * 90.0
+    below = grid.valid & (upper <= 78.75)[None, :, None]
+    assert code == 0 and cmp["bins"] == int(below.sum()) and not (near & ~below).any()
+    assert cmp["relative_rms"] < res["relative_rms"]
+    code, _, err = run_json(capsys, ["compare", str(rec), str(truth), "--max-theta-d", "0"])
+    assert code == 2 and "--max-theta-d is in (0, 90]" in err
     code, _, err = run_json(
         capsys,
         ["analyze", "--corpus", str(c.path), "--out", str(out), "--rig", "sim",
