@@ -114,6 +114,10 @@ class Grid:
         """θd bin edges, shape (n_td + 1,), radians."""
         return np.arange(self.n_td + 1) / self.n_td * HALF_PI
 
+    def theta_d_below(self, limit_deg: float) -> np.ndarray:
+        """Bool (n_td,): θd bins whose whole range lies at or below ``limit_deg`` degrees."""
+        return np.degrees(self.theta_d_edges()[1:]) <= limit_deg + 1e-9
+
     def phi_d_edges(self) -> np.ndarray:
         """φd bin edges, shape (n_pd + 1,), radians."""
         return np.arange(self.n_pd + 1) / self.n_pd * np.pi

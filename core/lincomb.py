@@ -59,7 +59,7 @@ from .brdf import TabulatedBrdf
 from .compiled import kernel
 from .errors import ConfigError, check_choice
 from .metrics import OBJECTIVES, cosine_weights, objective_weights
-from .plans import ALL_CHANNELS, Plan
+from .plans import ALL_CHANNELS, Plan, corpus_folder
 from .reconstruct import method
 from .sampling import DRAWS, inclusion_probabilities, systematic_sample
 from .tables_prior import (
@@ -879,11 +879,8 @@ def _row_weights(
 def check_corpus(corpus: Any, plan: Plan | None, grid: Any) -> None:
     """Raise ConfigError if there is no corpus, or it is not the plan's or on ``grid``."""
     if corpus is None:
-        made = (
-            f" (the plan was made from {plan.meta['corpus']})"
-            if plan and "/" in str(plan.meta.get("corpus", ""))
-            else ""
-        )
+        folder = corpus_folder(plan)
+        made = f" (the plan was made from {folder})" if folder else ""
         raise ConfigError(f"this method needs a corpus{made} (brdflab corpus build makes one)")
     if corpus.grid != grid:
         raise ConfigError(f"the corpus is on a {corpus.grid} grid, the measurement on {grid}")

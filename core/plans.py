@@ -124,6 +124,13 @@ class Plan:
         return atomic_write(path, buf.getvalue())
 
 
+def corpus_folder(plan: Plan | None) -> str | None:
+    """The corpus folder a plan was made from, if it names one (``brdflab analyze``'s plans
+    keep it under ``"corpus"``; lincomb and PCA plans keep the identity there)."""
+    made = plan.meta.get("corpus") if plan is not None else None
+    return str(made) if made and "/" in str(made) else None
+
+
 def load(path: str | os.PathLike) -> Plan:
     """Read a plan file; a FormatError names the file and what is wrong."""
     path = Path(path)

@@ -333,6 +333,5 @@ def reach(
     total = np.asarray(counts.sum(axis=0)).ravel()
     seen = np.zeros(grid.size, dtype=bool)
     seen[bins[total >= min_samples]] = True
-    upper_td = (np.arange(grid.n_td) + 1) / grid.n_td * 90.0
-    inside = upper_td <= math.degrees(math.acos(options.min_cos)) + 1e-9
+    inside = grid.theta_d_below(math.degrees(math.acos(options.min_cos)))
     return seen.reshape(grid.shape) & inside[None, :, None] & grid.valid

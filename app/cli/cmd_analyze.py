@@ -75,14 +75,12 @@ def run(args, out) -> dict:
     dest = Path(args.out)
     if dest.exists() and not dest.is_dir():
         raise ConfigError(f"--out {dest} exists and is not a folder")
-    reach, ident = (
-        None,
-        {
-            "corpus": str(Path(c.path).resolve()),
-            "corpus_identity": c.identity,
-            "materials": len(c),
-        },
-    )
+    reach = None
+    ident = {
+        "corpus": str(Path(c.path).resolve()),
+        "corpus_identity": c.identity,
+        "materials": len(c),
+    }
     if args.rig:
         if args.min_samples < 1:
             raise ConfigError(f"--min-samples must be at least 1, not {args.min_samples}")

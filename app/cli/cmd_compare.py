@@ -44,9 +44,7 @@ def run(args, out) -> dict:
     if args.max_theta_d is not None:
         if not 0.0 < args.max_theta_d <= 90.0:
             raise ConfigError(f"--max-theta-d is in (0, 90] degrees, not {args.max_theta_d:g}")
-        g = truth.grid
-        upper = (np.arange(g.n_td) + 1) / g.n_td * 90.0
-        keep = (upper <= args.max_theta_d + 1e-9)[None, :, None]
+        keep = truth.grid.theta_d_below(args.max_theta_d)[None, :, None]
         truth = dataclasses.replace(truth, values=np.where(keep, truth.values, np.nan))
         where = f" with θd ≤ {args.max_theta_d:g}°"
     result = {"estimate": args.estimate, "truth": args.truth, **metrics.compare(estimate, truth)}

@@ -8,6 +8,7 @@ The result goes to ``--out`` and into the session's ``reconstructions/`` folder.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import time
 from pathlib import Path
@@ -61,8 +62,9 @@ def run(args, out) -> dict:
     started = time.perf_counter()
     estimate = reconstruct(args.method, measured, plan=plan, corpus=c)
     seconds = time.perf_counter() - started
-    written = merl.save(estimate, args.out)
-    kept = merl.save(estimate, session.reconstruction_path(args.method))
+    data = merl.encode(estimate)  # one encoding for both files and the hash
+    written = atomic_write(args.out, data)
+    kept = atomic_write(session.reconstruction_path(args.method), data)
     # What made it, beside it: export's report names the plan and corpus actually used.
     made = {
         "method": args.method,
@@ -73,7 +75,7 @@ def run(args, out) -> dict:
         "session_state": session.state,
         "negatives_clipped": estimate.meta.get("negatives_clipped", 0),
         "when": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-        "sha256": export.file_sha256(kept),  # a later file of the same name is not this one
+        "sha256": hashlib.sha256(data).hexdigest(),  # a later file of that name is not this one
     }
     atomic_write(export.provenance_path(kept), (json.dumps(made, indent=1) + "\n").encode())
     if session.state != "finished":

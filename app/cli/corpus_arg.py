@@ -6,6 +6,7 @@ from typing import Any
 
 from core import corpus as corpora
 from core.errors import ConfigError
+from core.plans import corpus_folder
 from core.reconstruct import CORPUS_METHODS
 
 
@@ -14,7 +15,7 @@ def load_for(method: str, folder: str | None, plan: Any) -> Any:
     if folder:
         return corpora.load(folder)
     if method in CORPUS_METHODS:
-        made = plan.meta.get("corpus") if plan is not None else None
-        hint = f" (the plan was made from {made})" if made and "/" in str(made) else ""
+        made = corpus_folder(plan)
+        hint = f" (the plan was made from {made})" if made else ""
         raise ConfigError(f"--method {method} needs --corpus DIR{hint}")
     return None

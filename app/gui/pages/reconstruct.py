@@ -36,7 +36,6 @@ from ..user_folders import user_data
 from ..workers import WorkerPool
 from .base import Page
 
-#: Methods that fit a database of measured BRDFs; the page asks for a corpus for these.
 FROM_SCAN, FROM_FILE = "the scan's measured bins", "a MERL .binary file"
 
 
