@@ -1,11 +1,13 @@
 """Set up a scan of a session on a rig: one runner for the command line and the GUI.
 
 :func:`open_scan` does everything between "here is a rig, a plan and a folder" and the
-:func:`core.scan.scan` generator: it checks the request against the folder (a new session,
+:func:`core.acquisition.scan.scan` generator: it checks the request against the folder (a new
+session,
 or one to resume with the same plan), connects the rig (for ``sim`` the simulators run
-in-process, :mod:`devices.sim.rig`), calibrates the rig (:func:`core.calibrate.calibrate`:
+in-process, :mod:`devices.sim.rig`), calibrates the rig
+(:func:`core.acquisition.calibrate.calibrate`:
 sphere, arm zero and tilt, white reference) unless a calibration is given for reuse, plans the
-arm angles with the calibrated bench (:func:`core.scan_planner.plan_scan`), creates the
+arm angles with the calibrated bench (:func:`core.acquisition.scan_planner.plan_scan`), creates the
 session with the calibration in it, and hands back a :class:`ScanRun`: the generator to
 iterate plus a :meth:`ScanRun.close` that pauses the scan and stops every device.
 :func:`open_calibration` runs the calibration alone (``brdflab calibrate``, the GUI's
@@ -30,8 +32,7 @@ from typing import Any, Self
 import numpy as np
 
 from core import plans as plans_mod
-from core.atomic import staging_folder
-from core.calibrate import (
+from core.acquisition.calibrate import (
     DEFAULT_ARM_ANGLES,
     Calibrated,
     CalibrationEvent,
@@ -41,13 +42,14 @@ from core.calibrate import (
     read_calibration,
     residual_lines,
 )
-from core.calibration import RigCalibration
+from core.acquisition.calibration import RigCalibration
+from core.acquisition.scan import AUTO, Event, ScanDevices, check_exposures, scan
+from core.acquisition.scan_planner import ScanSchedule, Timing, plan_scan
+from core.acquisition.session import Session
+from core.atomic import staging_folder
 from core.errors import BrdflabError, ConfigError
 from core.grid import Grid
 from core.plans import Plan
-from core.scan import AUTO, Event, ScanDevices, check_exposures, scan
-from core.scan_planner import ScanSchedule, Timing, plan_scan
-from core.session import Session
 from devices.cameras.sim_camera import load_material
 from devices.config import RigConfig, load_rig
 from devices.protocols import Clock
@@ -57,7 +59,7 @@ from .rig_link import RigLink
 #: Arm angle (degrees) for the white reference: the sphere fully lit, the light clear of
 #: the lens (arm angle 0 puts the light in front of the camera).
 REFERENCE_ANGLE_DEG = 20.0
-#: ``exposures`` value that meters every arm angle (:func:`core.scan.scan`).
+#: ``exposures`` value that meters every arm angle (:func:`core.acquisition.scan.scan`).
 AUTO_EXPOSURES = AUTO
 #: ``exposures`` value that asks for the rig's exposure ladder by name (the default of a new
 #: session; on resume it must be the session's bracket, as any other explicit bracket).
@@ -171,8 +173,8 @@ class ScanRun(_RigRun):
     Attributes
     ----------
     session : Session
-    events : iterator of core.scan events
-        The :func:`core.scan.scan` generator.
+    events : iterator of core.acquisition.scan events
+        The :func:`core.acquisition.scan.scan` generator.
     schedule : ScanSchedule or None
         The planner's answer for a new session (None when resuming: the angles are the
         session's).
@@ -267,14 +269,15 @@ def open_scan(
     exposures : sequence of float, "auto" or "ladder", keyword-only
         The bracket; default (None, or :data:`LADDER` by name) the rig's exposure ladder;
         resuming, the session's, and a bracket asked for must be it.
-        ``"auto"`` meters every arm angle (:func:`core.scan.scan`); the session then records
+        ``"auto"`` meters every arm angle (:func:`core.acquisition.scan.scan`); the session then
+        records
         ``exposure_mode: "auto"`` (a resume meters too), and the calibration and the
         planner's time estimate use the rig's ladder.
     min_samples : int, keyword-only
         Samples per bin the planner aims for.
     min_gain : int, keyword-only
         The planner stops adding arm angles once the best next one adds fewer bin-samples
-        (:func:`core.scan_planner.plan_scan`; 1, the default: the whole cover).
+        (:func:`core.acquisition.scan_planner.plan_scan`; 1, the default: the whole cover).
     calibration : RigCalibration or path, keyword-only
         Reuse this rig calibration (a ``calibration.json`` of ``brdflab calibrate``, or
         another session folder of the same rig): it is stored in the new session and
@@ -658,7 +661,8 @@ def _calibration_events(
     sphere_angle_deg: float = REFERENCE_ANGLE_DEG,
     intrinsics: RigCalibration | None = None,
 ) -> Iterator[CalibrationEvent]:
-    """:func:`core.calibrate.calibrate` with the rig's geometry; the result names the rig."""
+    """:func:`core.acquisition.calibrate.calibrate` with the rig's geometry; the result names the
+    rig."""
     geometry = config.geometry
     with_reference = devices.stage is not None and geometry.stage_reference_mm is not None
     limits = geometry.limits.get("turntable")
@@ -695,14 +699,15 @@ class CalibrationRun(_RigRun):
 
     Attributes
     ----------
-    events : iterator of core.calibrate events
-        :class:`core.calibrate.CalibrationImage`, :class:`~core.calibrate.CalibrationProgress`
-        and last :class:`~core.calibrate.Calibrated` (whose calibration names the rig).
+    events : iterator of core.acquisition.calibrate events
+        :class:`core.acquisition.calibrate.CalibrationImage`,
+        :class:`~core.acquisition.calibrate.CalibrationProgress`
+        and last :class:`~core.acquisition.calibrate.Calibrated` (whose calibration names the rig).
     link : RigLink
     directory : Path
         Where the raw brackets and HDR images go.
     calibration : RigCalibration or None
-        The result, once the iteration has passed :class:`~core.calibrate.Calibrated`.
+        The result, once the iteration has passed :class:`~core.acquisition.calibrate.Calibrated`.
     """
 
     events: Iterator[CalibrationEvent]
@@ -731,7 +736,7 @@ def open_calibration(
     clock: Clock | None = None,
     log: Callable[[str], None] | None = None,
 ) -> CalibrationRun:
-    """Connect the rig and set up :func:`core.calibrate.calibrate` on it.
+    """Connect the rig and set up :func:`core.acquisition.calibrate.calibrate` on it.
 
     Parameters
     ----------
@@ -746,7 +751,7 @@ def open_calibration(
     exposures : sequence of float, keyword-only
         The bracket; default the rig's exposure ladder.
     arm_angles_deg, sphere_angle_deg : keyword-only
-        See :func:`core.calibrate.calibrate`.
+        See :func:`core.acquisition.calibrate.calibrate`.
     intrinsics : RigCalibration or path, keyword-only
         Take the intrinsics from this calibration (same rig).
     clock : Clock, keyword-only

@@ -22,8 +22,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from core.acquisition.session import measured_table
 from core.errors import BrdflabError
-from core.session import measured_table
 from tests.app import acceptance_setup as acc
 
 

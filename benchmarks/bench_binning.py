@@ -24,11 +24,11 @@ import time
 import numpy as np
 from timing import best_of
 
-from core import binning
-from core.binning import Accumulator, SphereGeometry, brdf_samples, map_pixels
+from core.acquisition import binning
+from core.acquisition.binning import Accumulator, SphereGeometry, brdf_samples, map_pixels
+from core.acquisition.radiometry import Calibration
+from core.acquisition.rig import nominal_bench
 from core.grid import MERL_GRID
-from core.radiometry import Calibration
-from core.rig import nominal_bench
 
 
 def main() -> None:

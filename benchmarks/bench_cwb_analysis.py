@@ -14,10 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
-from core import metrics, nbrdf
-from core.corpus import PAPER_TEST_MATERIALS
-from core.cwb import analyze, project
+from core import metrics
 from core.grid import MERL_GRID
+from core.materials import nbrdf
+from core.materials.corpus import PAPER_TEST_MATERIALS
+from core.reconstruction.cwb import analyze, project
 
 ZIP = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "merl_nbrdf.zip"
 PAPER = {  # the paper's "CWB representation" row, %

@@ -22,8 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from core import corpus, nbrdf
 from core.grid import MERL_GRID
+from core.materials import corpus, nbrdf
 
 ZIP = corpus.SHARED_NBRDF_ZIP
 

@@ -20,7 +20,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from core.preview import write_png
+from core.output.preview import write_png
 
 COLOURS = {  # RGB
     "cwb": (31, 119, 180),

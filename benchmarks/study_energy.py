@@ -21,9 +21,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from core import corpus as corpus_mod
-from core import metrics, nbrdf
+from core import metrics
 from core.grid import Grid
+from core.materials import corpus as corpus_mod
+from core.materials import nbrdf
 
 TESTS = ("dark-red-paint", "gold-paint", "specular-orange-phenolic", "alum-bronze")
 #: (label, θh bins, θd bins)

@@ -4,12 +4,14 @@ Two measurements on the paper's four held-out materials (relative RMS, median ov
 
 1. **Dimension.** The best fit over *every* valid bin (no sampling error at all) when each
    channel's coefficients are restricted to the k leading directions of the learned prior
-   (``core.tables_prior.prior_factor``), with and without the best single scaled corpus
+   (``core.reconstruction.tables_prior.prior_factor``), with and without the best single scaled
+   corpus
    material as a trend beside them. A fit from n scalar samples cannot determine more than n
    directions, so the k ≈ n rows bound any method in this family from n samples. Beside it,
    the best fit from only s corpus tables, the support chosen knowing the truth (orthogonal
    matching pursuit): the best a sparse-recovery method could find.
-2. **What the error is made of.** An n-sample plan (``core.lincomb.build_plan``, defaults) is
+2. **What the error is made of.** An n-sample plan (``core.reconstruction.lincomb.build_plan``,
+   defaults) is
    reconstructed, then corrected *knowing the truth* (oracles): one scale per (θh, θd) cell,
    per (θh, θd, 20° of φd), and a log-linear correction f·exp(c + v·x) in the network inputs x
    (Sztrajman et al.'s half/difference vectors, first and second order). How much of the
@@ -31,9 +33,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from study_lincomb_pca import TESTS, gram_products
 
-from core import corpus as corpus_mod
-from core import lincomb, metrics, nbrdf, tables_prior
-from core.reconstruct import reconstruct, sample
+from core import metrics
+from core.materials import corpus as corpus_mod
+from core.materials import nbrdf
+from core.reconstruction import lincomb, tables_prior
+from core.reconstruction.reconstruct import reconstruct, sample
 
 DIMENSIONS = (10, 20, 40, 60, 100, 150, 200, 288)
 #: The grazing strip that holds 79–93 % of ‖f‖² (benchmarks/study_energy.py): θh < 4.4°, θd ≥ 72°.

@@ -1,9 +1,11 @@
 """Leave-one-material-out over the whole corpus: the tables model with and without its trend.
 
 Each corpus material is reconstructed from an n-sample plan with the other materials as the
-corpus: their tables as atoms, the prior learned again without it (``core.tables_prior``), the
+corpus: their tables as atoms, the prior learned again without it
+(``core.reconstruction.tables_prior``), the
 ridge by leave-one-out and, for ``trend``, the prior centred on the nearest of the others
-(``core.tables_prior.nearest_material``). The held-out truth is itself a corpus table, so
+(``core.reconstruction.tables_prior.nearest_material``). The held-out truth is itself a corpus
+table, so
 its error over every valid bin comes from the Gram matrix alone: no table is formed. The plan
 (its leverage draw) is made from the whole corpus, the held-out material included, which
 flatters both variants alike. Prints the median and mean relative RMS over the materials and
@@ -23,9 +25,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from core import corpus as corpus_mod
-from core import lincomb, tables_prior
-from core.tables_prior import kernel_eig, nearest_material, ridge_scale, select_ridge
+from core.materials import corpus as corpus_mod
+from core.reconstruction import lincomb, tables_prior
+from core.reconstruction.tables_prior import kernel_eig, nearest_material, ridge_scale, select_ridge
 
 RHO = lincomb.CHANNEL_CORRELATION
 

@@ -25,9 +25,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from core import corpus as corpus_mod
-from core import lincomb, metrics, nbrdf, pca, plans
-from core.reconstruct import reconstruct, sample
+from core import metrics, plans
+from core.materials import corpus as corpus_mod
+from core.materials import nbrdf
+from core.reconstruction import lincomb, pca
+from core.reconstruction.reconstruct import reconstruct, sample
 
 TESTS = ("dark-red-paint", "gold-paint", "specular-orange-phenolic", "alum-bronze")
 PAPER = {
@@ -103,7 +105,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--lincomb-models",
         default="materials:energy,materials:leverage,tables:leverage,tables-squared:leverage",
-        help="MODEL:SAMPLING[:OBJECTIVE] of the lincomb rows (core.lincomb.MODELS, SAMPLINGS, "
+        help="MODEL:SAMPLING[:OBJECTIVE] of the lincomb rows (core.reconstruction.lincomb.MODELS, "
+        "SAMPLINGS, "
         "core.metrics.OBJECTIVES; objective relative unless given)",
     )
     ap.add_argument(

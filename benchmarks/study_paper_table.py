@@ -21,10 +21,12 @@ from pathlib import Path
 
 import numpy as np
 
-from core import corpus as corpora
-from core import cwb_solve, metrics, nbrdf, plans
-from core.cwb import CwbAnalysis, analyze_many, project, residual_stats
-from core.reconstruct import reconstruct, sample
+from core import metrics, plans
+from core.materials import corpus as corpora
+from core.materials import nbrdf
+from core.reconstruction import cwb_solve
+from core.reconstruction.cwb import CwbAnalysis, analyze_many, project, residual_stats
+from core.reconstruction.reconstruct import reconstruct, sample
 
 ZIP = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "merl_nbrdf.zip"
 TEST = ("dark-red-paint", "gold-paint", "specular-orange-phenolic", "alum-bronze")
@@ -44,7 +46,8 @@ def cwb_plans(
 
     ``cwb-P.npz``: the paper's plans (centre positions, no prior; they hold the analyses'
     indices). ``score-P.npy`` / ``prior-P.npy``: the corpus residual energy and mean
-    (``core.cwb.residual_stats``); ``cwb-POSITIONS-OUTSIDE-P.npz`` the plans built with them.
+    (``core.reconstruction.cwb.residual_stats``); ``cwb-POSITIONS-OUTSIDE-P.npz`` the plans built
+    with them.
     """
     out = {}
     missing = [p for p in precisions if not (work / f"cwb-{p:g}.npz").is_file()]
@@ -117,14 +120,14 @@ def main() -> None:
         choices=("corpus", "centre"),
         default="centre",
         help="CWB sample positions: box centres (default) or the least corpus residual "
-        "energy (core.cwb.residual_energy)",
+        "energy (core.reconstruction.cwb.residual_energy)",
     )
     ap.add_argument(
         "--outside",
         choices=("prior", "zero"),
         default="prior",
         help="what the CWB solve assumes outside the CWB: the corpus's mean residual "
-        "(default; core.cwb.residual_mean) or 0 (the paper)",
+        "(default; core.reconstruction.cwb.residual_mean) or 0 (the paper)",
     )
     ap.add_argument(
         "--precisions",

@@ -19,9 +19,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from core import corpus as corpus_mod
-from core import lincomb, nbrdf, plans
-from core.reconstruct import reconstruct, sample
+from core import plans
+from core.materials import corpus as corpus_mod
+from core.materials import nbrdf
+from core.reconstruction import lincomb
+from core.reconstruction.reconstruct import reconstruct, sample
 
 
 def main() -> None:

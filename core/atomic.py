@@ -14,7 +14,7 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from .errors import BrdflabError
+from core.errors import BrdflabError
 
 
 def atomic_write(path: str | os.PathLike, *chunks: bytes | memoryview) -> Path:

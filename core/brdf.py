@@ -6,8 +6,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .coords import half_diff
-from .grid import Grid
+from core.coords import half_diff
+from core.grid import Grid
 
 
 @dataclass(eq=False)

@@ -1,4 +1,5 @@
-"""Lazy access to the numba-compiled kernels (``core._*_kernel``), with a numpy fallback.
+"""Lazy access to the numba-compiled kernels (``core.<sub-package>._*_kernel``), with a numpy
+fallback.
 
 Importing numba costs ~0.5 s and each kernel compiles at its first call, so modules import
 their kernel on first use, not at import time, and CLI start-up pays for neither.
@@ -16,7 +17,8 @@ _LOADED: dict[str, ModuleType | None] = {}
 
 
 def kernel(name: str) -> ModuleType | None:
-    """The compiled module ``core.<name>``, or None: numba missing, or ``BRDFLAB_NUMBA=0``."""
+    """The compiled module ``core.<name>`` (name: e.g. ``acquisition._binning_kernel``), or None:
+    numba missing, or ``BRDFLAB_NUMBA=0``."""
     if os.environ.get("BRDFLAB_NUMBA", "1").strip() == "0":
         return None
     if name not in _LOADED:

@@ -28,7 +28,7 @@ from functools import cached_property
 
 import numpy as np
 
-from .errors import ConfigError
+from core.errors import ConfigError
 
 HALF_PI = np.pi / 2
 #: Largest bin count per axis (also the bound ``core.merl`` accepts in a file header).

@@ -14,7 +14,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from .errors import FormatError
+from core.errors import FormatError
 
 
 def read_json_object(path: str | os.PathLike, *, what: str = "file") -> dict[str, Any]:

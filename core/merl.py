@@ -13,10 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .atomic import atomic_write
-from .brdf import TabulatedBrdf
-from .errors import BrdflabError, FormatError
-from .grid import MAX_BINS, Grid
+from core.atomic import atomic_write
+from core.brdf import TabulatedBrdf
+from core.errors import BrdflabError, FormatError
+from core.grid import MAX_BINS, Grid
 
 SCALE = np.array([1.0 / 1500.0, 1.15 / 1500.0, 1.66 / 1500.0])
 HEADER = np.dtype("<i4")

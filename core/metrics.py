@@ -19,10 +19,10 @@ from functools import lru_cache
 
 import numpy as np
 
-from .brdf import TabulatedBrdf
-from .coords import cosines
-from .errors import ConfigError, check_choice
-from .grid import Grid
+from core.brdf import TabulatedBrdf
+from core.coords import cosines
+from core.errors import ConfigError, check_choice
+from core.grid import Grid
 
 BrdfLike = TabulatedBrdf | np.ndarray
 
@@ -46,7 +46,8 @@ def cosine_weights(grid: Grid) -> np.ndarray:
     return w
 
 
-#: Metrics a fit can be made to minimise (``core.lincomb.build_plan``'s ``objective``): the
+#: Metrics a fit can be made to minimise (``core.reconstruction.lincomb.build_plan``'s
+# ``objective``): the
 #: relative RMS of f (:func:`relative_rms`) or of f·cos θi·cos θo (:func:`cosine_weighted_rms`).
 OBJECTIVES = ("relative", "cosine")
 

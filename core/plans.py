@@ -24,9 +24,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .atomic import atomic_write
-from .errors import ConfigError, FormatError
-from .grid import Grid
+from core.atomic import atomic_write
+from core.errors import ConfigError, FormatError
+from core.grid import Grid
 
 SCHEMA = 1
 ALL_CHANNELS = -1

@@ -6,9 +6,9 @@ from collections.abc import Callable
 
 import numpy as np
 
-from .brdf import TabulatedBrdf
-from .coords import from_half_diff
-from .grid import MERL_GRID, TABULATION, Grid
+from core.brdf import TabulatedBrdf
+from core.coords import from_half_diff
+from core.grid import MERL_GRID, TABULATION, Grid
 
 #: Bins evaluated per call, to bound memory at full resolution (~100 MB of temporaries).
 CHUNK = 1 << 18
@@ -28,7 +28,7 @@ def tabulate(
     ----------
     fn : callable
         Vectorised BRDF, directions (N, 3) in, RGB values (N, 3) in 1/sr out;
-        a :class:`core.models.base.Material`'s ``eval`` for instance.
+        a :class:`core.materials.models.base.Material`'s ``eval`` for instance.
     grid : Grid
     name : str, keyword-only
     invalid : float, keyword-only

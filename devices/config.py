@@ -18,8 +18,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from core.acquisition.rig import Bench, nominal_bench
 from core.errors import ConfigError, FormatError
-from core.rig import Bench, nominal_bench
 
 from . import registry
 from .protocols import Clock, SoftLimits
@@ -88,7 +88,8 @@ class Geometry:
     stage_reference_mm: float | None = None
 
     def bench(self) -> Bench:
-        """The nominal bench (:mod:`core.rig`): world frame = camera frame, sphere on axis."""
+        """The nominal bench (:mod:`core.acquisition.rig`): world frame = camera frame, sphere on
+        axis."""
         cam = self.camera
         return nominal_bench(
             sphere_diameter_mm=self.sphere_diameter_mm,

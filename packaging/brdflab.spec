@@ -16,15 +16,15 @@ ROOT = HERE.parent
 
 # --- our own packages: every module, since some are imported by name at run time ----------
 #  app.cli.main imports app.cli.cmd_<name>; devices.registry imports the built-in drivers
-#  ("module:attr" strings); core.reconstruct registers methods on import.
+#  ("module:attr" strings); core.reconstruction.reconstruct registers methods on import.
 hiddenimports = []
 for pkg in ("app", "core", "devices", "resources"):
     hiddenimports += collect_submodules(pkg)
 
 # --- third-party modules imported lazily or by name -----------------------------------------
 hiddenimports += [
-    "rawpy",  # core.hdr imports it inside read_raw
-    "OpenEXR",  # core.hdr imports it inside the EXR readers/writers
+    "rawpy",  # core.acquisition.hdr imports it inside read_raw
+    "OpenEXR",  # core.acquisition.hdr imports it inside the EXR readers/writers
     "Imath",
     "pidng",
     "pidng.core",

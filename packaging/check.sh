@@ -59,7 +59,7 @@ n=$(find "$shots" -name '*.png' -size +1k | wc -l)
 find "$session" -name '*.binary' | grep -q . || fail "the demo exported no .binary into $session"
 ls "$shots"
 
-step "the demo's session re-binned, and reconstructed by pca from a corpus (frozen core.rebin, core.corpus)"
+step "the demo's session re-binned, and reconstructed by pca from a corpus (frozen core.acquisition.rebin, core.materials.corpus)"
 "$BIN" corpus build --source synthetic:6 --grid 16x16x32 --out "$WORK/corpus" || fail "corpus build exited $?"
 "$BIN" rebin "$session" --calibration "$session" --out "$WORK/rebinned" || fail "rebin exited $?"
 "$BIN" reconstruct "$WORK/rebinned" --method pca --corpus "$WORK/corpus" --out "$WORK/pca.binary" \

@@ -7,11 +7,12 @@ from pathlib import Path
 
 import numpy as np
 
-from core import corpus as corpora
-from core import cwb_solve, lincomb, scan_planner
-from core.cwb import DOMAINS, analyze, residual_mean
+from core.acquisition import scan_planner
 from core.errors import ConfigError
+from core.materials import corpus as corpora
 from core.metrics import OBJECTIVES
+from core.reconstruction import cwb_solve, lincomb
+from core.reconstruction.cwb import DOMAINS, analyze, residual_mean
 from devices.config import load_rig
 
 

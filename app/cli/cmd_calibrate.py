@@ -11,7 +11,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from core.calibrate import (
+from core.acquisition.calibrate import (
     CalibrationProgress,
     charuco_intrinsics,
     residual_lines,

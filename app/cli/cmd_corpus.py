@@ -12,9 +12,9 @@ from __future__ import annotations
 import argparse
 import time
 
-from core import corpus
 from core.errors import ConfigError
 from core.grid import parse_grid
+from core.materials import corpus
 
 
 def register(sub):

@@ -7,7 +7,7 @@ import time
 import numpy as np
 
 from core import merl, metrics
-from core.reconstruct import METHODS, load_methods, reconstruct, sample
+from core.reconstruction.reconstruct import METHODS, load_methods, reconstruct, sample
 
 from ..scan_runner import resolve_plan
 from . import corpus_arg

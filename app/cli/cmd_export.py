@@ -3,7 +3,7 @@
 SOURCE is a MERL ``.binary`` file or a session folder. From a session it exports the newest
 reconstruction in ``reconstructions/`` (or the one ``--method`` names, as
 ``brdflab reconstruct`` stores it), or, when there is none, the measured bins (unmeasured
-bins written as −1); the output says which. See :mod:`core.export` and docs/export.md.
+bins written as −1); the output says which. See :mod:`core.output.export` and docs/export.md.
 """
 
 from __future__ import annotations
@@ -12,12 +12,13 @@ import argparse
 import dataclasses
 from pathlib import Path
 
-from core import export, merl
+from core import merl
+from core.acquisition.session import Session, measured_table
 from core.brdf import TabulatedBrdf
 from core.errors import BrdflabError, ConfigError, FormatError
 from core.jsonfile import read_json_object
-from core.reconstruct import METHODS, load_methods
-from core.session import Session, measured_table
+from core.output import export
+from core.reconstruction.reconstruct import METHODS, load_methods
 
 
 def _phi_list(text: str) -> list[float]:

@@ -1,6 +1,7 @@
 """``brdflab import-nbrdf ZIP|H5 [--name N] --out DIR|F``: Neural-BRDF networks to MERL files.
 
-The networks are evaluated with numpy at the grid's lower-edge positions (``core.nbrdf``), the
+The networks are evaluated with numpy at the grid's lower-edge positions (``core.materials.nbrdf``),
+the
 positions the fitting code gave the MERL values; bins with a direction below the horizon are
 written as unmeasured (−1).
 """
@@ -11,10 +12,11 @@ import time
 import zipfile
 from pathlib import Path
 
-from core import merl, nbrdf
-from core.corpus import split_names
+from core import merl
 from core.errors import ConfigError
 from core.grid import TABULATION, parse_grid
+from core.materials import nbrdf
+from core.materials.corpus import split_names
 
 
 def register(sub):

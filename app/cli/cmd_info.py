@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from core import merl
-from core.table_stats import summarize  # also imported from here by cmd_synth
+from core.output.table_stats import summarize  # also imported from here by cmd_synth
 
 
 def register(sub):

@@ -1,6 +1,7 @@
 """``brdflab rebin``: bin a session's stored HDR frames again with another calibration.
 
-The original session is only read; the result is a new session folder (:func:`core.rebin.rebin`)
+The original session is only read; the result is a new session folder
+(:func:`core.acquisition.rebin.rebin`)
 that ``brdflab reconstruct`` takes like any other.
 """
 
@@ -12,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from core.calibrate import residual_lines
-from core.rebin import rebin
+from core.acquisition.calibrate import residual_lines
+from core.acquisition.rebin import rebin
 
 
 def register(sub):

@@ -1,6 +1,7 @@
 """``brdflab reconstruct SESSION --method M --out F.binary``: a full table from a session's bins.
 
-The measured table is :func:`core.session.measured_table` (per-bin trimmed means); the plan
+The measured table is :func:`core.acquisition.session.measured_table` (per-bin trimmed means); the
+plan
 is the session's own copy unless ``--plan`` names another one on the same grid (a method
 such as ``cwb`` needs its plan's data, so a dense scan can be reconstructed the CWB way).
 The result goes to ``--out`` and into the session's ``reconstructions/`` folder.
@@ -15,11 +16,12 @@ from pathlib import Path
 
 import numpy as np
 
-from core import export, merl
+from core import merl
+from core.acquisition.session import Session, measured_table
 from core.atomic import atomic_write
 from core.errors import ConfigError
-from core.reconstruct import METHODS, load_methods, reconstruct
-from core.session import Session, measured_table
+from core.output import export
+from core.reconstruction.reconstruct import METHODS, load_methods, reconstruct
 
 from ..scan_runner import resolve_plan
 from . import corpus_arg

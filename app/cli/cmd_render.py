@@ -6,7 +6,8 @@ import argparse
 
 import numpy as np
 
-from core import merl, preview
+from core import merl
+from core.output import preview
 
 VIEWS = ("sphere", "slice", "polar")
 #: Image size of each view when --size is not given (polar: width; slice: at least this).

@@ -5,7 +5,7 @@ from __future__ import annotations
 from core import merl
 from core.errors import ConfigError
 from core.grid import MERL_GRID, TABULATION, parse_grid
-from core.models import registry
+from core.materials.models import registry
 from core.tabulate import tabulate
 
 from .cmd_info import summarize

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from typing import Any
 
-from core import corpus as corpora
 from core.errors import ConfigError
+from core.materials import corpus as corpora
 from core.plans import corpus_folder
-from core.reconstruct import CORPUS_METHODS
+from core.reconstruction.reconstruct import CORPUS_METHODS
 
 
 def load_for(method: str, folder: str | None, plan: Any) -> Any:

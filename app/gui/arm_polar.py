@@ -1,6 +1,7 @@
 """The arm angles of a scan: planned for the Plan page, and drawn on a polar plot.
 
-:func:`schedule_for` asks :func:`core.scan_planner.plan_scan` what the scan runner will ask
+:func:`schedule_for` asks :func:`core.acquisition.scan_planner.plan_scan` what the scan runner will
+ask
 (the rig's bench, its turntable limits, arm speed and exposure ladder; the calibrated bench
 when a calibration was accepted), in a worker. :class:`ArmPolar` draws the answer seen from
 above: the sphere at the centre, the camera below it, each chosen arm angle as a spoke to the
@@ -15,8 +16,8 @@ import numpy as np
 import pyqtgraph as pg
 from PySide6.QtWidgets import QLabel, QVBoxLayout, QWidget
 
+from core.acquisition.scan_planner import Timing, plan_scan
 from core.plans import Plan
-from core.scan_planner import Timing, plan_scan
 from devices.config import RigConfig, load_rig
 
 #: Samples per bin the planner aims for (the scan runner's default).
@@ -53,7 +54,8 @@ def schedule_for(
     Returns
     -------
     dict
-        ``schedule`` (:class:`core.scan_planner.ScanSchedule`), ``plan``, ``rig`` (name),
+        ``schedule`` (:class:`core.acquisition.scan_planner.ScanSchedule`), ``plan``, ``rig``
+        (name),
         ``limits`` (low, high) degrees, ``calibrated`` (bool).
     """
     config = rig if isinstance(rig, RigConfig) else load_rig(rig)

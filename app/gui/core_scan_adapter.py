@@ -1,9 +1,10 @@
-"""The Scan page's real source: :func:`app.scan_runner.open_scan` and core.scan's events.
+"""The Scan page's real source: :func:`app.scan_runner.open_scan` and core.acquisition.scan's
+events.
 
 :func:`source` is what :func:`app.gui.scan_source.make_source` calls. It is cheap (the page
 builds one just to show its label); the rig is connected, the session created or resumed
 and the white reference measured inside :meth:`CoreScan.events`, which a worker iterates,
-so none of it runs on the GUI thread. core.scan's events become :class:`ScanEvent`s: a
+so none of it runs on the GUI thread. core.acquisition.scan's events become :class:`ScanEvent`s: a
 ``binned`` event carries the bins whose running means (``Binned.accumulator``) changed with
 that arm angle and the arm angle's merged HDR frame (the EXR the journal names, tone-mapped
 here on the worker thread), and the last event carries the session's measured table
@@ -18,10 +19,10 @@ from typing import Any
 
 import numpy as np
 
-from core.hdr import read_exr
+from core.acquisition.hdr import read_exr
+from core.acquisition.scan import Binned, Captured, Moved, Progress, Skipped
+from core.acquisition.session import Session, measured_table
 from core.plans import Plan
-from core.scan import Binned, Captured, Moved, Progress, Skipped
-from core.session import Session, measured_table
 
 from ..rig_link import RigLink
 from ..scan_runner import ScanRun, open_scan
@@ -72,7 +73,7 @@ class CoreScan:
         where = f", session {self.session}" if self.session else ""
         what = "resume" if resume else "scan"
         self.label = (
-            f"core.scan ({what}) on rig <b>{name}</b>: plan {plan.name}, "
+            f"core.acquisition.scan ({what}) on rig <b>{name}</b>: plan {plan.name}, "
             f"material {self.material or 'the rig’s'}{where}"
         )
 
@@ -82,7 +83,8 @@ class CoreScan:
             self._run.stop()
 
     def events(self, worker: Any) -> Iterator[ScanEvent]:
-        """Set up, then translate core.scan's events; the run closes however this ends."""
+        """Set up, then translate core.acquisition.scan's events; the run closes however this
+        ends."""
         if self.session is None:
             raise ValueError("choose a session folder first")
         resume = self.resume or (self.session / "session.json").is_file()

@@ -1,6 +1,6 @@
 """Preview images for the pages: numpy renders (worker-safe) and the widgets that show them.
 
-The ``*_rgb8`` functions are plain numpy over :mod:`core.preview` and run in workers; the
+The ``*_rgb8`` functions are plain numpy over :mod:`core.output.preview` and run in workers; the
 ``*Pane`` widgets only hand a finished uint8 array to pyqtgraph, which is cheap on the GUI
 thread.
 """
@@ -11,8 +11,8 @@ import numpy as np
 import pyqtgraph as pg
 from PySide6.QtWidgets import QLabel, QVBoxLayout, QWidget
 
-from core import preview
 from core.brdf import TabulatedBrdf
+from core.output import preview
 
 #: θh ticks (degrees) of slice and plan plots; the axis is the table's √ index space.
 THETA_H_TICKS = (0.5, 2, 5, 10, 20, 30, 45, 60, 90)
@@ -33,7 +33,7 @@ def sphere_rgb8(brdf: TabulatedBrdf, *, size: int = 192, partial: bool = False) 
 
 
 def polar_rgb8(brdf: TabulatedBrdf, *, theta_i_deg: float = 45.0, size: int = 480) -> np.ndarray:
-    """The incidence-plane polar plot (log scale) as drawn by :func:`core.preview.polar`."""
+    """The incidence-plane polar plot (log scale) as drawn by :func:`core.output.preview.polar`."""
     return preview.polar(brdf, theta_i=np.radians(theta_i_deg), size=size).image
 
 
@@ -41,7 +41,8 @@ def hdr_rgb8(radiance: np.ndarray) -> np.ndarray:
     """A merged HDR frame (H, W, 3) linear radiance, tone-mapped to sRGB uint8 (H, W, 3).
 
     A specular sphere's highlight is decades above its body, so the frame is log-compressed
-    (:func:`core.preview.log_compress`) before the sRGB curve (:func:`core.preview.to_srgb8`).
+    (:func:`core.output.preview.log_compress`) before the sRGB curve
+    (:func:`core.output.preview.to_srgb8`).
     """
     img = np.asarray(radiance, dtype=np.float64)
     peak = np.max(img, axis=-1)

@@ -24,7 +24,7 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from core.session import Session, measured_table
+from core.acquisition.session import Session, measured_table
 
 from .pages.base import Page
 from .pages.calibrate import CalibratePage

@@ -1,9 +1,10 @@
 """Where the Scan page's events come from: a generator of :class:`ScanEvent` run by a worker.
 
-The real scan is ``core.scan`` (a plain generator over the rig's devices, being written
+The real scan is ``core.acquisition.scan`` (a plain generator over the rig's devices, being written
 alongside this GUI); :func:`make_source` wraps it when it is importable and usable.
 Until then :class:`DemoScan` stands in, clearly labelled as a demo: it fills the plan's
-bins from a material model with :func:`core.reconstruct.sample`, one simulated arm angle
+bins from a material model with :func:`core.reconstruction.reconstruct.sample`, one simulated arm
+angle
 at a time, so the page's live preview, progress, pause and abort are the real machinery.
 """
 
@@ -17,7 +18,7 @@ import numpy as np
 
 from core.brdf import TabulatedBrdf
 from core.plans import Plan
-from core.reconstruct import sample
+from core.reconstruction.reconstruct import sample
 
 #: The simulated rig's sample material (resources/rigs/sim.toml).
 DEFAULT_MATERIAL = "ggx(roughness=0.2,fresnel=gold)"
@@ -72,7 +73,8 @@ class DemoScan:
     plan
         Bins to fill.
     material
-        A :mod:`core.models` spec (``"ggx(roughness=0.2,fresnel=gold)"``) or a table on the
+        A :mod:`core.materials.models` spec (``"ggx(roughness=0.2,fresnel=gold)"``) or a table on
+        the
         plan's grid.
     noise
         Relative measurement noise (e.g. 0.02).
@@ -102,7 +104,7 @@ class DemoScan:
     def truth(self) -> TabulatedBrdf:
         if isinstance(self.material, TabulatedBrdf):
             return self.material
-        from core.models.registry import parse_spec
+        from core.materials.models.registry import parse_spec
         from core.tabulate import tabulate
 
         model = parse_spec(self.material)
@@ -138,7 +140,7 @@ class DemoScan:
 
 
 def make_source(plan: Plan, *, rig: Any = None, material: str = DEFAULT_MATERIAL, **kw: Any):
-    """The real scan over ``rig`` when core.scan is there and usable, else the demo."""
+    """The real scan over ``rig`` when core.acquisition.scan is there and usable, else the demo."""
     try:
         from . import core_scan_adapter
     except Exception:  # a broken adapter must not take the page down: fall back, labelled

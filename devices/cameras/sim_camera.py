@@ -5,13 +5,14 @@ or an analytic material such as ``"ggx(roughness=0.2,fresnel=gold)"``), or the w
 reference sphere when the stage has moved it into view, lit by the point light at the
 turntable's **actual** arm angle (read from the turntable at every frame, so a scan that
 forgot to wait for the move records the wrong light). Pixel radiance is ``f·E`` with
-``E = I·cos θi/d²`` (:mod:`core.sphere_render`); the sensor model (:mod:`.sensor`) adds
+``E = I·cos θi/d²`` (:mod:`core.acquisition.sphere_render`); the sensor model (:mod:`.sensor`) adds
 shot and read noise, black level and saturation, and :mod:`.dng` writes the file.
 
 Calibration truth: the rig file describes the *nominal* bench; the optional ``[camera]`` keys
 ``true_arm_zero_offset_deg``, ``true_arm_tilt_deg = [tx, tz]`` and ``true_sphere_offset_mm =
 [x, y, z]`` make the simulated camera render a bench that differs from it
-(:func:`true_bench`), as a real rig does, so that calibration (:mod:`core.calibrate`) has
+(:func:`true_bench`), as a real rig does, so that calibration (:mod:`core.acquisition.calibrate`)
+has
 something to find. :attr:`SimCamera.bench` is that true bench.
 
 Radiometric scale: a white diffuser (ρ = 1) facing the light at the arm's radius reaches
@@ -30,12 +31,12 @@ from typing import Any
 import numpy as np
 
 from core import merl
-from core.calibration import adjusted_arm
+from core.acquisition.calibration import adjusted_arm
+from core.acquisition.rig import Bench, LightArm, Sphere, SpherePixels, sphere_pixels
+from core.acquisition.sphere_render import BrdfFunction, render_sphere
 from core.errors import BrdflabError, ConfigError
-from core.models.lambert import Lambert
-from core.models.registry import parse_spec
-from core.rig import Bench, LightArm, Sphere, SpherePixels, sphere_pixels
-from core.sphere_render import BrdfFunction, render_sphere
+from core.materials.models.lambert import Lambert
+from core.materials.models.registry import parse_spec
 
 from ..errors import DeviceError
 from ..protocols import Clock, RawFrame, SoftLimits
@@ -85,7 +86,7 @@ def stage_view(
 def load_material(spec: str) -> tuple[BrdfFunction, str]:
     """A BRDF function and a label for a material spec or a MERL ``.binary`` path.
 
-    Analytic specs go through :func:`core.models.registry.parse_spec`; a path (ending in
+    Analytic specs go through :func:`core.materials.models.registry.parse_spec`; a path (ending in
     ``.binary`` or naming an existing file) is read with :func:`core.merl.load` and looked
     up with trilinear interpolation, so the rendered sphere shows no bin edges.
 
@@ -108,7 +109,7 @@ class SimCamera:
 
     Parameters
     ----------
-    bench : core.rig.Bench
+    bench : core.acquisition.rig.Bench
         Camera (image size and intrinsics), sphere and light arm.
     material : str, keyword-only
         The sample: an analytic spec or a MERL ``.binary`` path (see :func:`load_material`).
@@ -417,7 +418,8 @@ def true_bench(
     """The bench as it really is: ``nominal`` with its sphere moved and its arm turned.
 
     The sphere centre moves by ``sphere_offset_mm`` (camera frame, mm); the arm's zero and
-    axis turn as :func:`core.calibration.adjusted_arm` models them, and the arm pivots about
+    axis turn as :func:`core.acquisition.calibration.adjusted_arm` models them, and the arm pivots
+    about
     the moved centre, so that a perfect calibration reproduces this bench exactly.
     """
     offset = np.asarray(sphere_offset_mm, dtype=float)

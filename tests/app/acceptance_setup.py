@@ -35,21 +35,22 @@ import numpy as np
 
 from app.rig_link import RigLink
 from app.scan_runner import open_scan
-from core import corpus as corpora
-from core import cwb_solve, lincomb, metrics, pca, plans
-from core.binning import BinningOptions, SphereGeometry, brdf_samples, trimmed_mean
+from core import metrics, plans
+from core.acquisition.binning import BinningOptions, SphereGeometry, brdf_samples, trimmed_mean
+from core.acquisition.hdr import binned_camera, read_exr
+from core.acquisition.rig import Bench
+from core.acquisition.scan import ScanDevices
+from core.acquisition.scan import scan as core_scan
+from core.acquisition.scan_planner import reach
+from core.acquisition.session import Session, measured_table
 from core.brdf import TabulatedBrdf
-from core.cwb import analyze
 from core.errors import ConfigError
 from core.grid import Grid
-from core.hdr import binned_camera, read_exr
-from core.models.registry import parse_spec
-from core.reconstruct import reconstruct, sample
-from core.rig import Bench
-from core.scan import ScanDevices
-from core.scan import scan as core_scan
-from core.scan_planner import reach
-from core.session import Session, measured_table
+from core.materials import corpus as corpora
+from core.materials.models.registry import parse_spec
+from core.reconstruction import cwb_solve, lincomb, pca
+from core.reconstruction.cwb import analyze
+from core.reconstruction.reconstruct import reconstruct, sample
 from core.tabulate import tabulate
 from devices.clock import FakeClock
 from devices.config import load_rig
@@ -75,7 +76,8 @@ class Setup:
 
 
 def reachable(bench: Bench, *, options: BinningOptions | None = None) -> np.ndarray:
-    """Bins the sim rig measures well (:func:`core.scan_planner.reach`, ≥ MIN_SAMPLES)."""
+    """Bins the sim rig measures well (:func:`core.acquisition.scan_planner.reach`, ≥
+    MIN_SAMPLES)."""
     return reach(bench, GRID, min_samples=MIN_SAMPLES, options=options)
 
 

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 
 from core import plans
-from core.binning import SphereGeometry, map_pixels
+from core.acquisition.binning import SphereGeometry, map_pixels
+from core.acquisition.hdr import binned_camera
+from core.acquisition.rig import Bench
 from core.grid import Grid
-from core.hdr import binned_camera
-from core.rig import Bench
 from devices.config import load_rig
 
 GRID = Grid(16, 16, 32)

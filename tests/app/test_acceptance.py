@@ -14,7 +14,7 @@ import math
 import numpy as np
 import pytest
 
-from core.session import measured_table
+from core.acquisition.session import measured_table
 
 from . import acceptance_setup as acc
 

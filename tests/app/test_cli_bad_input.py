@@ -16,11 +16,11 @@ import numpy as np
 import pytest
 
 from app.cli.main import main
-from core import export as export_mod
 from core import plans
-from core.calibrate import read_calibration, write_calibration
+from core.acquisition.calibrate import read_calibration, write_calibration
+from core.acquisition.session import Session
 from core.grid import Grid
-from core.session import Session
+from core.output import export as export_mod
 
 from ..files import dead_pid
 from . import sim_plan

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from app.cli.main import main
-from core.session import Session
+from core.acquisition.session import Session
 
 from ..files import digest
 from .cli_run import run_json, scan_args
@@ -236,7 +236,7 @@ def test_charuco_views_give_the_intrinsics_of_the_calibration(tmp_path, capsys):
     assert cal["residuals"]["charuco_rms_px"] < 1.0  # raw pixels
     fx, fy = cal["intrinsics"][:2]
     # fx = 8000 px at 320 px width (binned to 160): the board's pose absorbs much of fx
-    # (core.calibration notes; the fit's accuracy is tested on a wide-angle camera in
+    # (core.acquisition.calibration notes; the fit's accuracy is tested on a wide-angle camera in
     # tests/core/test_calibration.py). Here: the plumbing, raw-grid units, the report.
     assert abs(fx / 8000 - 1) < 0.25 and abs(fy / fx - 1) < 0.05
     assert any("ChArUco reprojection" in line for line in result["report"])

@@ -9,8 +9,8 @@ import pytest
 
 from app.cli.main import main
 from core import merl
-from core.hdr import read_exr
-from core.session import measured_table
+from core.acquisition.hdr import read_exr
+from core.acquisition.session import measured_table
 
 from ..core.test_export import filled_session, random_table
 from .cli_run import run_json

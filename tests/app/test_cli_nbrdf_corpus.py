@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 
 from app.cli.main import main
-from core import corpus, merl, nbrdf
+from core import merl
 from core.brdf import TabulatedBrdf
 from core.grid import Grid
+from core.materials import corpus, nbrdf
 
 
 def run_json(capsys, *argv):

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from app.cli.main import main
-from core import corpus as corpus_mod
 from core import merl, plans
+from core.acquisition.scan_planner import plan_scan, reach
 from core.grid import Grid
-from core.scan_planner import plan_scan, reach
+from core.materials import corpus as corpus_mod
 from devices.config import load_rig
 
 from ..conftest import REPO

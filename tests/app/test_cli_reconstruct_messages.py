@@ -9,9 +9,11 @@ import pytest
 
 from app.cli.main import main
 from app.scan_runner import _with_material
-from core import corpus, export, plans
+from core import plans
 from core.errors import ConfigError, FormatError
 from core.grid import Grid
+from core.materials import corpus
+from core.output import export
 from devices.config import load_rig
 
 from . import sim_plan

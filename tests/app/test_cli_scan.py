@@ -19,8 +19,8 @@ import pytest
 from app.cli import output
 from app.cli.main import main
 from core import merl, plans
-from core.models.registry import parse_spec
-from core.session import Session, measured_table
+from core.acquisition.session import Session, measured_table
+from core.materials.models.registry import parse_spec
 from core.tabulate import tabulate
 from devices.config import load_rig
 

@@ -11,7 +11,7 @@ from app.cli.main import main
 from core import merl
 from core.coords import cosines
 from core.grid import MERL_GRID
-from core.models.registry import MODELS
+from core.materials.models.registry import MODELS
 
 
 def _lines(text: str) -> list[str]:

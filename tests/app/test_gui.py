@@ -16,13 +16,13 @@ from app.gui.pages.plan import DENSE, QUICK, method_label
 from app.gui.scan_source import DemoScan
 from app.scan_runner import open_scan
 from core import merl, plans
-from core.calibration import RigCalibration
+from core.acquisition.calibration import RigCalibration
+from core.acquisition.radiometry import Calibration
+from core.acquisition.scan import Binned
+from core.acquisition.session import Session
 from core.grid import Grid
-from core.models.registry import parse_spec
-from core.radiometry import Calibration
-from core.reconstruct import sample
-from core.scan import Binned
-from core.session import Session
+from core.materials.models.registry import parse_spec
+from core.reconstruction.reconstruct import sample
 from core.tabulate import tabulate
 from devices.clock import FakeClock
 from devices.config import load_rig
@@ -278,7 +278,10 @@ def test_a_real_scan_through_the_scan_page_fills_bins_and_finishes(
 ):
     window.state.set_plan(plan_tiny)
     page = window.show_page("scan")
-    assert "core.scan" in page.source_label.text() and "DEMO" not in page.source_label.text()
+    assert (
+        "core.acquisition.scan" in page.source_label.text()
+        and "DEMO" not in page.source_label.text()
+    )
     folder = tmp_path / "session"
     src = core_scan_adapter.source(
         plan_tiny, rig="sim", session=folder, clock=FakeClock(), calibration=nominal_calibration()

@@ -13,9 +13,9 @@ from app.gui import core_scan_adapter
 from app.gui.demo import PAGES, DemoError, demo_plan, run_demo
 from app.gui.main_window import MainWindow
 from core import merl
+from core.acquisition.hdr import read_exr
+from core.acquisition.session import Session
 from core.grid import Grid
-from core.hdr import read_exr
-from core.session import Session
 from devices.clock import FakeClock
 
 from .test_gui import nominal_calibration
@@ -70,7 +70,7 @@ def test_the_demo_drives_every_page_and_exports_into_the_session(qapp, qtbot, tm
 
 def _reference(grid):
     from app.gui.scan_source import DEFAULT_MATERIAL
-    from core.models.registry import parse_spec
+    from core.materials.models.registry import parse_spec
     from core.tabulate import tabulate
 
     return tabulate(parse_spec(DEFAULT_MATERIAL).eval, grid, name="truth")

@@ -10,10 +10,10 @@ from app.gui import core_scan_adapter
 from app.gui.images import theta_h_ticks
 from app.gui.pages.plan import DENSE, QUICK
 from app.gui.quick_plan import QUICK_GRID
-from core import corpus as corpora
-from core.models.registry import parse_spec
-from core.reconstruct import sample
-from core.session import Session
+from core.acquisition.session import Session
+from core.materials import corpus as corpora
+from core.materials.models.registry import parse_spec
+from core.reconstruction.reconstruct import sample
 from core.tabulate import tabulate
 from devices.cameras.sim_camera import SimCamera
 from devices.clock import FakeClock

@@ -5,9 +5,9 @@ from __future__ import annotations
 import contextlib
 from collections.abc import Iterator
 
-from core.hdr import binned_camera
-from core.rig import Bench
-from core.scan import ScanDevices
+from core.acquisition.hdr import binned_camera
+from core.acquisition.rig import Bench
+from core.acquisition.scan import ScanDevices
 from devices.cameras.sensor import SensorModel
 from devices.clock import FakeClock
 from devices.config import load_rig

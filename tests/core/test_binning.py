@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from core.binning import (
+from core.acquisition.binning import (
     Accumulator,
     BinningOptions,
     Samples,
@@ -18,13 +18,13 @@ from core.binning import (
     reference_calibration,
     trimmed_mean,
 )
+from core.acquisition.hdr import NoiseModel, binned_camera, hdr_from_raws
+from core.acquisition.radiometry import Calibration
+from core.acquisition.rig import Bench, local_directions, nominal_bench, sphere_pixels
+from core.acquisition.sphere_render import render_sphere, to_image
 from core.coords import from_half_diff, half_diff
 from core.grid import MERL_GRID, Grid
-from core.hdr import NoiseModel, binned_camera, hdr_from_raws
-from core.models.lambert import Lambert
-from core.radiometry import Calibration
-from core.rig import Bench, local_directions, nominal_bench, sphere_pixels
-from core.sphere_render import render_sphere, to_image
+from core.materials.models.lambert import Lambert
 from devices.cameras.sim_camera import SimCamera
 from devices.config import load_rig
 
@@ -395,7 +395,7 @@ def _random_image(rng, bench):
 @pytest.mark.parametrize("min_cos", [0.2, 0.0], ids=["default", "clamped-path"])
 @pytest.mark.parametrize("grid", [MERL_GRID, Grid(7, 5, 13)], ids=str)
 def test_kernel_samples_equal_the_numpy_path(rng, monkeypatch, grid, min_cos):
-    from core import binning
+    from core.acquisition import binning
 
     monkeypatch.setenv("BRDFLAB_NUMBA", "1")
     assert binning._kernel() is not None  # numba is a dependency: CI runs both paths
@@ -472,13 +472,13 @@ def test_numba_switch_and_lazy_import(monkeypatch):
     import subprocess
     import sys
 
-    from core import binning
+    from core.acquisition import binning
 
     monkeypatch.setenv("BRDFLAB_NUMBA", "0")
     assert binning._kernel() is None
     monkeypatch.setenv("BRDFLAB_NUMBA", "1")
     assert binning._kernel() is not None
     # Importing the module does not import numba (CLI start-up does not pay for it).
-    code = "import sys, core.binning; print('numba' in sys.modules)"
+    code = "import sys, core.acquisition.binning; print('numba' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from core.calibrate import (
+from core.acquisition.calibrate import (
     Calibrated,
     CalibrationImage,
     CalibrationProgress,
@@ -17,9 +17,9 @@ from core.calibrate import (
     run_calibration,
     write_calibration,
 )
-from core.calibration import RigCalibration
+from core.acquisition.calibration import RigCalibration
+from core.acquisition.scan import ScanDevices
 from core.errors import ConfigError, FormatError
-from core.scan import ScanDevices
 from devices.cameras.sim_camera import true_bench
 from devices.config import load_rig
 

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from core.calibration import (
+from core.acquisition.calibration import (
     RigCalibration,
     adjusted_arm,
     detect_charuco,
@@ -17,10 +17,10 @@ from core.calibration import (
     intrinsics_from_charuco,
     sphere_from_outline,
 )
+from core.acquisition.hdr import bin_rgb, binned_camera, hdr_from_raws
+from core.acquisition.radiometry import Calibration
+from core.acquisition.rig import Bench, PinholeCamera
 from core.errors import FormatError
-from core.hdr import bin_rgb, binned_camera, hdr_from_raws
-from core.radiometry import Calibration
-from core.rig import Bench, PinholeCamera
 from devices.cameras.charuco import CharucoSpec, facing_pose, render_charuco
 from devices.cameras.sensor import cfa_colours
 from devices.cameras.sim_camera import SimCamera

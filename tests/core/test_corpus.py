@@ -11,11 +11,12 @@ import types
 import numpy as np
 import pytest
 
-from core import corpus, merl, nbrdf
+from core import merl
 from core.brdf import TabulatedBrdf
 from core.errors import ConfigError, FormatError
 from core.grid import Grid, parse_grid
-from core.models.base import Material
+from core.materials import corpus, nbrdf
+from core.materials.models.base import Material
 
 TINY = Grid(8, 8, 16)
 
@@ -53,7 +54,8 @@ class StandIn(Material):
 
 @pytest.fixture
 def fake_library(monkeypatch):
-    """Replace core.models.library with a module whose synthetic_materials records its calls."""
+    """Replace core.materials.models.library with a module whose synthetic_materials records its
+    calls."""
     calls = []
 
     def synthetic_materials(n, seed=0):
@@ -61,9 +63,9 @@ def fake_library(monkeypatch):
         rng = np.random.default_rng(seed)
         return [StandIn(f"standin-{i:03d}", rng.uniform(0.05, 0.95, 3)) for i in range(n)]
 
-    module = types.ModuleType("core.models.library")
+    module = types.ModuleType("core.materials.models.library")
     module.synthetic_materials = synthetic_materials
-    monkeypatch.setitem(sys.modules, "core.models.library", module)
+    monkeypatch.setitem(sys.modules, "core.materials.models.library", module)
     return calls
 
 

@@ -6,13 +6,14 @@ import numpy as np
 import pytest
 import scipy.sparse.linalg as spla
 
-from core import cwb_solve, plans
+from core import plans
 from core.brdf import TabulatedBrdf
-from core.cwb import analyze, residual_energy, residual_mean, residual_stats
 from core.errors import ConfigError
 from core.grid import Grid
-from core.reconstruct import reconstruct, sample
-from core.wavelets import ihaar3
+from core.reconstruction import cwb_solve
+from core.reconstruction.cwb import analyze, residual_energy, residual_mean, residual_stats
+from core.reconstruction.reconstruct import reconstruct, sample
+from core.reconstruction.wavelets import ihaar3
 
 
 def _corpus(grid, rng, k=6):

@@ -8,14 +8,15 @@ from html.parser import HTMLParser
 import numpy as np
 import pytest
 
-from core import export, merl, metrics
-from core.binning import Samples
+from core import merl, metrics
+from core.acquisition.binning import Samples
+from core.acquisition.calibration import RigCalibration
+from core.acquisition.hdr import read_exr
+from core.acquisition.radiometry import Calibration
+from core.acquisition.session import Session
 from core.brdf import TabulatedBrdf
-from core.calibration import RigCalibration
 from core.errors import BrdflabError, ConfigError
-from core.hdr import read_exr
-from core.radiometry import Calibration
-from core.session import Session
+from core.output import export
 
 from .test_session import new_session  # the session tests' own builder (sim bench, dense plan)
 

@@ -7,8 +7,7 @@ import itertools
 import numpy as np
 import pytest
 
-from core.errors import FormatError
-from core.hdr import (
+from core.acquisition.hdr import (
     NoiseModel,
     bin_rgb,
     binned_camera,
@@ -21,7 +20,8 @@ from core.hdr import (
     read_raw,
     write_exr,
 )
-from core.rig import PinholeCamera
+from core.acquisition.rig import PinholeCamera
+from core.errors import FormatError
 from devices.cameras.dng import write_dng
 from devices.cameras.sensor import SensorModel, cfa_colours
 

@@ -8,13 +8,15 @@ import numpy as np
 import pytest
 
 from app.cli.main import main
-from core import compiled, corpus, lincomb, metrics, plans, tables_prior
+from core import compiled, metrics, plans
 from core.brdf import TabulatedBrdf
 from core.errors import ConfigError
 from core.grid import Grid
-from core.lincomb import _unit_rows, condition, fit, select_rows
-from core.reconstruct import reconstruct, sample
-from core.sampling import inclusion_probabilities
+from core.materials import corpus
+from core.reconstruction import lincomb, tables_prior
+from core.reconstruction.lincomb import _unit_rows, condition, fit, select_rows
+from core.reconstruction.reconstruct import reconstruct, sample
+from core.reconstruction.sampling import inclusion_probabilities
 
 
 @pytest.fixture
@@ -424,7 +426,7 @@ def test_squared_tables_model_reproduces_a_combination_with_squared_tables(small
 @pytest.mark.parametrize("numba", ["1", "0"])
 def test_squared_tables_combine_compiled_and_chunk_by_chunk(small_corpus, rng, monkeypatch, numba):
     monkeypatch.setenv("BRDFLAB_NUMBA", numba)
-    assert (compiled.kernel("_combine_kernel") is None) == (numba == "0")
+    assert (compiled.kernel("reconstruction._combine_kernel") is None) == (numba == "0")
     W = rng.normal(size=(3, 72))
     flat = np.asarray(small_corpus.values, dtype=np.float64).reshape(36, -1)
     want = (W @ np.concatenate([flat, flat**2])).reshape(3, *SMALL.shape)

@@ -7,18 +7,18 @@ import pytest
 
 from core.coords import from_half_diff
 from core.errors import ConfigError
-from core.models.albedo import directional_albedo
-from core.models.ashikhmin import AshikhminShirley
-from core.models.base import Material
-from core.models.fresnel import CONDUCTORS, make_fresnel, reflectance, schlick
-from core.models.lafortune import Lafortune
-from core.models.lambert import Lambert, OrenNayar
-from core.models.library import synthetic_materials
-from core.models.microfacet import GGX, Beckmann
-from core.models.mixture import Mixture
-from core.models.ndf import BeckmannDistribution, GGXDistribution, smith_g
-from core.models.registry import MODELS, make, parameters, parse_spec
-from core.models.ward import Ward
+from core.materials.models.albedo import directional_albedo
+from core.materials.models.ashikhmin import AshikhminShirley
+from core.materials.models.base import Material
+from core.materials.models.fresnel import CONDUCTORS, make_fresnel, reflectance, schlick
+from core.materials.models.lafortune import Lafortune
+from core.materials.models.lambert import Lambert, OrenNayar
+from core.materials.models.library import synthetic_materials
+from core.materials.models.microfacet import GGX, Beckmann
+from core.materials.models.mixture import Mixture
+from core.materials.models.ndf import BeckmannDistribution, GGXDistribution, smith_g
+from core.materials.models.registry import MODELS, make, parameters, parse_spec
+from core.materials.models.ward import Ward
 from core.tabulate import tabulate
 
 THETAS = (0.0, 0.6, 1.2, 1.5)

@@ -9,10 +9,10 @@ import h5py
 import numpy as np
 import pytest
 
-from core import nbrdf
 from core.coords import from_half_diff, half_diff
 from core.errors import ConfigError, FormatError
 from core.grid import MERL_GRID, Grid
+from core.materials import nbrdf
 
 PAPER = ("dark-red-paint", "gold-paint", "alum-bronze", "specular-orange-phenolic")
 

@@ -5,11 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from core import corpus, metrics, pca, plans
+from core import metrics, plans
 from core.errors import ConfigError
 from core.grid import Grid
-from core.models.library import synthetic_materials
-from core.reconstruct import reconstruct, sample
+from core.materials import corpus
+from core.materials.models.library import synthetic_materials
+from core.reconstruction import pca
+from core.reconstruction.reconstruct import reconstruct, sample
 from core.tabulate import tabulate
 
 SMALL = Grid(16, 16, 32)  # the conftest ``small_grid``, at module scope

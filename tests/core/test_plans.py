@@ -8,7 +8,7 @@ import pytest
 from core import plans
 from core.brdf import TabulatedBrdf
 from core.errors import ConfigError, FormatError
-from core.reconstruct import reconstruct, sample
+from core.reconstruction.reconstruct import reconstruct, sample
 
 
 def test_round_trip_with_channels_data_and_meta(tmp_path, small_grid):

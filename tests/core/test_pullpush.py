@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from core.pullpush import pull_push
+from core.reconstruction.pullpush import pull_push
 
 
 def test_constant_is_reproduced_everywhere(rng):

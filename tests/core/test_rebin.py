@@ -13,14 +13,14 @@ import numpy as np
 import pytest
 
 from core import plans
-from core.calibrate import calibrate, run_calibration
-from core.calibration import RigCalibration
+from core.acquisition.calibrate import calibrate, run_calibration
+from core.acquisition.calibration import RigCalibration
+from core.acquisition.rebin import rebin
+from core.acquisition.scan import scan
+from core.acquisition.session import Session, measured_table
 from core.errors import BrdflabError, ConfigError
 from core.grid import Grid
-from core.models.registry import parse_spec
-from core.rebin import rebin
-from core.scan import scan
-from core.session import Session, measured_table
+from core.materials.models.registry import parse_spec
 from core.tabulate import tabulate
 from devices.config import load_rig
 

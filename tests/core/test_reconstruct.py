@@ -6,13 +6,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from core import corpus, lincomb, merl, metrics, plans
+from core import merl, metrics, plans
 from core.brdf import TabulatedBrdf
-from core.cwb import _cos_weight as cos_weight
-from core.cwb import from_domain, to_domain
 from core.errors import ConfigError
 from core.grid import Grid
-from core.reconstruct import METHODS, reconstruct, sample
+from core.materials import corpus
+from core.reconstruction import lincomb
+from core.reconstruction.cwb import _cos_weight as cos_weight
+from core.reconstruction.cwb import from_domain, to_domain
+from core.reconstruction.reconstruct import METHODS, reconstruct, sample
 
 SMALL = Grid(16, 16, 32)
 

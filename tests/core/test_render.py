@@ -6,10 +6,10 @@ import cv2
 import numpy as np
 import pytest
 
-from core import preview
 from core.brdf import TabulatedBrdf
 from core.errors import BrdflabError, ConfigError
 from core.grid import MERL_GRID
+from core.output import preview
 from core.tabulate import tabulate
 
 ALBEDO = np.array([0.8, 0.5, 0.2])
@@ -70,7 +70,7 @@ def test_sphere_options_alpha_nearest_and_analytic_materials(flat):
     nearest = preview.sphere(flat, size=SIZE, interpolation="nearest")
     np.testing.assert_allclose(nearest, rgba[..., :3], rtol=1e-6)
 
-    class Analytic:  # anything with eval(wi, wo) renders, e.g. a core.models Material
+    class Analytic:  # anything with eval(wi, wo) renders, e.g. a core.materials.models Material
         def eval(self, wi, wo):
             return np.tile(ALBEDO / np.pi, (len(wi), 1))
 
@@ -185,7 +185,7 @@ def test_full_resolution_glossy_sphere(tmp_path):
 
 
 def test_log_compress_is_monotonic_and_keeps_missing():
-    from core.preview import log_compress
+    from core.output.preview import log_compress
 
     img = np.array([[0.01, 0.1, 1.0, 1000.0, np.nan]])
     out = log_compress(img, percentile=0.0)

@@ -5,8 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from core.models.registry import parse_spec
-from core.rig import (
+from core.acquisition.rig import (
     LightArm,
     PinholeCamera,
     Sphere,
@@ -18,7 +17,8 @@ from core.rig import (
     sphere_pixels,
     tangent_frame,
 )
-from core.sphere_render import render_sphere, to_image
+from core.acquisition.sphere_render import render_sphere, to_image
+from core.materials.models.registry import parse_spec
 
 RADIUS = 12.7
 DIST = 1000.0

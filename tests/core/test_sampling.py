@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from core.sampling import inclusion_probabilities, systematic_sample
+from core.reconstruction.sampling import inclusion_probabilities, systematic_sample
 
 
 def test_inclusion_probabilities_sum_to_n_and_take_heavy_rows_for_certain(rng):

@@ -10,14 +10,14 @@ import numpy as np
 import pytest
 
 from core import plans
-from core.binning import SphereGeometry, map_pixels, trimmed_mean
+from core.acquisition.binning import SphereGeometry, map_pixels, trimmed_mean
+from core.acquisition.hdr import SATURATION, NoiseModel, bin_rgb, read_exr, read_raw
+from core.acquisition.radiometry import Calibration
+from core.acquisition.rig import sphere_pixels
+from core.acquisition.scan import AUTO, Binned, measure_reference, scan
+from core.acquisition.session import Session
 from core.errors import ConfigError
 from core.grid import Grid
-from core.hdr import SATURATION, NoiseModel, bin_rgb, read_exr, read_raw
-from core.radiometry import Calibration
-from core.rig import sphere_pixels
-from core.scan import AUTO, Binned, measure_reference, scan
-from core.session import Session
 
 from .scan_rig import EXPOSURES, binned, sim_bench, sim_devices
 

@@ -7,11 +7,10 @@ import pytest
 from scipy import sparse
 
 from core import plans
-from core.binning import SphereGeometry, map_pixels
-from core.grid import Grid
-from core.hdr import binned_camera
-from core.rig import Bench
-from core.scan_planner import (
+from core.acquisition.binning import SphereGeometry, map_pixels
+from core.acquisition.hdr import binned_camera
+from core.acquisition.rig import Bench
+from core.acquisition.scan_planner import (
     Timing,
     candidate_angles,
     coverage,
@@ -19,6 +18,7 @@ from core.scan_planner import (
     plan_scan,
     reach,
 )
+from core.grid import Grid
 
 from .scan_rig import sim_bench
 

@@ -7,9 +7,9 @@ import pytest
 from scipy import sparse
 
 from core import plans
+from core.acquisition.scan_planner import greedy_cover, plan_scan
 from core.errors import ConfigError
 from core.grid import Grid
-from core.scan_planner import greedy_cover, plan_scan
 
 from .scan_rig import sim_bench
 

@@ -8,12 +8,20 @@ import numpy as np
 import pytest
 
 from core import plans
-from core import session as session_mod
+from core.acquisition import session as session_mod
+from core.acquisition.radiometry import Calibration
+from core.acquisition.scan import (
+    Binned,
+    Captured,
+    Moved,
+    Progress,
+    Skipped,
+    measure_reference,
+    scan,
+)
+from core.acquisition.session import Session, bench_from_dict, bench_to_dict, measured_table
 from core.errors import BrdflabError, FormatError
 from core.grid import Grid
-from core.radiometry import Calibration
-from core.scan import Binned, Captured, Moved, Progress, Skipped, measure_reference, scan
-from core.session import Session, bench_from_dict, bench_to_dict, measured_table
 
 from .scan_rig import EXPOSURES, sim_bench, sim_devices
 
@@ -123,7 +131,7 @@ def test_a_write_interrupted_midway_leaves_a_loadable_session(tmp_path, monkeypa
         raise OSError("disk pulled")
 
     monkeypatch.setattr(session_mod, "atomic_write", torn_write)
-    from core.binning import Samples
+    from core.acquisition.binning import Samples
 
     with pytest.raises(OSError, match="disk pulled"):
         s.write_samples(1, Samples(np.arange(3), np.ones((3, 3), np.float32)), angle_deg=1.0)
@@ -215,7 +223,7 @@ def test_reference_calibration_on_the_simulated_rig(tmp_path):
 
 
 def rig_calibration(**changes):
-    from core.calibration import RigCalibration
+    from core.acquisition.calibration import RigCalibration
 
     bench = sim_bench()
     fields = {

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from core import tables_prior
 from core.errors import ConfigError
+from core.reconstruction import tables_prior
 
 
 def _kernel_fit_predict(X, b, o, lam, rho, train, test):
@@ -54,8 +54,8 @@ def test_loo_coefficients_rebuild_a_material_the_others_span(rng):
 
 
 def test_prior_factor_is_the_mixed_loo_covariance(tmp_path):
-    from core import corpus
     from core.grid import Grid
+    from core.materials import corpus
 
     corp = corpus.build("synthetic:6", tmp_path / "c", grid=Grid(8, 8, 16))
     W = tables_prior.loo_coefficients(tables_prior.table_gram(corp)[0])

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 import pywt
 
-from core.cwb import Transform, analyze, cube_side, keep_largest, project, to_domain
 from core.grid import MERL_GRID, Grid
-from core.wavelets import coefficient_level, haar3, ihaar3
+from core.reconstruction.cwb import Transform, analyze, cube_side, keep_largest, project, to_domain
+from core.reconstruction.wavelets import coefficient_level, haar3, ihaar3
 
 
 def test_haar_is_orthonormal_and_inverts(rng):
@@ -89,7 +89,7 @@ def test_smooth_wavelet_transform_round_trips(rng):
 
 
 def test_many_precisions_in_one_pass_match_single_runs(small_grid, rng):
-    from core.cwb import analyze_many
+    from core.reconstruction.cwb import analyze_many
 
     corpus = list(_smooth_materials(small_grid, 4, rng))
     many = analyze_many(corpus, small_grid, precisions=(0.01, 0.03, 0.1))

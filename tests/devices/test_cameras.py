@@ -14,9 +14,9 @@ import pytest
 import rawpy
 
 from core import merl
+from core.acquisition.rig import light_terms, sphere_pixels
 from core.brdf import TabulatedBrdf
 from core.errors import ConfigError
-from core.rig import light_terms, sphere_pixels
 from devices.cameras.charuco import CharucoSpec, facing_pose
 from devices.cameras.dng import write_dng
 from devices.cameras.gphoto2_camera import Gphoto2Camera, parse_shutter

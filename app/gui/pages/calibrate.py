@@ -1,7 +1,7 @@
 """Calibrate: photograph the sphere and its highlights on the rig, see the fitted outline and
 highlight over each view, read the residuals, then accept (the Scan page uses it) or redo.
 
-The procedure is :func:`core.calibrate.calibrate`, set up on the rig by
+The procedure is :func:`core.acquisition.calibrate.calibrate`, set up on the rig by
 :func:`app.scan_runner.open_calibration` and iterated by a worker; each view arrives
 tone-mapped (on the worker thread) with its fit, and is drawn here with pyqtgraph items: the
 outline as a circle, the highlight as a cross. An accepted calibration goes into
@@ -36,7 +36,7 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from core.calibrate import (
+from core.acquisition.calibrate import (
     Calibrated,
     CalibrationImage,
     CalibrationProgress,

@@ -1,5 +1,5 @@
 """Export: the reconstruction (or the measured bins) as MERL .binary, EXR slices, PNG previews
-and a one-page report (:mod:`core.export`), into the session or anywhere."""
+and a one-page report (:mod:`core.output.export`), into the session or anywhere."""
 
 from __future__ import annotations
 
@@ -18,10 +18,11 @@ from PySide6.QtWidgets import (
     QSplitter,
 )
 
-from core import export as core_export
-from core import merl, preview
+from core import merl
+from core.acquisition.session import Session
 from core.brdf import TabulatedBrdf
-from core.session import Session
+from core.output import export as core_export
+from core.output import preview
 
 from ..images import ImagePane, polar_rgb8, sphere_rgb8
 from .base import Page
@@ -70,7 +71,7 @@ def read_previews(paths: list[Path]) -> dict[str, Any]:
 
 
 def export_exr(table: TabulatedBrdf, folder: str | Path, stem: str) -> list[Path]:
-    """θh × θd EXR slices (float32, 1/sr) in ``folder`` (:func:`core.export.exr_slices`)."""
+    """θh × θd EXR slices (float32, 1/sr) in ``folder`` (:func:`core.output.export.exr_slices`)."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     return core_export.exr_slices(table, folder, stem=stem)
@@ -83,7 +84,7 @@ def export_report(
     session_dir: Path | None = None,
     reference: TabulatedBrdf | None = None,
 ) -> list[Path]:
-    """The one-page HTML report (:func:`core.export.write_report`)."""
+    """The one-page HTML report (:func:`core.output.export.write_report`)."""
     session = Session.open(session_dir) if session_dir is not None else None
     return [core_export.write_report(table, Path(path), session=session, reference=reference)]
 
@@ -97,7 +98,7 @@ def export_everything(
     reference: TabulatedBrdf | None = None,
     worker: Any = None,
 ) -> list[Path]:
-    """MERL, EXR slices, PNGs and the report (:func:`core.export.export_all`), reporting
+    """MERL, EXR slices, PNGs and the report (:func:`core.output.export.export_all`), reporting
     each step to the page through ``worker``."""
     session = Session.open(session_dir) if session_dir is not None else None
     say = worker.report if worker is not None else None

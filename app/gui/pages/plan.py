@@ -249,7 +249,8 @@ class PlanPage(Page):
         )
         self.plan_schedule()
 
-    # -- arm angles and scan time (core.scan_planner, in a worker) -------------------------
+    # -- arm angles and scan time (core.acquisition.scan_planner, in a worker)
+    # -------------------------
     def plan_schedule(self) -> None:
         """Plan the arm angles of the current plan on the rig (a worker; one at a time)."""
         plan = self.state.plan

@@ -23,12 +23,19 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from core import corpus as corpora
-from core import merl, metrics, preview
+from core import merl, metrics
 from core.brdf import TabulatedBrdf
 from core.grid import MERL_GRID, Grid
+from core.materials import corpus as corpora
+from core.output import preview
 from core.plans import Plan
-from core.reconstruct import CORPUS_METHODS, METHODS, load_methods, reconstruct, sample
+from core.reconstruction.reconstruct import (
+    CORPUS_METHODS,
+    METHODS,
+    load_methods,
+    reconstruct,
+    sample,
+)
 
 from ..images import ImagePane, SlicePane, polar_rgb8, sphere_rgb8
 from ..state import AppState
@@ -53,8 +60,9 @@ def simulated_material(info: dict[str, Any]) -> str | None:
 
 
 def tabulate_spec(spec: str, grid: Grid) -> TabulatedBrdf:
-    """A :mod:`core.models` spec tabulated on ``grid`` (worker): the simulated sample's truth."""
-    from core.models.registry import parse_spec
+    """A :mod:`core.materials.models` spec tabulated on ``grid`` (worker): the simulated sample's
+    truth."""
+    from core.materials.models.registry import parse_spec
     from core.tabulate import tabulate
 
     return tabulate(parse_spec(spec).eval, grid, name=f"simulated {spec}")

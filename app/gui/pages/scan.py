@@ -23,8 +23,8 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from core import preview
 from core.brdf import TabulatedBrdf
+from core.output import preview
 
 from ..images import ImagePane, SlicePane, sphere_rgb8
 from ..scan_source import DEFAULT_MATERIAL, ScanEvent, ScanSource, make_source
@@ -75,7 +75,7 @@ class ScanPage(Page):
         self.source_label.setWordWrap(True)
         self.material = QLineEdit(DEFAULT_MATERIAL)
         self.material.setToolTip(
-            "the simulated camera's sample: a core.models spec or a MERL .binary file"
+            "the simulated camera's sample: a core.materials.models spec or a MERL .binary file"
         )
         self.session_dir = QLineEdit()
         self.session_dir.setToolTip(
@@ -170,9 +170,10 @@ class ScanPage(Page):
             self.session_dir.setText(str(default_session_folder(plan.name)))
         if src.demo:
             self.source_label.setText(
-                "<span style='color:#fb3'><b>DEMO</b></span> — the scan procedure (core.scan) "
+                "<span style='color:#fb3'><b>DEMO</b></span> — the scan procedure "
+                "(core.acquisition.scan) "
                 "is not in this build: bins are filled from the material model via "
-                "core.reconstruct.sample, no camera or motion."
+                "core.reconstruction.reconstruct.sample, no camera or motion."
             )
         else:
             cal = self.state.calibration
@@ -224,7 +225,7 @@ class ScanPage(Page):
         self.session_dir.setText(str(folder))
         src = make_source(plan, rig=self._rig(), material=None, session=folder, resume=True, **kw)
         if src.demo:
-            self.set_header("Resuming needs the scan procedure (core.scan).", "error")
+            self.set_header("Resuming needs the scan procedure (core.acquisition.scan).", "error")
             return None
         return self.start_source(src)
 

@@ -1,0 +1,1 @@
+"""Acquisition: bench geometry, calibration, HDR, binning, scans and sessions."""

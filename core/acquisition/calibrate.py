@@ -1,0 +1,532 @@
+"""The rig calibration procedure: a plain generator over objects that satisfy the device protocols.
+
+Like :func:`core.acquisition.scan.scan`, :func:`calibrate` does one step at a time and yields what
+happened; the caller drives it (``brdflab calibrate``, the GUI's Calibrate page from a
+worker, a test with a ``for`` loop). Closing the generator stops it between views.
+
+Steps (each view is a bracket merged to HDR with :mod:`core.acquisition.hdr`, on the 2×2-binned
+grid):
+
+1. **Sphere.** The sample sphere lit from ``±sphere_angle_deg``: the outline of the two
+   views' pixelwise maximum, a fully lit disk
+   (:func:`core.acquisition.calibration.fit_sphere_outline`), gives the direction to the centre, and
+   the
+   apparent radius with the known diameter gives the distance
+   (:func:`core.acquisition.calibration.sphere_from_outline`).
+2. **Highlights.** The specular highlight at several arm angles
+   (:func:`core.acquisition.calibration.find_highlight`) fixes the arm's zero offset and the tilt of
+   its
+   axis (:func:`core.acquisition.calibration.fit_arm_zero`), the arm pivoting about the fitted
+   centre.
+   A glossy sample gives the sharpest highlight; a diffuse one has none, and the fit then
+   reports a large residual (see :func:`residual_lines`).
+3. **Reference** (when a stage and its reference position exist): the white reference of
+   known albedo, binned with the calibrated geometry, gives the per-channel radiometric
+   scale (:func:`core.acquisition.binning.reference_calibration`).
+
+Intrinsics are the nominal bench's (or a given calibration's, e.g. from ChArUco views with
+:func:`core.acquisition.calibration.intrinsics_from_charuco`): at the rig's long focal length the
+sphere and highlights cannot separate them from the pose.
+
+Raw brackets go to ``directory/raw/``, merged HDR images to ``directory/hdr/`` (stems
+``cal_sphere_a``, ``cal_sphere_b``, ``cal_highlight_NN`` and ``reference``), so that a
+session folder can be the directory.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from core.acquisition.binning import BinningOptions, SphereGeometry, reference_calibration
+from core.acquisition.calibration import (
+    OutlineFit,
+    RigCalibration,
+    find_highlight,
+    fit_arm_zero,
+    fit_sphere_outline,
+    intrinsics_from_charuco,
+    sphere_from_outline,
+)
+from core.acquisition.hdr import HdrImage, NoiseModel, binned_camera, hdr_from_raws, write_exr
+from core.acquisition.radiometry import Calibration
+from core.acquisition.rig import Bench, LightArm, PinholeCamera
+from core.acquisition.scan import ScanDevices
+from core.atomic import atomic_write, fsync_file
+from core.errors import BrdflabError, ConfigError, FormatError
+from core.jsonfile import read_json_object
+
+#: Arm angles (degrees) of the highlight views: both sides of the camera, unevenly spaced
+#: so that the zero offset and both tilts are conditioned.
+DEFAULT_ARM_ANGLES: tuple[float, ...] = (-70.0, -40.0, -15.0, 20.0, 45.0, 75.0)
+
+#: Residuals above these get a warning in :func:`residual_lines`.
+OUTLINE_WARN_PX = 0.5
+ARM_WARN_DEG = 0.5
+RADIOMETRY_WARN = 0.05
+
+STEPS = ("sphere", "highlight", "reference")
+
+
+class CalibrationError(BrdflabError):
+    """A calibration step could not measure what it needs (no sphere in view, no highlight)."""
+
+
+# ---------------------------------------------------------------------------------------------
+# Events
+
+
+@dataclass(frozen=True)
+class CalibrationImage:
+    """One photographed view.
+
+    Attributes
+    ----------
+    step : str
+        ``"sphere"``, ``"highlight"`` or ``"reference"``.
+    angle_deg : float
+        The arm angle the turntable reported for the view.
+    image : ndarray, shape (H, W, 3), float32
+        Merged HDR radiance on the 2×2-binned grid (signal per second; NaN: saturated).
+    outline : OutlineFit or None
+        The fitted outline (binned pixels) when ``step == "sphere"``.
+    highlight_px : (u, v) or None
+        The highlight centroid (binned pixels, green channel) when ``step == "highlight"``.
+    """
+
+    step: str
+    angle_deg: float
+    image: np.ndarray
+    outline: OutlineFit | None = None
+    highlight_px: tuple[float, float] | None = None
+
+
+@dataclass(frozen=True)
+class CalibrationProgress:
+    """Views done out of the total, and what happens next."""
+
+    done: int
+    total: int
+    message: str
+
+
+@dataclass(frozen=True)
+class Calibrated:
+    """The last event: the finished calibration (with its residuals)."""
+
+    calibration: RigCalibration
+
+
+CalibrationEvent = CalibrationImage | CalibrationProgress | Calibrated
+
+
+# ---------------------------------------------------------------------------------------------
+# The procedure
+
+
+def calibrate(
+    devices: ScanDevices,
+    nominal: Bench,
+    *,
+    directory: Path,
+    exposures_s: Sequence[float],
+    arm_angles_deg: Sequence[float] = DEFAULT_ARM_ANGLES,
+    sphere_angle_deg: float = 20.0,
+    albedo: float | None = None,
+    reference_mm: float | None = None,
+    sample_mm: float | None = None,
+    intrinsics: RigCalibration | None = None,
+    options: BinningOptions | None = None,
+    noise: NoiseModel | None = None,
+    move_timeout_s: float | None = None,
+) -> Iterator[CalibrationEvent]:
+    """Calibrate the bench's sphere, arm and radiometric scale, yielding events.
+
+    Parameters
+    ----------
+    devices : ScanDevices
+        Connected turntable and camera; the stage only for the white reference.
+    nominal : Bench
+        The rig file's full-resolution bench (image size, sphere diameter, arm radius and
+        nominal directions).
+    directory : Path, keyword-only
+        Where the raw brackets (``raw/``) and HDR images (``hdr/``) go; created if missing.
+    exposures_s : sequence of float, keyword-only
+        The bracket, seconds.
+    arm_angles_deg : sequence of float, keyword-only
+        Arm angles of the highlight views (at least 2; 3+ to fit the tilt).
+    sphere_angle_deg : float, keyword-only
+        The outline views are at ``±sphere_angle_deg``, the white reference at
+        ``+sphere_angle_deg`` (the sphere nearly fully lit, the light clear of the lens).
+    albedo : float, keyword-only
+        The white reference's albedo; needed with ``reference_mm``.
+    reference_mm, sample_mm : float, keyword-only
+        Stage positions of the white reference and the sample. Without ``reference_mm``
+        there is no radiometric step and the scale stays 1 (``residuals["uncalibrated"]``).
+    intrinsics : RigCalibration, keyword-only
+        Take the intrinsics (and distortion, ``charuco_rms_px``) from this calibration
+        instead of the nominal bench.
+    options : BinningOptions, keyword-only
+        For the white reference's pixels.
+    noise : NoiseModel, keyword-only
+        Default: from the camera's metadata.
+    move_timeout_s : float, keyword-only
+
+    Yields
+    ------
+    CalibrationImage, CalibrationProgress, and last :class:`Calibrated`.
+
+    Raises
+    ------
+    CalibrationError
+        No sphere outline or no highlight could be measured.
+    ConfigError
+        Bad arguments (too few arm angles, a reference without a stage or an albedo).
+    """
+    angles = [float(a) for a in arm_angles_deg]
+    if len(angles) < 2:
+        raise ConfigError("calibration needs at least two arm angles for the highlights")
+    exposures = [float(t) for t in exposures_s]
+    if not exposures:
+        raise ConfigError("calibration needs at least one exposure")
+    with_reference = reference_mm is not None
+    if with_reference and devices.stage is None:
+        raise ConfigError("the white reference needs the stage, and this rig has none")
+    if with_reference and not (albedo is not None and 0 < albedo <= 1):
+        raise ConfigError(f"the white reference needs an albedo in (0, 1], got {albedo!r}")
+    directory = Path(directory)
+    raw_dir, hdr_dir = directory / "raw", directory / "hdr"
+    raw_dir.mkdir(parents=True, exist_ok=True)
+    hdr_dir.mkdir(parents=True, exist_ok=True)
+    noise = noise or NoiseModel.from_metadata(devices.camera.metadata())
+
+    # Full-resolution camera with the chosen intrinsics; the fits work on its binned grid.
+    cam = nominal.camera
+    if intrinsics is not None:
+        fx, fy, cx, cy = intrinsics.intrinsics
+        distortion = intrinsics.distortion
+    else:
+        fx, fy, cx, cy = cam.fx, cam.fy, cam.cx, cam.cy
+        distortion = ()
+    full = PinholeCamera(fx, fy, cx, cy, cam.width, cam.height, cam.rotation, cam.translation)
+    binned = binned_camera(full)
+
+    total = 2 + len(angles) + int(with_reference)
+    done = 0
+
+    def shoot(stem: str, angle: float) -> tuple[float, HdrImage]:
+        devices.turntable.move_to(angle, timeout=move_timeout_s)
+        actual = float(devices.turntable.position())
+        frames = devices.camera.capture_bracket(exposures, raw_dir, stem)
+        paths = [Path(f.path) for f in frames]
+        for p in paths:
+            fsync_file(p)
+        hdr = hdr_from_raws(paths, exposures_s=[f.exposure_s for f in frames], noise=noise)
+        write_exr(
+            hdr_dir / f"{stem}.exr",
+            hdr.radiance,
+            meta={**hdr.meta, "calibration_step": stem, "actual_deg": actual},
+        )
+        return actual, hdr
+
+    # 1. The sphere's outline, from two views lit from either side: their pixelwise maximum
+    # is the whole disk, with no terminator to bias the fit (a part-lit disk's dim crescent
+    # pulled the centre by ~1 px at ±20°).
+    if devices.stage is not None and sample_mm is not None:
+        devices.stage.move_to(sample_mm, timeout=move_timeout_s)
+    views = []
+    for stem, target in (("cal_sphere_a", sphere_angle_deg), ("cal_sphere_b", -sphere_angle_deg)):
+        yield CalibrationProgress(done, total, f"photographing the sphere at {target:g}°")
+        views.append(shoot(stem, target))
+        done += 1
+    lit = np.fmax(views[0][1].radiance, views[1][1].radiance)  # NaN (saturated) only if both
+    try:
+        outline = fit_sphere_outline(lit, binned)
+        sphere = sphere_from_outline(
+            binned, outline.centre_px, outline.radius_px, nominal.sphere.radius
+        )
+    except ValueError as err:
+        raise CalibrationError(f"sphere outline: {err}") from None
+    for actual, hdr in views:
+        yield CalibrationImage("sphere", actual, hdr.radiance, outline=outline)
+
+    # 2. Highlights at several arm angles → arm zero and tilt, about the fitted centre.
+    arm = LightArm(nominal.arm.radius, nominal.arm.axis, nominal.arm.zero, sphere.centre)
+    highlights, actuals = [], []
+    for i, target in enumerate(angles):
+        yield CalibrationProgress(done, total, f"photographing the highlight at {target:g}°")
+        actual, hdr = shoot(f"cal_highlight_{i:02d}", target)
+        try:
+            # Green only: a binned pixel's red and blue sit ¼ px off its centre in opposite
+            # directions, so a coloured highlight (gold) pulls a summed centroid ~0.1 px,
+            # which is ~0.2° on the arm.
+            uv = find_highlight(hdr.radiance[..., 1], outline)
+        except ValueError as err:
+            raise CalibrationError(f"highlight at arm {actual:g}°: {err}") from None
+        highlights.append(uv)
+        actuals.append(actual)
+        done += 1
+        yield CalibrationImage(
+            "highlight", actual, hdr.radiance, highlight_px=(float(uv[0]), float(uv[1]))
+        )
+    try:
+        arm_fit = fit_arm_zero(np.array(highlights), actuals, binned, sphere, arm)
+    except ValueError as err:
+        raise CalibrationError(f"arm zero: {err}") from None
+
+    residuals: dict[str, object] = {
+        "outline_px": outline.residual_px,
+        "sphere_distance_mm": float(np.linalg.norm(sphere.centre - full.centre)),
+        "arm_deg": arm_fit.residual_deg,
+        "arm_tilt_fitted": arm_fit.tilt_deg != (0.0, 0.0),
+        "arm_angles_deg": actuals,
+        "highlights_px": [[float(u), float(v)] for u, v in highlights],
+    }
+    if intrinsics is not None:
+        for key in ("charuco_rms_px", "charuco_views"):
+            if key in intrinsics.residuals:
+                residuals[key] = intrinsics.residuals[key]
+    geometry_only = RigCalibration(
+        intrinsics=(fx, fy, cx, cy),
+        distortion=distortion,
+        sphere_centre_mm=sphere.centre,
+        sphere_radius_mm=sphere.radius,
+        arm_zero_offset_deg=arm_fit.zero_offset_deg,
+        arm_tilt_deg=arm_fit.tilt_deg,
+        residuals=residuals,
+    )
+
+    # 3. The white reference, binned with the calibrated geometry.
+    if with_reference:
+        assert devices.stage is not None and albedo is not None and reference_mm is not None
+        yield CalibrationProgress(done, total, "photographing the white reference")
+        devices.stage.move_to(reference_mm, timeout=move_timeout_s)
+        try:
+            actual, hdr = shoot("reference", sphere_angle_deg)
+        finally:
+            if sample_mm is not None:
+                devices.stage.move_to(sample_mm, timeout=move_timeout_s)
+        bench = geometry_only.bench(nominal)
+        geometry = SphereGeometry(
+            Bench(binned_camera(bench.camera), bench.sphere, bench.arm), options=options
+        )
+        try:
+            radiometry = reference_calibration(
+                hdr.radiance, geometry, bench.arm.light_position(actual), albedo=albedo
+            )
+        except BrdflabError as err:
+            raise CalibrationError(str(err)) from None
+        radiometry = Calibration(
+            radiometry.scale,
+            radiometry.reference_albedo,
+            {**radiometry.residuals, "arm_angle_deg": actual},
+        )
+        residuals["radiometry_relative_mad"] = list(radiometry.residuals["relative_mad"])
+        done += 1
+        yield CalibrationImage("reference", actual, hdr.radiance)
+    else:
+        # Without a white reference in view the values stay relative, and the file says so.
+        radiometry = Calibration(np.ones(3), residuals={"uncalibrated": True})
+        residuals["uncalibrated"] = True
+    yield CalibrationProgress(done, total, "calibrated")
+    yield Calibrated(
+        dataclasses.replace(
+            geometry_only,
+            radiometry=radiometry,
+            residuals=residuals,
+            rig=intrinsics.rig if intrinsics is not None else None,
+        )
+    )
+
+
+def run_calibration(events: Iterator[CalibrationEvent]) -> RigCalibration:
+    """Drive :func:`calibrate` to the end and return its calibration."""
+    result = None
+    for ev in events:
+        if isinstance(ev, Calibrated):
+            result = ev.calibration
+    if result is None:
+        raise CalibrationError("the calibration ended without a result")
+    return result
+
+
+# ---------------------------------------------------------------------------------------------
+# Calibration files
+
+
+def charuco_intrinsics(
+    raw_paths: Sequence[str | os.PathLike],
+    board: Any,
+    nominal: PinholeCamera,
+    *,
+    rig: str | None = None,
+) -> RigCalibration:
+    """Camera intrinsics from raw views of a ChArUco board, as a calibration to pass on.
+
+    Each raw file is decoded and binned 2×2 like every calibration view
+    (:mod:`core.acquisition.hdr`);
+    the corners are fitted on the binned grid with the nominal camera as the guess
+    (:func:`core.acquisition.calibration.intrinsics_from_charuco`) and the result is moved back to
+    the
+    raw pixel grid (``f = 2 f'``, ``c = 2 c' + 0.5``; distortion is in normalised
+    coordinates and does not change).
+
+    Parameters
+    ----------
+    raw_paths : sequence of path-like
+        One raw file (DNG, ...) per board view; at least 3 in which the board is found.
+    board : cv2.aruco.CharucoBoard
+    nominal : PinholeCamera
+        The rig file's camera (raw grid): the guess, and the image size.
+    rig : str, keyword-only
+        The rig's name, recorded in the result.
+
+    Returns
+    -------
+    RigCalibration
+        Only ``intrinsics``, ``distortion`` and the residuals ``charuco_rms_px`` (raw px)
+        and ``charuco_views`` are meaningful: give it as ``intrinsics=`` to
+        :func:`calibrate` (``brdflab calibrate --charuco DIR``).
+
+    Raises
+    ------
+    CalibrationError
+        Fewer than 3 views show the board.
+    """
+    images = [hdr_from_raws([p]).radiance.sum(axis=-1) for p in raw_paths]
+    try:
+        fit = intrinsics_from_charuco(images, board, guess=binned_camera(nominal))
+    except ValueError as err:
+        raise CalibrationError(f"ChArUco intrinsics: {err} ({len(images)} raw files)") from None
+    return RigCalibration(
+        intrinsics=(2 * fit.fx, 2 * fit.fy, 2 * fit.cx + 0.5, 2 * fit.cy + 0.5),
+        distortion=tuple(fit.dist),
+        rig=rig,
+        residuals={"charuco_rms_px": 2 * fit.rms_px, "charuco_views": len(images)},
+    )
+
+
+def write_calibration(path: str | os.PathLike, cal: RigCalibration) -> Path:
+    """Write ``cal`` as JSON (:meth:`RigCalibration.to_dict`), atomically; returns the path."""
+    text = json.dumps(cal.to_dict(), indent=2, allow_nan=False) + "\n"
+    return atomic_write(Path(path), text.encode("utf-8"))
+
+
+def read_calibration(source: str | os.PathLike | RigCalibration) -> RigCalibration:
+    """A rig calibration from a ``calibration.json`` file or a session folder.
+
+    Parameters
+    ----------
+    source : path-like or RigCalibration
+        A file written by :func:`write_calibration` (``brdflab calibrate --out``), or a
+        session folder whose ``session.json`` holds a rig calibration.
+
+    Raises
+    ------
+    FormatError
+        Missing file, not JSON, not a calibration, unknown schema, or a session without a
+        rig calibration; the message names the file.
+    """
+    if isinstance(source, RigCalibration):
+        return source
+    path = Path(source)
+    if path.is_dir():
+        from core.acquisition.session import (
+            Session,  # the session module needs this one's sibling only
+        )
+
+        session = Session.open(path)
+        cal = session.rig_calibration
+        if cal is None:
+            raise FormatError(
+                f"{path}: this session has no rig calibration (it was measured without one)"
+            )
+        return cal
+    if not path.is_file():
+        raise FormatError(f"{path}: no such calibration file or session folder")
+    data = read_json_object(path, what="a rig calibration")
+    if data.get("kind") == "brdflab-session":
+        raise FormatError(f"{path}: a session file; give its folder instead")
+    return RigCalibration.from_dict(data, where=str(path))
+
+
+def check_rig(cal: RigCalibration, rig_name: str, *, where: str = "calibration") -> None:
+    """Refuse a calibration measured on another rig (a calibration without a name passes).
+
+    Raises
+    ------
+    ConfigError
+    """
+    if cal.rig is not None and cal.rig != rig_name:
+        raise ConfigError(
+            f"{where}: this calibration is of rig {cal.rig!r}, not {rig_name!r}; "
+            f"calibrate rig {rig_name!r} (brdflab calibrate) or use one of its sessions"
+        )
+
+
+# ---------------------------------------------------------------------------------------------
+# Reporting
+
+
+def residual_lines(cal: RigCalibration) -> list[str]:
+    """Human-readable lines: the fitted values and their residuals, with warnings.
+
+    Parameters
+    ----------
+    cal : RigCalibration
+
+    Returns
+    -------
+    list of str
+        One line per quantity (no trailing newlines).
+    """
+    r = cal.residuals
+    lines = []
+    if cal.rig:
+        lines.append(f"rig {cal.rig}")
+    fx, fy, cx, cy = cal.intrinsics
+    charuco = r.get("charuco_rms_px")
+    lines.append(
+        f"intrinsics fx {fx:.1f} fy {fy:.1f} cx {cx:.2f} cy {cy:.2f} px"
+        + (f" (ChArUco reprojection {float(charuco):.3f} px)" if charuco is not None else "")
+    )
+    x, y, z = cal.sphere_centre_mm
+    line = f"sphere centre ({x:.3f}, {y:.3f}, {z:.2f}) mm, radius {cal.sphere_radius_mm:.3f} mm"
+    if "outline_px" in r:
+        out = float(r["outline_px"])
+        line += f"; outline residual {out:.3f} px"
+        if out > OUTLINE_WARN_PX:
+            line += f" (WARNING: above {OUTLINE_WARN_PX} px)"
+    lines.append(line)
+    tx, tz = cal.arm_tilt_deg
+    line = f"arm zero offset {cal.arm_zero_offset_deg:+.3f}°, tilt ({tx:+.3f}°, {tz:+.3f}°)"
+    if "arm_deg" in r:
+        arm = float(r["arm_deg"])
+        n = len(r.get("arm_angles_deg", []))
+        line += f"; residual {arm:.3f}° over {n} highlights"
+        if not r.get("arm_tilt_fitted", True):
+            line += " (tilt not fitted)"
+        if arm > ARM_WARN_DEG:
+            line += f" (WARNING: above {ARM_WARN_DEG}°; is the sample glossy?)"
+    lines.append(line)
+    rad = cal.radiometry
+    if rad is None or rad.residuals.get("uncalibrated") or r.get("uncalibrated"):
+        lines.append("radiometric scale: uncalibrated (no white reference in view), relative")
+    else:
+        mad = rad.residuals.get("relative_mad")
+        line = "radiometric scale " + ", ".join(f"{k:.4g}" for k in rad.scale)
+        line += f" (albedo {rad.reference_albedo:g})"
+        if mad is not None:
+            worst = max(float(v) for v in mad)
+            line += "; spread " + ", ".join(f"{100 * float(v):.2f} %" for v in mad)
+            if worst > RADIOMETRY_WARN:
+                line += f" (WARNING: above {100 * RADIOMETRY_WARN:.0f} %)"
+        lines.append(line)
+    return lines

@@ -1,0 +1,165 @@
+"""Re-binning a session with another calibration, into a new session folder.
+
+A session keeps every arm angle's merged HDR image (``hdr/aNNNN.exr``, named by its journal);
+binning them again with another rig calibration (a better one, or a later one of the same
+rig) needs no device. :func:`rebin` writes a **new** session folder: the same plan, arm
+angles, exposures, rig and material notes, the new calibration, its own ``samples/``,
+``bins.npz`` and journal, and the EXRs hard-linked (or copied, across filesystems). The
+original session is only read. The result is a session like any other: ``brdflab
+reconstruct`` takes it with any method.
+
+Crash safety: everything is written into a hidden temporary sibling of the target, which is
+renamed to the target only when complete; a crash leaves the target absent.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import shutil
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from core.acquisition.binning import SphereGeometry, brdf_samples
+from core.acquisition.calibrate import check_rig, read_calibration
+from core.acquisition.calibration import RigCalibration
+from core.acquisition.hdr import binned_camera, read_exr
+from core.acquisition.rig import Bench
+from core.acquisition.session import Session
+from core.atomic import fsync_dir, fsync_file, staging_folder
+from core.errors import BrdflabError
+
+
+def _link_or_copy(src: Path, dst: Path) -> str:
+    """Hard-link ``src`` to ``dst`` (same filesystem), else copy it; returns which."""
+    try:
+        os.link(src, dst)
+        return "linked"
+    except OSError:  # another filesystem (EXDEV), or one without hard links
+        shutil.copy2(src, dst)
+        fsync_file(dst)
+        return "copied"
+
+
+def rebin(
+    session: Session | str | os.PathLike,
+    calibration: RigCalibration | str | os.PathLike,
+    *,
+    out: str | os.PathLike,
+    progress: Callable[[int, int], None] | None = None,
+) -> Session:
+    """Bin ``session``'s stored HDR frames again with ``calibration``, into ``out``.
+
+    Parameters
+    ----------
+    session : Session or path
+        The source session (only read); its journal's finished arm angles are re-binned.
+    calibration : RigCalibration or path-like
+        The calibration to bin with (same rig: another rig's is refused), or the
+        ``calibration.json`` or session folder holding it
+        (:func:`core.acquisition.calibrate.read_calibration`).
+        Its radiometric scale is used when it has one; otherwise the source session's.
+    out : path-like, keyword-only
+        The new session folder: must not exist (or be an empty folder).
+    progress : callable, keyword-only
+        Called as ``progress(done, total)`` after each arm angle.
+
+    Returns
+    -------
+    Session
+        The new session, opened from ``out``.
+
+    Raises
+    ------
+    BrdflabError
+        ``out`` exists (not empty) or lies inside the source; the source has no finished
+        arm angle; the calibration is another rig's.
+    FormatError
+        A broken source session (a journal naming a missing or foreign EXR).
+    """
+    where = "calibration" if isinstance(calibration, RigCalibration) else str(calibration)
+    calibration = read_calibration(calibration)
+    src = session if isinstance(session, Session) else Session.open(session)
+    target = Path(out)
+    if target.exists() and (not target.is_dir() or any(target.iterdir())):
+        raise BrdflabError(f"{target}: exists and is not an empty folder; pick a new one")
+    root = src.folder.resolve()
+    if target.resolve() == root or root in target.resolve().parents:
+        raise BrdflabError(f"{target}: lies inside the source session {src.folder}")
+    rig_name = src.info.get("rig", {}).get("name")
+    if rig_name:
+        check_rig(calibration, str(rig_name), where=where)
+    entries = sorted(src.finished().values(), key=lambda e: e["index"])
+    if not entries:
+        raise BrdflabError(f"{src.folder}: no finished arm angle to re-bin")
+    # Without its own radiometric scale the new geometry bins with the source's.
+    radiometry = calibration.radiometry
+    if radiometry is None or radiometry.residuals.get("uncalibrated"):
+        radiometry = src.calibration or radiometry
+    if radiometry is None:
+        raise BrdflabError("neither the calibration nor the source session has a radiometric scale")
+    cal = dataclasses.replace(calibration, radiometry=radiometry)
+
+    target.parent.mkdir(parents=True, exist_ok=True)
+    staging = staging_folder(target.parent, f".{target.name}.rebin-")
+    try:
+        new = Session.create(
+            staging,
+            bench=src.nominal_bench,
+            plan=src.plan,
+            angles_deg=src.angles_deg,
+            exposures_s=src.exposures_s,
+            calibration=cal,
+            rig=src.info.get("rig", {}),
+            material=src.info.get("material", {}),
+            options=src.options,
+        )
+        new.update(
+            rebinned_from={
+                "session": str(src.folder),
+                "calibration": src.info.get("calibration"),
+                "when": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            }
+        )
+        bench = cal.bench(src.nominal_bench)
+        geometry = SphereGeometry(
+            Bench(binned_camera(bench.camera), bench.sphere, bench.arm), options=src.options
+        )
+        plan = src.plan
+        keep = None if plan.method == "dense" else plan.bin_mask().ravel()
+        hdr_dir = new.folder_of("hdr")
+        how = set()
+        for done, entry in enumerate(entries, start=1):
+            exr = src._inside(entry["hdr"])
+            radiance, _meta = read_exr(exr)
+            actual = float(entry["actual_deg"])
+            light = bench.arm.light_position(actual)
+            samples = brdf_samples(radiance, geometry, light, new.grid, radiometry, keep_bins=keep)
+            how.add(_link_or_copy(exr, hdr_dir / exr.name))
+            samples_rel = new.write_samples(int(entry["index"]), samples, angle_deg=actual)
+            new.append_journal(
+                {
+                    **{k: v for k, v in entry.items() if k not in ("raw", "samples", "hdr")},
+                    "raw": [],
+                    "hdr": f"hdr/{exr.name}",
+                    "samples": samples_rel,
+                    "n_samples": len(samples.bins),
+                    "rebinned": True,
+                }
+            )
+            if progress is not None:
+                progress(done, len(entries))
+        new.rebuild_bins()
+        finished = src.state == "finished" and len(entries) == len(src.angles_deg)
+        new.update(state="finished" if finished else "paused", hdr_files=sorted(how))
+        fsync_dir(hdr_dir)
+        fsync_dir(staging)
+        if target.exists():
+            target.rmdir()  # an empty folder the caller made: the rename replaces it
+        staging.rename(target)
+        fsync_dir(target.parent)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    return Session.open(target)

@@ -1,0 +1,109 @@
+"""Radiance of a sphere under a point light, as the bench's camera sees it.
+
+The forward model of a measurement: pixel radiance ``L = f(wi, wo)·E`` with the point
+light's irradiance ``E = I·cos θi/d²`` (:mod:`core.acquisition.rig`). The simulated camera renders
+with it; the acquisition pipeline inverts it (``f = L/E``) with the same geometry.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import NamedTuple
+
+import numpy as np
+
+from core.acquisition.rig import (
+    PinholeCamera,
+    Sphere,
+    SpherePixels,
+    light_terms,
+    local_directions,
+    sphere_pixels,
+)
+
+#: ``f(wi, wo) -> (N, 3)`` in 1/sr for local directions (N, 3).
+BrdfFunction = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
+class SphereRender(NamedTuple):
+    """Per-pixel quantities of a rendered sphere (N pixels whose ray hits it).
+
+    Attributes
+    ----------
+    pixels : ndarray, shape (N, 2), int
+        ``(col, row)``.
+    radiance : ndarray, shape (N, 3)
+        RGB radiance towards the camera, intensity units per mm² per sr.
+    irradiance : ndarray, shape (N,)
+        ``I·max(cos θi, 0)/d²``.
+    wi, wo : ndarray, shape (N, 3)
+        Local directions to the light and to the camera (z = normal).
+    """
+
+    pixels: np.ndarray
+    radiance: np.ndarray
+    irradiance: np.ndarray
+    wi: np.ndarray
+    wo: np.ndarray
+
+
+def render_sphere(
+    camera: PinholeCamera,
+    sphere: Sphere,
+    light_position: np.ndarray,
+    brdf: BrdfFunction,
+    *,
+    intensity: float = 1.0,
+    hits: SpherePixels | None = None,
+) -> SphereRender:
+    """Radiance at every pixel that sees the sphere.
+
+    Parameters
+    ----------
+    camera, sphere
+        The bench (world mm).
+    light_position : ndarray, shape (3,)
+        The point light, world mm.
+    brdf : callable
+        ``brdf(wi, wo) -> (N, 3)`` in 1/sr, e.g. a material's or a table's ``eval``. Only
+        called for lit points; NaN (unmeasured bins) is rendered as zero.
+    intensity : float, keyword-only
+        Radiant intensity of the light.
+    hits : SpherePixels, keyword-only
+        :func:`core.acquisition.rig.sphere_pixels` of this camera and sphere, when the caller keeps
+        them across renders (they depend on neither light nor material).
+
+    Returns
+    -------
+    SphereRender
+    """
+    if hits is None:
+        hits = sphere_pixels(camera, sphere)
+    wi, wo = local_directions(hits.points, hits.normals, light_position, camera.centre)
+    terms = light_terms(hits.points, hits.normals, light_position, intensity=intensity)
+    radiance = np.zeros((len(hits.pixels), 3))
+    lit = (terms.irradiance > 0) & (wo[:, 2] > 0)
+    if lit.any():
+        f = np.asarray(brdf(wi[lit], wo[lit]), dtype=float)
+        radiance[lit] = np.nan_to_num(f, nan=0.0) * terms.irradiance[lit, None]
+    return SphereRender(hits.pixels, radiance, terms.irradiance, wi, wo)
+
+
+def to_image(pixels: np.ndarray, values: np.ndarray, *, width: int, height: int) -> np.ndarray:
+    """Scatter per-pixel values into an image, zero elsewhere.
+
+    Parameters
+    ----------
+    pixels : ndarray, shape (N, 2), int
+        ``(col, row)``.
+    values : ndarray, shape (N,) or (N, C)
+    width, height : int, keyword-only
+
+    Returns
+    -------
+    ndarray, shape (height, width) or (height, width, C), float64
+    """
+    values = np.asarray(values, dtype=float)
+    image = np.zeros((height, width, *values.shape[1:]))
+    image[pixels[:, 1], pixels[:, 0]] = values
+    return image

@@ -1,0 +1,1 @@
+"""Materials: analytic models, Neural-BRDF decoding, corpora."""

@@ -1,0 +1,1 @@
+"""Output: previews, export and the session report."""

@@ -1,0 +1,1 @@
+"""Reconstruction: the methods that turn measured bins into a whole table."""
