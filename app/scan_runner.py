@@ -2,14 +2,13 @@
 
 :func:`open_scan` does everything between "here is a rig, a plan and a folder" and the
 :func:`core.acquisition.scan.scan` generator: it checks the request against the folder (a new
-session,
-or one to resume with the same plan), connects the rig (for ``sim`` the simulators run
+session, or one to resume with the same plan), connects the rig (for ``sim`` the simulators run
 in-process, :mod:`devices.sim.rig`), calibrates the rig
-(:func:`core.acquisition.calibrate.calibrate`:
-sphere, arm zero and tilt, white reference) unless a calibration is given for reuse, plans the
-arm angles with the calibrated bench (:func:`core.acquisition.scan_planner.plan_scan`), creates the
-session with the calibration in it, and hands back a :class:`ScanRun`: the generator to
-iterate plus a :meth:`ScanRun.close` that pauses the scan and stops every device.
+(:func:`core.acquisition.calibration.procedure.calibrate`: sphere, arm zero and tilt, white
+reference) unless a calibration is given for reuse, plans the arm angles with the calibrated bench
+(:func:`core.acquisition.arm_angles.plan_scan`), creates the session with the calibration in it, and
+hands back a :class:`ScanRun`: the generator to iterate plus a :meth:`ScanRun.close` that pauses the
+scan and stops every device.
 :func:`open_calibration` runs the calibration alone (``brdflab calibrate``, the GUI's
 Calibrate page). Nothing here knows about Qt or terminals; the
 caller drives the iteration (``brdflab scan`` with a progress bar, the GUI from a worker).
@@ -32,24 +31,24 @@ from typing import Any, Self
 import numpy as np
 
 from core import plans as plans_mod
-from core.acquisition.calibrate import (
+from core.acquisition.arm_angles import ScanSchedule, Timing, plan_scan
+from core.acquisition.calibration.fits import RigCalibration
+from core.acquisition.calibration.procedure import (
     DEFAULT_ARM_ANGLES,
     Calibrated,
     CalibrationEvent,
-    CalibrationProgress,
     calibrate,
     check_rig,
     read_calibration,
     residual_lines,
 )
-from core.acquisition.calibration import RigCalibration
 from core.acquisition.scan import AUTO, Event, ScanDevices, check_exposures, scan
-from core.acquisition.scan_planner import ScanSchedule, Timing, plan_scan
 from core.acquisition.session import Session
 from core.atomic import staging_folder
 from core.errors import BrdflabError, ConfigError
 from core.grid import Grid
 from core.plans import Plan
+from core.progress import Progress
 from devices.cameras.sim_camera import load_material
 from devices.config import RigConfig, load_rig
 from devices.protocols import Clock
@@ -267,17 +266,16 @@ def open_scan(
     grid : Grid, keyword-only
         Grid of the built-in dense plan.
     exposures : sequence of float, "auto" or "ladder", keyword-only
-        The bracket; default (None, or :data:`LADDER` by name) the rig's exposure ladder;
-        resuming, the session's, and a bracket asked for must be it.
-        ``"auto"`` meters every arm angle (:func:`core.acquisition.scan.scan`); the session then
-        records
-        ``exposure_mode: "auto"`` (a resume meters too), and the calibration and the
-        planner's time estimate use the rig's ladder.
+        The bracket; default (None, or :data:`LADDER` by name) the rig's exposure ladder; resuming,
+        the session's, and a bracket asked for must be it. ``"auto"`` meters every arm angle
+        (:func:`core.acquisition.scan.scan`); the session then records ``exposure_mode: "auto"`` (a
+        resume meters too), and the calibration and the planner's time estimate use the rig's
+        ladder.
     min_samples : int, keyword-only
         Samples per bin the planner aims for.
     min_gain : int, keyword-only
         The planner stops adding arm angles once the best next one adds fewer bin-samples
-        (:func:`core.acquisition.scan_planner.plan_scan`; 1, the default: the whole cover).
+        (:func:`core.acquisition.arm_angles.plan_scan`; 1, the default: the whole cover).
     calibration : RigCalibration or path, keyword-only
         Reuse this rig calibration (a ``calibration.json`` of ``brdflab calibrate``, or
         another session folder of the same rig): it is stored in the new session and
@@ -641,7 +639,7 @@ def _measure(
     say("calibrating the rig (sphere outline, arm zero and tilt, white reference)…")
     cal = None
     for ev in _calibration_events(config, devices, directory, exposures):
-        if isinstance(ev, CalibrationProgress) and ev.done < ev.total:
+        if isinstance(ev, Progress) and ev.done < ev.total:
             say(f"  {ev.message}…")
         elif isinstance(ev, Calibrated):
             cal = ev.calibration
@@ -661,8 +659,8 @@ def _calibration_events(
     sphere_angle_deg: float = REFERENCE_ANGLE_DEG,
     intrinsics: RigCalibration | None = None,
 ) -> Iterator[CalibrationEvent]:
-    """:func:`core.acquisition.calibrate.calibrate` with the rig's geometry; the result names the
-    rig."""
+    """:func:`core.acquisition.calibration.procedure.calibrate` with the rig's geometry; the
+    result names the rig."""
     geometry = config.geometry
     with_reference = devices.stage is not None and geometry.stage_reference_mm is not None
     limits = geometry.limits.get("turntable")
@@ -699,15 +697,17 @@ class CalibrationRun(_RigRun):
 
     Attributes
     ----------
-    events : iterator of core.acquisition.calibrate events
-        :class:`core.acquisition.calibrate.CalibrationImage`,
-        :class:`~core.acquisition.calibrate.CalibrationProgress`
-        and last :class:`~core.acquisition.calibrate.Calibrated` (whose calibration names the rig).
+    events : iterator of core.acquisition.calibration.procedure events
+        :class:`core.acquisition.calibration.procedure.CalibrationImage`,
+        :class:`~core.progress.Progress` and last
+        :class:`~core.acquisition.calibration.procedure.Calibrated` (whose calibration names the
+        rig).
     link : RigLink
     directory : Path
         Where the raw brackets and HDR images go.
     calibration : RigCalibration or None
-        The result, once the iteration has passed :class:`~core.acquisition.calibrate.Calibrated`.
+        The result, once the iteration has passed
+        :class:`~core.acquisition.calibration.procedure.Calibrated`.
     """
 
     events: Iterator[CalibrationEvent]
@@ -736,7 +736,7 @@ def open_calibration(
     clock: Clock | None = None,
     log: Callable[[str], None] | None = None,
 ) -> CalibrationRun:
-    """Connect the rig and set up :func:`core.acquisition.calibrate.calibrate` on it.
+    """Connect the rig and set up :func:`core.acquisition.calibration.procedure.calibrate` on it.
 
     Parameters
     ----------
@@ -751,7 +751,7 @@ def open_calibration(
     exposures : sequence of float, keyword-only
         The bracket; default the rig's exposure ladder.
     arm_angles_deg, sphere_angle_deg : keyword-only
-        See :func:`core.acquisition.calibrate.calibrate`.
+        See :func:`core.acquisition.calibration.procedure.calibrate`.
     intrinsics : RigCalibration or path, keyword-only
         Take the intrinsics from this calibration (same rig).
     clock : Clock, keyword-only

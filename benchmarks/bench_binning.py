@@ -25,9 +25,9 @@ import numpy as np
 from timing import best_of
 
 from core.acquisition import binning
+from core.acquisition.bench import nominal_bench
 from core.acquisition.binning import Accumulator, SphereGeometry, brdf_samples, map_pixels
-from core.acquisition.radiometry import Calibration
-from core.acquisition.rig import nominal_bench
+from core.acquisition.radiometry import RadiometricScale
 from core.grid import MERL_GRID
 
 
@@ -55,7 +55,7 @@ def main() -> None:
     light = bench.arm.light_position(40.0)
     rng = np.random.default_rng(0)
     image = rng.uniform(0.1, 1.0, (size, size, 3)).astype(np.float32)
-    cal = Calibration(np.array([1.0, 1.1, 0.9]))
+    cal = RadiometricScale(np.array([1.0, 1.1, 0.9]))
     n = len(geo)
     lit = len(map_pixels(geo, light, grid).bins)
     print(f"arm angle 40°: {lit:,} of {n:,} pixels lit")

@@ -22,7 +22,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from core import plans
-from core.acquisition.scan_planner import Timing, candidate_angles, coverage, greedy_cover
+from core.acquisition.arm_angles import Timing, candidate_angles, coverage, greedy_cover
 from core.grid import Grid
 from devices.config import load_rig
 

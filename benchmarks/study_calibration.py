@@ -1,16 +1,15 @@
 """Calibration accuracy on a perturbed simulated rig, and what it does to the bins.
 
-Run: ``.venv/bin/python benchmarks/study_calibration.py [--quiet]``. The sim camera renders a
-bench whose arm zero is off by 1.5°, whose arm axis is tilted by (0.5°, −0.8°) and whose
-sphere sits (1.0, −0.6, 4.0) mm from the rig file's (``[camera] true_*`` keys). The rig is
-calibrated (:func:`core.acquisition.calibrate.calibrate`, through
-:func:`app.scan_runner.open_calibration`),
-a dense 16×16×32 scan of nine arm angles is binned with that calibration, and the same HDR
-frames are re-binned (:func:`core.acquisition.rebin.rebin`) with the nominal bench and with the true
-one.
-Prints the fitted values against the truth, and the relative RMS of each binning against the
-true-geometry bins and against the tabulated material. ``--quiet`` swaps the sensor for a
-noise-free one. Asserts nothing; ``tests/core/test_rebin.py`` asserts the same comparison.
+Run: ``.venv/bin/python benchmarks/study_calibration.py [--quiet]``. The sim camera renders a bench
+whose arm zero is off by 1.5°, whose arm axis is tilted by (0.5°, −0.8°) and whose sphere sits (1.0,
+−0.6, 4.0) mm from the rig file's (``[camera] true_*`` keys). The rig is calibrated
+(:func:`core.acquisition.calibration.procedure.calibrate`, through
+:func:`app.scan_runner.open_calibration`), a dense 16×16×32 scan of nine arm angles is binned with
+that calibration, and the same HDR frames are re-binned (:func:`core.acquisition.rebin.rebin`) with
+the nominal bench and with the true one. Prints the fitted values against the truth, and the
+relative RMS of each binning against the true-geometry bins and against the tabulated material.
+``--quiet`` swaps the sensor for a noise-free one. Asserts nothing; ``tests/core/test_rebin.py``
+asserts the same comparison.
 """
 
 from __future__ import annotations
@@ -25,7 +24,7 @@ import numpy as np
 from app.rig_link import RigLink
 from app.scan_runner import open_calibration
 from core import plans
-from core.acquisition.calibration import RigCalibration
+from core.acquisition.calibration.fits import RigCalibration
 from core.acquisition.rebin import rebin
 from core.acquisition.scan import ScanDevices, scan
 from core.acquisition.session import Session, measured_table

@@ -2,20 +2,18 @@
 
 Two measurements on the paper's four held-out materials (relative RMS, median over them):
 
-1. **Dimension.** The best fit over *every* valid bin (no sampling error at all) when each
-   channel's coefficients are restricted to the k leading directions of the learned prior
+1. **Dimension.** The best fit over *every* valid bin (no sampling error at all) when each channel's
+   coefficients are restricted to the k leading directions of the learned prior
    (``core.reconstruction.tables_prior.prior_factor``), with and without the best single scaled
-   corpus
-   material as a trend beside them. A fit from n scalar samples cannot determine more than n
-   directions, so the k ≈ n rows bound any method in this family from n samples. Beside it,
-   the best fit from only s corpus tables, the support chosen knowing the truth (orthogonal
-   matching pursuit): the best a sparse-recovery method could find.
+   corpus material as a trend beside them. A fit from n scalar samples cannot determine more than n
+   directions, so the k ≈ n rows bound any method in this family from n samples. Beside it, the best
+   fit from only s corpus tables, the support chosen knowing the truth (orthogonal matching
+   pursuit): the best a sparse-recovery method could find.
 2. **What the error is made of.** An n-sample plan (``core.reconstruction.lincomb.build_plan``,
-   defaults) is
-   reconstructed, then corrected *knowing the truth* (oracles): one scale per (θh, θd) cell,
-   per (θh, θd, 20° of φd), and a log-linear correction f·exp(c + v·x) in the network inputs x
-   (Sztrajman et al.'s half/difference vectors, first and second order). How much of the
-   error each family removes says how many numbers a method would have to learn.
+   defaults) is reconstructed, then corrected *knowing the truth* (oracles): one scale per (θh, θd)
+   cell, per (θh, θd, 20° of φd), and a log-linear correction f·exp(c + v·x) in the network inputs x
+   (Sztrajman et al.'s half/difference vectors, first and second order). How much of the error each
+   family removes says how many numbers a method would have to learn.
 
     .venv/bin/python benchmarks/study_few_samples.py --corpus /tmp/corpus96 [--n 100] [--seed 1]
 """
@@ -109,8 +107,8 @@ def sparse_bounds(G, h, tt, *, sizes=DIMENSIONS[:-1]) -> dict[int, list[float]]:
 
 def _network_inputs(shape: tuple[int, int, int]) -> np.ndarray:
     """(θh, θd, φd, 5): sin θh, cos θh and the difference vector at the tabulation positions
-    (REFERENCE.md: θh = (i/90)²·π/2, θd = j/90·π/2, φd = k/180·π); the constant 0 input is
-    left out."""
+    (docs/reference-facts.md: θh = (i/90)²·π/2, θd = j/90·π/2, φd = k/180·π); the constant 0 input
+    is left out."""
     i, j, k = np.meshgrid(*[np.arange(s, dtype=np.float64) for s in shape], indexing="ij")
     th = (i / shape[0]) ** 2 * np.pi / 2
     td = j / shape[1] * np.pi / 2

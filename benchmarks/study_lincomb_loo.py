@@ -1,15 +1,13 @@
 """Leave-one-material-out over the whole corpus: the tables model with and without its trend.
 
-Each corpus material is reconstructed from an n-sample plan with the other materials as the
-corpus: their tables as atoms, the prior learned again without it
-(``core.reconstruction.tables_prior``), the
-ridge by leave-one-out and, for ``trend``, the prior centred on the nearest of the others
+Each corpus material is reconstructed from an n-sample plan with the other materials as the corpus:
+their tables as atoms, the prior learned again without it (``core.reconstruction.tables_prior``),
+the ridge by leave-one-out and, for ``trend``, the prior centred on the nearest of the others
 (``core.reconstruction.tables_prior.nearest_material``). The held-out truth is itself a corpus
-table, so
-its error over every valid bin comes from the Gram matrix alone: no table is formed. The plan
-(its leverage draw) is made from the whole corpus, the held-out material included, which
-flatters both variants alike. Prints the median and mean relative RMS over the materials and
-how often the trend wins.
+table, so its error over every valid bin comes from the Gram matrix alone: no table is formed. The
+plan (its leverage draw) is made from the whole corpus, the held-out material included, which
+flatters both variants alike. Prints the median and mean relative RMS over the materials and how
+often the trend wins.
 
     .venv/bin/python benchmarks/study_lincomb_loo.py --corpus /tmp/corpus96 --n 100,800
 """

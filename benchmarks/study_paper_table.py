@@ -44,8 +44,8 @@ def cwb_plans(
 ) -> dict[float, tuple[CwbAnalysis, plans.Plan]]:
     """The CWB analyses and plans at each precision, cached in ``work``.
 
-    ``cwb-P.npz``: the paper's plans (centre positions, no prior; they hold the analyses'
-    indices). ``score-P.npy`` / ``prior-P.npy``: the corpus residual energy and mean
+    ``cwb-P.npz``: the paper's plans (centre positions, no prior; they hold the analyses' indices).
+    ``score-P.npy`` / ``prior-P.npy``: the corpus residual energy and mean
     (``core.reconstruction.cwb.residual_stats``); ``cwb-POSITIONS-OUTSIDE-P.npz`` the plans built
     with them.
     """

@@ -92,7 +92,7 @@ def from_half_diff(
 def cosines(
     theta_h: np.ndarray, theta_d: np.ndarray, phi_d: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """cos θi and cos θo from half/diff angles (broadcasting), as in REFERENCE.md.
+    """cos θi and cos θo from half/diff angles (broadcasting), as in docs/reference-facts.md.
 
     ``wi.z = cos θd cos θh − sin θd cos φd sin θh`` and ``wo.z`` with a plus.
     """

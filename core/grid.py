@@ -14,7 +14,7 @@ each clamped to the valid range.
 Tabulation convention
 ---------------------
 A table stores one value per bin, and where in the bin that value was taken
-matters (REFERENCE.md: ~27 % RMS on gold-paint). brdflab tabulates at the
+matters (docs/reference-facts.md: ~27 % RMS on gold-paint). brdflab tabulates at the
 **lower edge** of each bin, ``θh = (i/n_th)² · π/2``, ``θd = j/n_td · π/2``,
 ``φd = k/n_pd · π`` — the positions at which the MERL fitting code placed the
 stored values. ``TABULATION = "lower-edge"`` names it wherever it is used;

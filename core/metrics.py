@@ -1,4 +1,4 @@
-"""Error metrics of an estimated BRDF table against a known one (DESIGN.md, "Quality bars").
+"""Error metrics of an estimated BRDF table against a known one (docs/architecture.md).
 
 All metrics use the same bins: physically valid (``grid.valid``) and measured (finite in every
 channel) in both tables; :func:`compared_bins` builds that mask and nothing else does.

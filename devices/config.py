@@ -18,7 +18,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from core.acquisition.rig import Bench, nominal_bench
+from core.acquisition.bench import Bench, nominal_bench
 from core.errors import ConfigError, FormatError
 
 from . import registry
@@ -88,7 +88,7 @@ class Geometry:
     stage_reference_mm: float | None = None
 
     def bench(self) -> Bench:
-        """The nominal bench (:mod:`core.acquisition.rig`): world frame = camera frame, sphere on
+        """The nominal bench (:mod:`core.acquisition.bench`): world frame = camera frame, sphere on
         axis."""
         cam = self.camera
         return nominal_bench(

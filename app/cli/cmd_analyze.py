@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from core.acquisition import scan_planner
+from core.acquisition import arm_angles
 from core.errors import ConfigError
 from core.materials import corpus as corpora
 from core.metrics import OBJECTIVES
@@ -88,7 +88,7 @@ def run(args, out) -> dict:
         config = load_rig(args.rig)
         t = time.monotonic()
         turntable = config.geometry.limits["turntable"]  # the scan plans within these too
-        reach = scan_planner.reach(
+        reach = arm_angles.reach(
             config.geometry.bench(),
             c.grid,
             min_samples=args.min_samples,

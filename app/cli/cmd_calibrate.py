@@ -11,13 +11,13 @@ import tempfile
 import time
 from pathlib import Path
 
-from core.acquisition.calibrate import (
-    CalibrationProgress,
+from core.acquisition.calibration.procedure import (
     charuco_intrinsics,
     residual_lines,
     write_calibration,
 )
 from core.errors import ConfigError
+from core.progress import Progress
 from devices.cameras.charuco import CharucoSpec
 from devices.config import load_rig
 
@@ -88,7 +88,7 @@ def run(args, out) -> dict:
         )
         with run_:
             for ev in run_:
-                if isinstance(ev, CalibrationProgress):
+                if isinstance(ev, Progress):
                     out.progress(ev.done, ev.total, ev.message, started=started)
         cal = run_.calibration
     if cal is None:  # the generator always ends with the result; a guard, not a path

@@ -1,8 +1,7 @@
 """``brdflab import-nbrdf ZIP|H5 [--name N] --out DIR|F``: Neural-BRDF networks to MERL files.
 
 The networks are evaluated with numpy at the grid's lower-edge positions (``core.materials.nbrdf``),
-the
-positions the fitting code gave the MERL values; bins with a direction below the horizon are
+the positions the fitting code gave the MERL values; bins with a direction below the horizon are
 written as unmeasured (−1).
 """
 

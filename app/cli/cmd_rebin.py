@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from core.acquisition.calibrate import residual_lines
+from core.acquisition.calibration.procedure import residual_lines
 from core.acquisition.rebin import rebin
 
 

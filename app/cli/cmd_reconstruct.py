@@ -1,10 +1,9 @@
 """``brdflab reconstruct SESSION --method M --out F.binary``: a full table from a session's bins.
 
 The measured table is :func:`core.acquisition.session.measured_table` (per-bin trimmed means); the
-plan
-is the session's own copy unless ``--plan`` names another one on the same grid (a method
-such as ``cwb`` needs its plan's data, so a dense scan can be reconstructed the CWB way).
-The result goes to ``--out`` and into the session's ``reconstructions/`` folder.
+plan is the session's own copy unless ``--plan`` names another one on the same grid (a method such
+as ``cwb`` needs its plan's data, so a dense scan can be reconstructed the CWB way). The result goes
+to ``--out`` and into the session's ``reconstructions/`` folder.
 """
 
 from __future__ import annotations

@@ -13,9 +13,10 @@ import shlex
 import time
 from pathlib import Path
 
-from core.acquisition.scan import Binned, Moved, Progress
+from core.acquisition.scan import Binned, Moved
 from core.errors import ConfigError
 from core.grid import parse_grid
+from core.progress import Progress
 
 from ..scan_runner import AUTO_EXPOSURES, LADDER, open_scan
 

@@ -1,11 +1,10 @@
 """The arm angles of a scan: planned for the Plan page, and drawn on a polar plot.
 
-:func:`schedule_for` asks :func:`core.acquisition.scan_planner.plan_scan` what the scan runner will
-ask
-(the rig's bench, its turntable limits, arm speed and exposure ladder; the calibrated bench
-when a calibration was accepted), in a worker. :class:`ArmPolar` draws the answer seen from
-above: the sphere at the centre, the camera below it, each chosen arm angle as a spoke to the
-light, numbered in sweep order, and the arc the soft limits forbid.
+:func:`schedule_for` asks :func:`core.acquisition.arm_angles.plan_scan` what the scan runner will
+ask (the rig's bench, its turntable limits, arm speed and exposure ladder; the calibrated bench when
+a calibration was accepted), in a worker. :class:`ArmPolar` draws the answer seen from above: the
+sphere at the centre, the camera below it, each chosen arm angle as a spoke to the light, numbered
+in sweep order, and the arc the soft limits forbid.
 """
 
 from __future__ import annotations
@@ -16,7 +15,7 @@ import numpy as np
 import pyqtgraph as pg
 from PySide6.QtWidgets import QLabel, QVBoxLayout, QWidget
 
-from core.acquisition.scan_planner import Timing, plan_scan
+from core.acquisition.arm_angles import Timing, plan_scan
 from core.plans import Plan
 from devices.config import RigConfig, load_rig
 
@@ -54,8 +53,7 @@ def schedule_for(
     Returns
     -------
     dict
-        ``schedule`` (:class:`core.acquisition.scan_planner.ScanSchedule`), ``plan``, ``rig``
-        (name),
+        ``schedule`` (:class:`core.acquisition.arm_angles.ScanSchedule`), ``plan``, ``rig`` (name),
         ``limits`` (low, high) degrees, ``calibrated`` (bool).
     """
     config = rig if isinstance(rig, RigConfig) else load_rig(rig)

@@ -20,9 +20,10 @@ from typing import Any
 import numpy as np
 
 from core.acquisition.hdr import read_exr
-from core.acquisition.scan import Binned, Captured, Moved, Progress, Skipped
+from core.acquisition.scan import Binned, Captured, Moved, Skipped
 from core.acquisition.session import Session, measured_table
 from core.plans import Plan
+from core.progress import Progress
 
 from ..rig_link import RigLink
 from ..scan_runner import ScanRun, open_scan

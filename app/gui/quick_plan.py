@@ -39,9 +39,9 @@ def quick_plan(rig: Any = "sim", *, name: str = "quick") -> plans.Plan:
     Plan
         Method ``"demo"``, on :data:`QUICK_GRID`.
     """
+    from core.acquisition.bench import Bench
     from core.acquisition.binning import SphereGeometry, map_pixels
     from core.acquisition.hdr import binned_camera
-    from core.acquisition.rig import Bench
     from devices.config import RigConfig, load_rig
 
     config = rig if isinstance(rig, RigConfig) else load_rig(rig)

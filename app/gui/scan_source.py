@@ -1,11 +1,10 @@
 """Where the Scan page's events come from: a generator of :class:`ScanEvent` run by a worker.
 
 The real scan is ``core.acquisition.scan`` (a plain generator over the rig's devices, being written
-alongside this GUI); :func:`make_source` wraps it when it is importable and usable.
-Until then :class:`DemoScan` stands in, clearly labelled as a demo: it fills the plan's
-bins from a material model with :func:`core.reconstruction.reconstruct.sample`, one simulated arm
-angle
-at a time, so the page's live preview, progress, pause and abort are the real machinery.
+alongside this GUI); :func:`make_source` wraps it when it is importable and usable. Until then
+:class:`DemoScan` stands in, clearly labelled as a demo: it fills the plan's bins from a material
+model with :func:`core.reconstruction.reconstruct.sample`, one simulated arm angle at a time, so the
+page's live preview, progress, pause and abort are the real machinery.
 """
 
 from __future__ import annotations
@@ -74,8 +73,7 @@ class DemoScan:
         Bins to fill.
     material
         A :mod:`core.materials.models` spec (``"ggx(roughness=0.2,fresnel=gold)"``) or a table on
-        the
-        plan's grid.
+        the plan's grid.
     noise
         Relative measurement noise (e.g. 0.02).
     pace_s

@@ -1,8 +1,7 @@
 """Fused compiled loops for bin filling (numba): a few passes per chunk instead of ~50.
 
 Imported lazily by :mod:`core.acquisition.binning` at the first image (importing numba costs ~0.5 s
-and
-the functions compile at their first call, ~2 s in all, so CLI start-up pays for neither).
+and the functions compile at their first call, ~2 s in all, so CLI start-up pays for neither).
 ``cache=False``: the desktop bundle is read-only, so nothing is written next to the package.
 
 The per-pixel math is :func:`core.acquisition.binning._mapped_chunks`' operation for operation, in

@@ -29,8 +29,7 @@ temporary in a preallocated buffer.
 Compiled path: with numba importable and ``BRDFLAB_NUMBA`` not ``0``, :func:`brdf_samples`,
 :meth:`Accumulator.add` and :meth:`Accumulator.add_image` run the fused loops of
 :mod:`core.acquisition._binning_kernel` (same math on the same float32 geometry, same bins and
-values;
-see there). :func:`map_pixels` (calibration, tests) always takes the numpy path.
+values; see there). :func:`map_pixels` (calibration, tests) always takes the numpy path.
 
 Pixels used: light and view both more than ``min_cos`` above the horizon (grazing pixels
 mix sphere and background and carry the largest errors), not hidden by the light's housing,
@@ -53,8 +52,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from core.acquisition.radiometry import Calibration, scale_from_reference
-from core.acquisition.rig import Bench, sphere_pixels
+from core.acquisition.bench import Bench, sphere_pixels
+from core.acquisition.radiometry import RadiometricScale, scale_from_reference
 from core.compiled import kernel
 from core.grid import HALF_PI, Grid
 
@@ -423,7 +422,7 @@ def brdf_samples(
     geometry: SphereGeometry,
     light_position: np.ndarray,
     grid: Grid,
-    calibration: Calibration,
+    calibration: RadiometricScale,
     *,
     keep_bins: np.ndarray | None = None,
 ) -> Samples:
@@ -437,7 +436,7 @@ def brdf_samples(
     light_position : ndarray, shape (3,)
         Where the light was (world mm), from the arm's actual angle.
     grid : Grid
-    calibration : Calibration
+    calibration : RadiometricScale
     keep_bins : ndarray of bool, shape (grid.size,), keyword-only
         A restricted scan keeps only samples in these bins (a plan's
         :meth:`~core.plans.Plan.bin_mask`, flattened).
@@ -596,7 +595,7 @@ def reference_calibration(
     light_position: np.ndarray,
     *,
     albedo: float,
-) -> Calibration:
+) -> RadiometricScale:
     """The radiometric scale from an HDR image of the white reference sphere.
 
     The reference must sit where the sample sits (same geometry); see
@@ -659,7 +658,7 @@ class Accumulator:
         radiance: np.ndarray,
         geometry: SphereGeometry,
         light_position: np.ndarray,
-        calibration: Calibration,
+        calibration: RadiometricScale,
         *,
         keep_bins: np.ndarray | None = None,
     ) -> None:

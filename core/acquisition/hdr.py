@@ -7,7 +7,7 @@ Pipeline of one bracket
    linear signal is ``(raw − black[colour]) / (white − black[colour])``, a fraction of
    the sensor's range, no demosaicing, no white balance, no gamma.
 2. :func:`merge_bracket` combines the frames per photosite by inverse-variance weighting
-   (Granados et al. 2010, Hasinoff et al. 2010; REFERENCE.md): ``x̂ = Σ wᵢ sᵢ/tᵢ / Σ wᵢ``
+   (Granados et al. 2010, Hasinoff et al. 2010; docs/reference-facts.md): ``x̂ = Σ wᵢ sᵢ/tᵢ / Σ wᵢ``
    with ``wᵢ = tᵢ² / (g·tᵢ·x̂ + σr²)``, started with ``sᵢ`` in place of ``tᵢ·x̂`` and
    iterated twice. Near-saturated samples get weight 0; samples at or below zero are kept
    (dropping them would bias dark pixels upwards). A photosite saturated in every frame
@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from core.acquisition.rig import PinholeCamera
+from core.acquisition.bench import PinholeCamera
 from core.atomic import fsync_dir
 from core.errors import ConfigError, FormatError
 
@@ -182,7 +182,7 @@ def merge_bracket(
     saturation : float, keyword-only
         Samples with ``s ≥ saturation`` are ignored.
     iterations : int, keyword-only
-        Re-weightings with the current estimate after the first pass (REFERENCE.md: 2).
+        Re-weightings with the current estimate after the first pass (docs/reference-facts.md: 2).
 
     Returns
     -------

@@ -1,10 +1,10 @@
 """Radiometric calibration: the per-channel scale from HDR signal to BRDF units.
 
-A pixel of the HDR image holds ``L`` in signal per second. With the light's irradiance
-``E = cos θi / d²`` for unit intensity (:func:`core.acquisition.rig.light_terms`), the BRDF value is
-``f = L / (E·k)``, where ``k`` (per channel) lumps together the light's intensity and
-colour, the lens and the sensor. A white reference sphere of known albedo ρ (Lambertian,
-``f = ρ/π``) photographed on the same bench gives ``k = L_ref / (ρ/π · E)``.
+A pixel of the HDR image holds ``L`` in signal per second. With the light's irradiance ``E = cos θi
+/ d²`` for unit intensity (:func:`core.acquisition.bench.light_terms`), the BRDF value is ``f = L /
+(E·k)``, where ``k`` (per channel) lumps together the light's intensity and colour, the lens and the
+sensor. A white reference sphere of known albedo ρ (Lambertian, ``f = ρ/π``) photographed on the
+same bench gives ``k = L_ref / (ρ/π · E)``.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from core.errors import FormatError
 
 
 @dataclass(frozen=True)
-class Calibration:
+class RadiometricScale:
     """What turns HDR radiance into BRDF values, besides the geometry.
 
     Attributes
@@ -53,7 +53,7 @@ class Calibration:
         }
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any], *, where: str = "calibration") -> Calibration:
+    def from_dict(cls, data: Mapping[str, Any], *, where: str = "calibration") -> RadiometricScale:
         """Inverse of :meth:`to_dict`; a FormatError names what is wrong."""
         try:
             return cls(
@@ -71,7 +71,7 @@ def scale_from_reference(
     *,
     albedo: float,
     min_irradiance_fraction: float = 0.3,
-) -> Calibration:
+) -> RadiometricScale:
     """The scale ``k`` from the white reference's pixels.
 
     Parameters
@@ -88,7 +88,7 @@ def scale_from_reference(
 
     Returns
     -------
-    Calibration
+    RadiometricScale
         ``scale`` is the per-channel median of ``L / (ρ/π·E)``; ``residuals`` holds its
         relative spread (MAD/median) and the number of pixels used.
     """
@@ -102,7 +102,7 @@ def scale_from_reference(
     k = radiance[use] / (albedo / np.pi * irradiance[use, None])
     med = np.median(k, axis=0)
     mad = np.median(np.abs(k - med), axis=0) / med
-    return Calibration(
+    return RadiometricScale(
         med,
         float(albedo),
         {"relative_mad": [float(v) for v in mad], "pixels": int(use.sum())},

@@ -21,11 +21,11 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from core.acquisition.bench import Bench
 from core.acquisition.binning import SphereGeometry, brdf_samples
-from core.acquisition.calibrate import check_rig, read_calibration
-from core.acquisition.calibration import RigCalibration
+from core.acquisition.calibration.fits import RigCalibration
+from core.acquisition.calibration.procedure import check_rig, read_calibration
 from core.acquisition.hdr import binned_camera, read_exr
-from core.acquisition.rig import Bench
 from core.acquisition.session import Session
 from core.atomic import fsync_dir, fsync_file, staging_folder
 from core.errors import BrdflabError
@@ -58,7 +58,7 @@ def rebin(
     calibration : RigCalibration or path-like
         The calibration to bin with (same rig: another rig's is refused), or the
         ``calibration.json`` or session folder holding it
-        (:func:`core.acquisition.calibrate.read_calibration`).
+        (:func:`core.acquisition.calibration.procedure.read_calibration`).
         Its radiometric scale is used when it has one; otherwise the source session's.
     out : path-like, keyword-only
         The new session folder: must not exist (or be an empty folder).

@@ -12,19 +12,17 @@ One arm angle: move and wait → read the actual angle → capture the bracket i
 merge to HDR, write ``hdr/aNNNN.exr`` → bin with the light at the actual angle → write
 ``samples/aNNNN.npz`` → append the journal line (files first, line last).
 
-Exposures: a fixed bracket (the default, e.g. the rig's ladder), or ``exposures="auto"``:
-at every arm angle a metering shot (:func:`core.acquisition.hdr.meter`, ``raw/aNNNN_mK.dng``)
-estimates
-the sphere's radiance, a second one at the provisional longest exposure re-measures the dark
-end (in the first it is mostly noise), and :func:`core.acquisition.hdr.choose_exposures` picks a
-ladder
-whose shortest frame saturates no sphere pixel and whose longest lifts the dark pixels the
-binning uses above the noise floor (:class:`AutoExposure`). The journal line records the
-exposures used and the metering shots; ``session.json`` keeps ``exposure_mode`` and the
-ladder's bounds (``exposure_bounds_s``, the shortest and longest exposure used so far).
-Metering at every angle costs two frames per angle (one more when the previous angle's
-exposure clips); the highlight and the terminator move with the arm, so one metering for
-the whole scan would clip or starve some angles.
+Exposures: a fixed bracket (the default, e.g. the rig's ladder), or ``exposures="auto"``: at every
+arm angle a metering shot (:func:`core.acquisition.hdr.meter`, ``raw/aNNNN_mK.dng``) estimates the
+sphere's radiance, a second one at the provisional longest exposure re-measures the dark end (in the
+first it is mostly noise), and :func:`core.acquisition.hdr.choose_exposures` picks a ladder whose
+shortest frame saturates no sphere pixel and whose longest lifts the dark pixels the binning uses
+above the noise floor (:class:`AutoExposure`). The journal line records the exposures used and the
+metering shots; ``session.json`` keeps ``exposure_mode`` and the ladder's bounds
+(``exposure_bounds_s``, the shortest and longest exposure used so far). Metering at every angle
+costs two frames per angle (one more when the previous angle's exposure clips); the highlight and
+the terminator move with the arm, so one metering for the whole scan would clip or starve some
+angles.
 """
 
 from __future__ import annotations
@@ -38,6 +36,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from core.acquisition.bench import Bench, sphere_pixels
 from core.acquisition.binning import (
     Accumulator,
     BinningOptions,
@@ -57,13 +56,13 @@ from core.acquisition.hdr import (
     read_raw,
     write_exr,
 )
-from core.acquisition.radiometry import Calibration
-from core.acquisition.rig import Bench, sphere_pixels
+from core.acquisition.radiometry import RadiometricScale
 from core.acquisition.session import Session
 from core.atomic import fsync_file
 from core.errors import ConfigError
 from core.grid import Grid
 from core.plans import Plan
+from core.progress import Progress
 
 # ---------------------------------------------------------------------------------------------
 # What the scan needs from the devices (structural, like devices.protocols, without importing it)
@@ -145,16 +144,6 @@ class Binned:
     angle_deg: float
     samples: int
     accumulator: Accumulator
-
-
-@dataclass(frozen=True)
-class Progress:
-    """Arm angles done out of the total, with an estimate of the time left (seconds)."""
-
-    done: int
-    total: int
-    elapsed_s: float
-    eta_s: float | None
 
 
 Event = Skipped | Moved | Captured | Binned | Progress
@@ -325,7 +314,7 @@ def scan(
     plan: Plan,
     session: Session,
     *,
-    calibration: Calibration,
+    calibration: RadiometricScale,
     exposures: Sequence[float] | str,
     auto: AutoExposure | None = None,
     angles: Sequence[float] | None = None,
@@ -349,7 +338,7 @@ def scan(
     session : Session
         Created with the same plan and angles (:meth:`Session.create`); its journal says
         which angles are done.
-    calibration : Calibration, keyword-only
+    calibration : RadiometricScale, keyword-only
         Radiometric scale.
     exposures : sequence of float or "auto", keyword-only
         The bracket, seconds; or ``"auto"`` to meter every arm angle (module notes).
@@ -478,7 +467,7 @@ def scan(
             elapsed = clock() - started
             left = total - len(done)
             eta = elapsed / measured_here * left if measured_here else None
-            yield Progress(len(done), total, elapsed, eta)
+            yield Progress(len(done), total, elapsed_s=elapsed, eta_s=eta)
         session.rebuild_bins()
         finished = True
     finally:
@@ -529,7 +518,7 @@ def measure_reference(
     noise: NoiseModel | None = None,
     options: BinningOptions | None = None,
     move_timeout_s: float | None = None,
-) -> Calibration:
+) -> RadiometricScale:
     """Photograph the white reference and store the radiometric scale in the session.
 
     With a stage, it moves to ``reference_mm`` first and back to ``sample_mm`` after. The
@@ -577,6 +566,8 @@ def measure_reference(
     cal = _reference_calibration(
         hdr.radiance, geometry, bench.arm.light_position(actual), albedo=albedo
     )
-    cal = Calibration(cal.scale, cal.reference_albedo, {**cal.residuals, "arm_angle_deg": actual})
+    cal = RadiometricScale(
+        cal.scale, cal.reference_albedo, {**cal.residuals, "arm_angle_deg": actual}
+    )
     session.set_calibration(cal)
     return cal

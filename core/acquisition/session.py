@@ -1,6 +1,6 @@
 """Measurement sessions on disk: crash-safe, resumable, loadable without running code.
 
-Layout of a session folder (DESIGN.md, "Session folder")::
+Layout of a session folder (docs/architecture.md, "Data flow")::
 
     session.json      schema, rig snapshot, nominal bench geometry, calibration, plan,
                       material notes, arm angles, exposures, state
@@ -18,12 +18,11 @@ are on disk, so after a kill at any point the journal names complete files only.
 journal line (killed mid-append) is ignored on reading and cut off before the next append.
 
 Calibration: ``session.json``'s ``"calibration"`` is a
-:class:`core.acquisition.calibration.RigCalibration`
-dict (geometry, radiometry, residuals; it has a ``"schema"`` key), and ``"bench"`` stays the
-rig file's nominal bench; :attr:`Session.bench` is the calibrated one. Sessions written before
-the rig calibration hold a radiometry-only dict (:class:`core.acquisition.radiometry.Calibration`,
-no
-``"schema"``): they still open, and bin with the nominal bench.
+:class:`core.acquisition.calibration.fits.RigCalibration` dict (geometry, radiometry, residuals; it
+has a ``"schema"`` key), and ``"bench"`` stays the rig file's nominal bench; :attr:`Session.bench`
+is the calibrated one. Sessions written before the rig calibration hold a radiometry-only dict
+(:class:`core.acquisition.radiometry.Calibration`, no ``"schema"``): they still open, and bin with
+the nominal bench.
 
 Loading reads JSON and ``np.load(allow_pickle=False)`` only, resolves every path the journal
 names inside the folder (no ``..``, no absolute paths) and writes nothing.
@@ -44,10 +43,10 @@ from typing import Any
 import numpy as np
 
 from core import plans as plans_mod
+from core.acquisition.bench import Bench, LightArm, PinholeCamera, Sphere
 from core.acquisition.binning import BinningOptions, Samples, trimmed_mean
-from core.acquisition.calibration import RigCalibration
-from core.acquisition.radiometry import Calibration
-from core.acquisition.rig import Bench, LightArm, PinholeCamera, Sphere
+from core.acquisition.calibration.fits import RigCalibration
+from core.acquisition.radiometry import RadiometricScale
 from core.atomic import atomic_write, fsync_dir
 from core.brdf import TabulatedBrdf
 from core.errors import BrdflabError, FormatError
@@ -149,7 +148,7 @@ class Session:
         plan: Plan,
         angles_deg: Sequence[float],
         exposures_s: Sequence[float],
-        calibration: RigCalibration | Calibration | None = None,
+        calibration: RigCalibration | RadiometricScale | None = None,
         rig: Mapping[str, Any] | None = None,
         material: Mapping[str, Any] | None = None,
         options: BinningOptions | None = None,
@@ -167,7 +166,7 @@ class Session:
             Arm angles in scan order.
         exposures_s : sequence of float
             The bracket.
-        calibration : RigCalibration or Calibration, keyword-only
+        calibration : RigCalibration or RadiometricScale, keyword-only
             The rig calibration (or, as older sessions did, the radiometric scale only).
         rig : mapping, keyword-only
             The rig snapshot (:meth:`devices.config.RigConfig.snapshot`).
@@ -290,7 +289,7 @@ class Session:
         return RigCalibration.from_dict(cal, where=f"{self.folder / 'session.json'}: calibration")
 
     @property
-    def calibration(self) -> Calibration | None:
+    def calibration(self) -> RadiometricScale | None:
         """The radiometric scale the scan bins with (what :func:`core.acquisition.scan.scan`
         takes)."""
         cal = self.info.get("calibration")
@@ -301,7 +300,7 @@ class Session:
             raise FormatError(f"{where}: expected a JSON object, got {type(cal).__name__}")
         if _is_rig_calibration(cal):
             return RigCalibration.from_dict(cal, where=where).radiometry
-        return Calibration.from_dict(cal, where=where)
+        return RadiometricScale.from_dict(cal, where=where)
 
     @property
     def options(self) -> BinningOptions:
@@ -353,11 +352,11 @@ class Session:
         self.info.update(fields)
         self._write_info()
 
-    def set_calibration(self, calibration: RigCalibration | Calibration) -> None:
+    def set_calibration(self, calibration: RigCalibration | RadiometricScale) -> None:
         """Store the rig calibration; a radiometric scale alone replaces the radiometry of
         the session's rig calibration when it has one (else it is stored as older sessions
         stored it)."""
-        if isinstance(calibration, Calibration):
+        if isinstance(calibration, RadiometricScale):
             rig_cal = self.rig_calibration
             if rig_cal is not None:
                 calibration = dataclasses.replace(rig_cal, radiometry=calibration)

@@ -1,7 +1,7 @@
 """Radiance of a sphere under a point light, as the bench's camera sees it.
 
 The forward model of a measurement: pixel radiance ``L = f(wi, wo)·E`` with the point
-light's irradiance ``E = I·cos θi/d²`` (:mod:`core.acquisition.rig`). The simulated camera renders
+light's irradiance ``E = I·cos θi/d²`` (:mod:`core.acquisition.bench`). The simulated camera renders
 with it; the acquisition pipeline inverts it (``f = L/E``) with the same geometry.
 """
 
@@ -12,7 +12,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from core.acquisition.rig import (
+from core.acquisition.bench import (
     PinholeCamera,
     Sphere,
     SpherePixels,
@@ -70,8 +70,8 @@ def render_sphere(
     intensity : float, keyword-only
         Radiant intensity of the light.
     hits : SpherePixels, keyword-only
-        :func:`core.acquisition.rig.sphere_pixels` of this camera and sphere, when the caller keeps
-        them across renders (they depend on neither light nor material).
+        :func:`core.acquisition.bench.sphere_pixels` of this camera and sphere, when the caller
+        keeps them across renders (they depend on neither light nor material).
 
     Returns
     -------

@@ -60,7 +60,8 @@ PAPER_TEST_MATERIALS = ("dark-red-paint", "gold-paint", "alum-bronze", "specular
 #: Where the shared Neural-BRDF zip lies relative to this checkout.
 SHARED_NBRDF_ZIP = Path(__file__).resolve().parents[3] / "shared" / "data" / "merl_nbrdf.zip"
 
-Progress = Callable[[int, int, str], None]
+#: Called as ``(done, total, material)`` after each material tabulated.
+MaterialProgress = Callable[[int, int, str], None]
 _Fill = Callable[[np.ndarray], None]
 
 
@@ -381,7 +382,7 @@ def build(
     *,
     exclude: str | Iterable[str] = (),
     grid: Grid = MERL_GRID,
-    progress: Progress | None = None,
+    progress: MaterialProgress | None = None,
 ) -> Corpus:
     """Tabulate every material of a source onto ``grid`` and write a corpus folder.
 

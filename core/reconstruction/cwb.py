@@ -316,11 +316,10 @@ def _residuals(
 def residual_energy(brdfs: Iterable[tuple[str, np.ndarray]], cwb: CwbAnalysis) -> np.ndarray:
     """Where the corpus has energy outside the CWB: ``Σ_m,c r_mc(x)² / ‖f_mc‖²``.
 
-    ``r_mc = f_mc − project(f_mc)`` is what the CWB cannot represent of material m,
-    channel c (in the analysis domain). A CWB plan that reads a box's mean off one bin
-    errs by ``r`` at that bin, so :func:`core.reconstruction.cwb_solve.select_rows` can sample where
-    this
-    is least. Each table is normalised by its energy, as the relative error is.
+    ``r_mc = f_mc − project(f_mc)`` is what the CWB cannot represent of material m, channel c (in
+    the analysis domain). A CWB plan that reads a box's mean off one bin errs by ``r`` at that bin,
+    so :func:`core.reconstruction.cwb_solve.select_rows` can sample where this is least. Each table
+    is normalised by its energy, as the relative error is.
 
     Parameters
     ----------
@@ -338,9 +337,8 @@ def residual_energy(brdfs: Iterable[tuple[str, np.ndarray]], cwb: CwbAnalysis) -
 def residual_mean(brdfs: Iterable[tuple[str, np.ndarray]], cwb: CwbAnalysis) -> np.ndarray:
     """The corpus's mean part outside the CWB, per unit norm: ``mean_m,c r_mc / ‖f_mc‖``.
 
-    The CWB solve takes a material's part outside the CWB to be this prior, scaled to the
-    material, rather than 0 (:func:`core.reconstruction.cwb_solve.build_plan`, ``prior``).
-    Parameters and
+    The CWB solve takes a material's part outside the CWB to be this prior, scaled to the material,
+    rather than 0 (:func:`core.reconstruction.cwb_solve.build_plan`, ``prior``). Parameters and
     result as :func:`residual_energy`.
 
     Projection onto the CWB is linear, so the mean residual is the residual of the mean

@@ -20,18 +20,15 @@ construction — one per CWB coefficient — and local, so the system is well
 conditioned. Measured points number |CWB| minus those free zero rows; children with
 valid bins are preferred, so free rows are used only where nothing can be measured.
 
-Solving
--------
-``H`` has one row per point (a bin, or a box mean for the free rows) and one column
+Solving ------- ``H`` has one row per point (a bin, or a box mean for the free rows) and one column
 per CWB coefficient; entries are Haar basis values, ~|levels|·7 per row at most.
 ``scipy.sparse.linalg.splu`` factors it once for the three channels. The paper takes the
-coefficients outside the CWB to be zero, so the samples' part outside the CWB aliases
-into the solved ones (that, not the sample positions, is most of the error above the
-representation's). By default the solve instead subtracts a corpus prior of that part
+coefficients outside the CWB to be zero, so the samples' part outside the CWB aliases into the
+solved ones (that, not the sample positions, is most of the error above the representation's). By
+default the solve instead subtracts a corpus prior of that part
 (:func:`core.reconstruction.cwb.residual_mean`, scaled to the channel) from the samples and adds it
-to
-the result. The inverse transform gives the full table. Optionally the coarsest levels
-(0–2) come from a 16³ collapse of the samples, as the paper does.
+to the result. The inverse transform gives the full table. Optionally the coarsest levels (0–2) come
+from a 16³ collapse of the samples, as the paper does.
 """
 
 from __future__ import annotations
@@ -209,9 +206,8 @@ def select_rows(
     score : ndarray, shape ``grid.shape``, keyword-only
         Where to sample inside a box without CWB content: the valid bin of least score
         (:func:`core.reconstruction.cwb.residual_energy`, the corpus's energy outside the CWB, puts
-        it
-        where the box's mean is best read off one bin). Default: the bin nearest the box
-        centre. On the shared MERL set the two measured the same (1.36 % against 1.35 %;
+        it where the box's mean is best read off one bin). Default: the bin nearest the box centre.
+        On the shared MERL set the two measured the same (1.36 % against 1.35 %;
         docs/reconstruction.md), so the centre stays the default.
 
     Returns
@@ -336,16 +332,12 @@ def build_plan(
     """A CWB plan: the measured rows' bins, plus what the solve needs in ``plan.data``.
 
     ``measurable`` restricts the measured rows to the bins a rig reaches
-    (``core.acquisition.scan_planner.reach``; analyse tables zeroed outside it). The solve then
-    covers
-    those bins (``data["reach_bins"]``) and pull-push extrapolates them into the rest;
-    ``score``
+    (``core.acquisition.arm_angles.reach``; analyse tables zeroed outside it). The solve then covers
+    those bins (``data["reach_bins"]``) and pull-push extrapolates them into the rest; ``score``
     (:func:`core.reconstruction.cwb.residual_energy`) places them where the corpus says a box is
-    best read
-    off one bin; without it, at box centres (:func:`select_rows`). ``prior``
+    best read off one bin; without it, at box centres (:func:`select_rows`). ``prior``
     (:func:`core.reconstruction.cwb.residual_mean`, shape ``grid.shape``, analysis domain, per unit
-    table
-    norm) is stored for the solve: what it assumes outside the CWB instead of 0.
+    table norm) is stored for the solve: what it assumes outside the CWB instead of 0.
     """
     rows = select_rows(cwb, measurable=measurable, score=score)
     n = cwb.n

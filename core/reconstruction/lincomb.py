@@ -8,27 +8,24 @@ plan's ``meta["model"]``, which ``evaluate`` and ``reconstruct`` follow):
 - ``"materials"`` (the paper's): one coefficient per corpus material, shared by R, G, B;
   f_o = Σₘ cₘ Pₘ,ₒ, fitted by the pseudo-inverse (ridge optional). Bounded at 4.0 % median
   relative RMS on the four held-out MERL materials even when fitted to every row.
-- ``"tables"`` (the default): every output channel is its own combination of all 3·M
-  (material, channel) tables Aₜ, f_o = Σₜ W_o,ₜ Aₜ, so a measured colour need not be a corpus
-  colour (bound 1.4 %). Each sample constrains one channel's 3·M unknowns only, so the fit is
-  a MAP solve under a Gaussian prior (:func:`fit_tables`): the unit-norm tables' coefficients
-  are i.i.d. — the prior whose covariance is the corpus's own spread of tables, the linear
-  analogue of ``core.reconstruction.pca``'s — and the three channels' coefficients correlated (ρ =
-  0.999), so
-  a red sample informs green and blue: 2.54 % median from 800 samples. Plans now learn the
-  prior's covariance from the corpus and the fit chooses its ridge by leave-one-out
+- ``"tables"`` (the default): every output channel is its own combination of all 3·M (material,
+  channel) tables Aₜ, f_o = Σₜ W_o,ₜ Aₜ, so a measured colour need not be a corpus colour (bound 1.4
+  %). Each sample constrains one channel's 3·M unknowns only, so the fit is a MAP solve under a
+  Gaussian prior (:func:`fit_tables`): the unit-norm tables' coefficients are i.i.d. — the prior
+  whose covariance is the corpus's own spread of tables, the linear analogue of
+  ``core.reconstruction.pca``'s — and the three channels' coefficients correlated (ρ = 0.999), so a
+  red sample informs green and blue: 2.54 % median from 800 samples. Plans now learn the prior's
+  covariance from the corpus and the fit chooses its ridge by leave-one-out
   (``core.reconstruction.tables_prior``): 2.23 %.
 - ``"tables-squared"``: the same with 6·M atoms, the tables and their squares
   (``core.reconstruction.tables_prior.atoms``). Squares sharpen and deepen the lobes a combination
-  can
-  make: the bound falls from 1.43 to 0.88 %, and from 800 samples the median is 2.0 %.
-  Below ~400 samples the extra unknowns cost more than they give (7.1 vs 6.3 % at 100).
+  can make: the bound falls from 1.43 to 0.88 %, and from 800 samples the median is 2.0 %. Below
+  ~400 samples the extra unknowns cost more than they give (7.1 vs 6.3 % at 100).
 
 With few rows the tables models centre their prior on the corpus material that, scaled, best
 explains the rows (``trend="material"``, :func:`lincomb_method`;
 ``core.reconstruction.tables_prior.nearest_material``) and fit only the rest: 6.7 → 6.0 % at 100
-samples
-(mean over ten plans), no change at 800.
+samples (mean over ten plans), no change at 800.
 
 A plan minimises one error (``objective``, ``core.metrics.OBJECTIVES``): the relative RMS of f,
 the paper's, or that of f·cos θi·cos θo. On MERL tables 79–93 % of ‖f‖² lies at θh < 4.4°,
@@ -36,19 +33,18 @@ the paper's, or that of f·cos θi·cos θo. On MERL tables 79–93 % of ‖f‖
 spends its rows on the light instead, and from 800 samples reaches a cosine-weighted error of
 2.0 % against 10 % for a ``relative`` plan (whose relative RMS it trades: 8.1 vs 2.2 %).
 
-Rows are drawn with probability p = ``mix`` · score + (1 − ``mix``) · uniform, systematically
-along the table (``core.reconstruction.sampling``), and each equation is weighted by 1/√π (π its
-inclusion
-probability), which makes the fit a sketch of the full least-squares problem.
-The score (:data:`SAMPLINGS`) is the *ridge leverage* of the bin in the unit-norm tables,
-ℓ_b = a_bᵀ (Ĝ + λI)⁻¹ a_b (:func:`bin_leverage`), the statistically right sketch for least
-squares (the default), or the row's corpus *energy* Σₘ Pₘ[row]² (the first version). Leverage
-took the paper's model from 5.6 to 4.2 % at 800 samples.
+Rows are drawn with probability p = ``mix`` · score + (1 − ``mix``) · uniform, systematically along
+the table (``core.reconstruction.sampling``), and each equation is weighted by 1/√π (π its inclusion
+probability), which makes the fit a sketch of the full least-squares problem. The score
+(:data:`SAMPLINGS`) is the *ridge leverage* of the bin in the unit-norm tables, ℓ_b = a_bᵀ (Ĝ +
+λI)⁻¹ a_b (:func:`bin_leverage`), the statistically right sketch for least squares (the default), or
+the row's corpus *energy* Σₘ Pₘ[row]² (the first version). Leverage took the paper's model from 5.6
+to 4.2 % at 800 samples.
 
-Greedy swaps that lower the condition number of XᵀX (:func:`select_rows`) remain available
-for the materials model. Row scaling matters there (REFERENCE.md): on raw values the criterion
-chases the specular peak; :data:`SCALINGS` are the ways rows can be scaled before conditioning
-is judged, ``"unit"`` measured best. They did not lower the held-out error
+Greedy swaps that lower the condition number of XᵀX (:func:`select_rows`) remain available for the
+materials model. Row scaling matters there (docs/reference-facts.md): on raw values the criterion
+chases the specular peak; :data:`SCALINGS` are the ways rows can be scaled before conditioning is
+judged, ``"unit"`` measured best. They did not lower the held-out error
 (``docs/study-lincomb-pca.md``).
 """
 
@@ -114,7 +110,8 @@ SWAP_POOL = 200_000
 
 _LEVERAGE: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
 
-Progress = Callable[[int, int, float], None]
+#: Called as ``(attempt, swaps, condition)`` after each exchange attempt of a plan build.
+SwapProgress = Callable[[int, int, float], None]
 
 
 def _unit_rows(rows: np.ndarray) -> np.ndarray:
@@ -147,7 +144,7 @@ def select_rows(
     screen: int = 0,
     normalise: bool = True,
     rng: np.random.Generator,
-    progress: Progress | None = None,
+    progress: SwapProgress | None = None,
 ) -> np.ndarray:
     """Choose ``n`` well-conditioned rows (or row groups) of a matrix by greedy swaps.
 
@@ -355,12 +352,11 @@ def bin_leverage(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Ridge leverage of every bin in the corpus tables, and the tables' norms.
 
-    With Aₜ the 3·M tables scaled to unit norm over the valid bins and Ĝ their Gram matrix,
-    ℓ_b = a_bᵀ (Ĝ + ridge·I)⁻¹ a_b, a_b the scaled tables at bin b. Σ_b ℓ_b is the effective
-    number of table coefficients at that ridge. Two chunked passes over the corpus (the Gram
-    matrix of ``core.reconstruction.tables_prior.table_gram``, then the scores in float32; tens of
-    seconds
-    at MERL size); the result is kept in memory per (corpus identity, ridge, objective). With
+    With Aₜ the 3·M tables scaled to unit norm over the valid bins and Ĝ their Gram matrix, ℓ_b =
+    a_bᵀ (Ĝ + ridge·I)⁻¹ a_b, a_b the scaled tables at bin b. Σ_b ℓ_b is the effective number of
+    table coefficients at that ridge. Two chunked passes over the corpus (the Gram matrix of
+    ``core.reconstruction.tables_prior.table_gram``, then the scores in float32; tens of seconds at
+    MERL size); the result is kept in memory per (corpus identity, ridge, objective). With
     ``objective="cosine"`` the tables are those of f·cos θi·cos θo
     (``core.metrics.objective_weights``), the space that objective's error is measured in.
 
@@ -618,7 +614,7 @@ def build_plan(
     pool: int | None = None,
     reach: np.ndarray | None = None,
     rng: np.random.Generator,
-    progress: Progress | None = None,
+    progress: SwapProgress | None = None,
     name: str = "lincomb-800",
 ) -> Plan:
     """A plan of ``n`` (bin, channel) constraints for the linear-combination method.
@@ -657,8 +653,7 @@ def build_plan(
     draw : {"systematic", "random"}, keyword-only
         ``systematic`` spreads the draw over the table in bin-major order
         (:func:`core.reconstruction.sampling.systematic_sample`); ``random`` is ``rng.choice`` with
-        p (the
-        first version).
+        p (the first version).
     prior : {"corpus", "iid"}, keyword-only
         Tables model: the coefficients' prior, learned from the corpus
         (:func:`core.reconstruction.tables_prior.prior_factor`, stored in ``data["prior_factor"]``)
@@ -669,9 +664,8 @@ def build_plan(
         Tables models: the prior's mean the reconstruction uses by default (recorded in
         ``meta``; see :func:`lincomb_method`).
     ridge : float, "loo" or None, keyword-only
-        Relative ridge the reconstruction uses by default (recorded in ``meta``); ``"loo"``
-        chooses it per fit by leave-one-out (:func:`core.reconstruction.tables_prior.select_ridge`).
-        None:
+        Relative ridge the reconstruction uses by default (recorded in ``meta``); ``"loo"`` chooses
+        it per fit by leave-one-out (:func:`core.reconstruction.tables_prior.select_ridge`). None:
         ``"loo"`` for the tables model, 0 (pseudo-inverse) for the materials model.
     channel_correlation : float, keyword-only
         Prior correlation of the channels' table coefficients the tables fit uses by default
@@ -684,9 +678,8 @@ def build_plan(
         Candidate rows drawn before choosing ``n`` of them at random or by swaps; None draws
         the ``n`` rows directly (no swaps) or :data:`SWAP_POOL` candidates (swaps).
     reach : ndarray of bool, shape ``corpus.grid.shape``, or None, keyword-only
-        Bins a rig measures (``core.acquisition.scan_planner.reach``): rows are drawn there only,
-        and the
-        fit still reconstructs the whole table. ``meta["reach_bins"]`` counts them.
+        Bins a rig measures (``core.acquisition.arm_angles.reach``): rows are drawn there only, and
+        the fit still reconstructs the whole table. ``meta["reach_bins"]`` counts them.
     rng : numpy Generator, keyword-only
     progress : callable(done, total, condition), keyword-only
     name : str, keyword-only
@@ -939,20 +932,18 @@ def lincomb_method(
         None: the plan's ``meta["model"]``; ``"materials"`` for plans made before there was a
         choice and for plan-less fits.
     ridge : float, "loo" or None, keyword-only
-        Relative ridge; None: the plan's ``meta["ridge"]``, else :data:`TABLES_RIDGE` for the
-        tables model and 0 (the paper's pseudo-inverse) for the materials model
-        (see :func:`fit` and :func:`fit_tables`). ``"loo"`` (tables model) chooses it from
+        Relative ridge; None: the plan's ``meta["ridge"]``, else :data:`TABLES_RIDGE` for the tables
+        model and 0 (the paper's pseudo-inverse) for the materials model (see :func:`fit` and
+        :func:`fit_tables`). ``"loo"`` (tables model) chooses it from
         ``core.reconstruction.tables_prior.RIDGE_GRID`` by leave-one-out on the measured rows; with
-        more rows
-        than unknowns it falls back to :data:`TABLES_RIDGE`.
+        more rows than unknowns it falls back to :data:`TABLES_RIDGE`.
     channel_correlation : float or None, keyword-only
         Tables model: prior correlation of the channels' coefficients; None: the plan's
         ``meta["channel_correlation"]``, else :data:`CHANNEL_CORRELATION`.
     trend : {"material", "none"} or None, keyword-only
-        Tables models: ``material`` centres the prior on the corpus material that, scaled,
-        best explains the rows (``core.reconstruction.tables_prior.nearest_material``), and fits the
-        rest;
-        ``none`` centres it on 0. None: the plan's ``meta["trend"]``, else ``none`` (plans
+        Tables models: ``material`` centres the prior on the corpus material that, scaled, best
+        explains the rows (``core.reconstruction.tables_prior.nearest_material``), and fits the
+        rest; ``none`` centres it on 0. None: the plan's ``meta["trend"]``, else ``none`` (plans
         made before there was a choice). With more rows than unknowns there is no trend.
     weighting : {"plan", "none", "unit"}, keyword-only
         ``plan`` multiplies each equation by the plan's weight for its row (1/√p of the

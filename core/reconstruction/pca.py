@@ -37,7 +37,7 @@ from core.errors import ConfigError, check_choice
 from core.metrics import cosine_weights
 from core.plans import ALL_CHANNELS, Plan
 from core.reconstruction.lincomb import (
-    Progress,
+    SwapProgress,
     check_corpus,
     condition,
     plan_rows,
@@ -191,7 +191,7 @@ def build_plan(
     pool: int = 20_000,
     mix: float = 0.9,
     rng: np.random.Generator,
-    progress: Progress | None = None,
+    progress: SwapProgress | None = None,
     name: str | None = None,
 ) -> Plan:
     """A plan of ``n`` bins (each measured in R, G and B) for the PCA method.
@@ -211,8 +211,7 @@ def build_plan(
         See :func:`basis`.
     swaps, candidates, screen : int, keyword-only
         Passed to :func:`core.reconstruction.lincomb.select_rows`. The default 0 keeps the random
-        draw:
-        swaps lowered the condition number but not the held-out error (the study).
+        draw: swaps lowered the condition number but not the held-out error (the study).
     pool : int, keyword-only
         Candidate bins, drawn without replacement by
         ``core.reconstruction.lincomb.row_probabilities``

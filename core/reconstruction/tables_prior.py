@@ -14,8 +14,8 @@ The relative ridge (noise to prior) that suits 100 samples is 100× the one that
 residuals of the measured rows, in closed form from one eigendecomposition of the kernel.
 
 Together (and the systematic draw of ``core.reconstruction.sampling``) they took the median held-out
-error
-from 2.58 to 2.28 % at 800 samples and from 8.1 to 6.4 % at 100 (``docs/study-lincomb-pca.md``).
+error from 2.58 to 2.28 % at 800 samples and from 8.1 to 6.4 % at 100
+(``docs/study-lincomb-pca.md``).
 
 With few rows the prior does better centred on a corpus material than on 0:
 :func:`nearest_material` picks the one that, scaled, best explains the rows (6.5 → 5.8 % at
@@ -194,8 +194,7 @@ def loo_residuals(
     """Leave-one-out residuals of the MAP fit, in closed form.
 
     For the kernel fit α = (K + λI)⁻¹ b (``core.reconstruction.lincomb.fit_tables``'s dual), the
-    residual of
-    row i predicted from the other rows is αᵢ / [(K + λI)⁻¹]ᵢᵢ.
+    residual of row i predicted from the other rows is αᵢ / [(K + λI)⁻¹]ᵢᵢ.
 
     Parameters
     ----------

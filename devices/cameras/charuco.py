@@ -3,7 +3,7 @@
 The board is OpenCV's own (``CharucoBoard.generateImage``), so what calibration detects in
 the rendered view is exactly the board it expects. A view is the board's texture mapped
 through the plane-to-image homography ``K [r1 r2 t]`` of a pinhole camera
-(:class:`core.acquisition.rig.PinholeCamera`), supersampled to avoid aliasing, as reflectance in
+(:class:`core.acquisition.bench.PinholeCamera`), supersampled to avoid aliasing, as reflectance in
 [0, 1]; :meth:`devices.cameras.sim_camera.SimCamera.capture_charuco` turns it into a DNG.
 
 Board frame: origin at the board's outer top-left corner, x along the squares' rows,
@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from core.acquisition.rig import PinholeCamera
+from core.acquisition.bench import PinholeCamera
 
 
 @dataclass(frozen=True)

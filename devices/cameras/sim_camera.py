@@ -9,11 +9,10 @@ forgot to wait for the move records the wrong light). Pixel radiance is ``f·E``
 shot and read noise, black level and saturation, and :mod:`.dng` writes the file.
 
 Calibration truth: the rig file describes the *nominal* bench; the optional ``[camera]`` keys
-``true_arm_zero_offset_deg``, ``true_arm_tilt_deg = [tx, tz]`` and ``true_sphere_offset_mm =
-[x, y, z]`` make the simulated camera render a bench that differs from it
-(:func:`true_bench`), as a real rig does, so that calibration (:mod:`core.acquisition.calibrate`)
-has
-something to find. :attr:`SimCamera.bench` is that true bench.
+``true_arm_zero_offset_deg``, ``true_arm_tilt_deg = [tx, tz]`` and ``true_sphere_offset_mm = [x, y,
+z]`` make the simulated camera render a bench that differs from it (:func:`true_bench`), as a real
+rig does, so that calibration (:mod:`core.acquisition.calibration.procedure`) has something to find.
+:attr:`SimCamera.bench` is that true bench.
 
 Radiometric scale: a white diffuser (ρ = 1) facing the light at the arm's radius reaches
 the white level in ``white_saturation_s`` seconds. :attr:`SimCamera.responsivity` is the
@@ -31,8 +30,8 @@ from typing import Any
 import numpy as np
 
 from core import merl
-from core.acquisition.calibration import adjusted_arm
-from core.acquisition.rig import Bench, LightArm, Sphere, SpherePixels, sphere_pixels
+from core.acquisition.bench import Bench, LightArm, Sphere, SpherePixels, sphere_pixels
+from core.acquisition.calibration.fits import adjusted_arm
 from core.acquisition.sphere_render import BrdfFunction, render_sphere
 from core.errors import BrdflabError, ConfigError
 from core.materials.models.lambert import Lambert
@@ -109,7 +108,7 @@ class SimCamera:
 
     Parameters
     ----------
-    bench : core.acquisition.rig.Bench
+    bench : core.acquisition.bench.Bench
         Camera (image size and intrinsics), sphere and light arm.
     material : str, keyword-only
         The sample: an analytic spec or a MERL ``.binary`` path (see :func:`load_material`).
@@ -417,9 +416,8 @@ def true_bench(
 ) -> Bench:
     """The bench as it really is: ``nominal`` with its sphere moved and its arm turned.
 
-    The sphere centre moves by ``sphere_offset_mm`` (camera frame, mm); the arm's zero and
-    axis turn as :func:`core.acquisition.calibration.adjusted_arm` models them, and the arm pivots
-    about
+    The sphere centre moves by ``sphere_offset_mm`` (camera frame, mm); the arm's zero and axis turn
+    as :func:`core.acquisition.calibration.fits.adjusted_arm` models them, and the arm pivots about
     the moved centre, so that a perfect calibration reproduces this bench exactly.
     """
     offset = np.asarray(sphere_offset_mm, dtype=float)

@@ -36,12 +36,12 @@ import numpy as np
 from app.rig_link import RigLink
 from app.scan_runner import open_scan
 from core import metrics, plans
+from core.acquisition.arm_angles import reach
+from core.acquisition.bench import Bench
 from core.acquisition.binning import BinningOptions, SphereGeometry, brdf_samples, trimmed_mean
 from core.acquisition.hdr import binned_camera, read_exr
-from core.acquisition.rig import Bench
 from core.acquisition.scan import ScanDevices
 from core.acquisition.scan import scan as core_scan
-from core.acquisition.scan_planner import reach
 from core.acquisition.session import Session, measured_table
 from core.brdf import TabulatedBrdf
 from core.errors import ConfigError
@@ -76,7 +76,7 @@ class Setup:
 
 
 def reachable(bench: Bench, *, options: BinningOptions | None = None) -> np.ndarray:
-    """Bins the sim rig measures well (:func:`core.acquisition.scan_planner.reach`, ≥
+    """Bins the sim rig measures well (:func:`core.acquisition.arm_angles.reach`, ≥
     MIN_SAMPLES)."""
     return reach(bench, GRID, min_samples=MIN_SAMPLES, options=options)
 

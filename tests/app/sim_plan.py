@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 from core import plans
+from core.acquisition.bench import Bench
 from core.acquisition.binning import SphereGeometry, map_pixels
 from core.acquisition.hdr import binned_camera
-from core.acquisition.rig import Bench
 from core.grid import Grid
 from devices.config import load_rig
 

@@ -236,8 +236,8 @@ def test_charuco_views_give_the_intrinsics_of_the_calibration(tmp_path, capsys):
     assert cal["residuals"]["charuco_rms_px"] < 1.0  # raw pixels
     fx, fy = cal["intrinsics"][:2]
     # fx = 8000 px at 320 px width (binned to 160): the board's pose absorbs much of fx
-    # (core.acquisition.calibration notes; the fit's accuracy is tested on a wide-angle camera in
-    # tests/core/test_calibration.py). Here: the plumbing, raw-grid units, the report.
+    # (core.acquisition.calibration.fits notes; the fit's accuracy is tested on a wide-angle camera
+    # in tests/core/test_calibration.py). Here: the plumbing, raw-grid units, the report.
     assert abs(fx / 8000 - 1) < 0.25 and abs(fy / fx - 1) < 0.05
     assert any("ChArUco reprojection" in line for line in result["report"])
     # The rest of the calibration still ran on those intrinsics.

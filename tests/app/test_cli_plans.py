@@ -7,7 +7,7 @@ import pytest
 
 from app.cli.main import main
 from core import merl, plans
-from core.acquisition.scan_planner import plan_scan, reach
+from core.acquisition.arm_angles import plan_scan, reach
 from core.grid import Grid
 from core.materials import corpus as corpus_mod
 from devices.config import load_rig

@@ -16,8 +16,8 @@ from app.gui.pages.plan import DENSE, QUICK, method_label
 from app.gui.scan_source import DemoScan
 from app.scan_runner import open_scan
 from core import merl, plans
-from core.acquisition.calibration import RigCalibration
-from core.acquisition.radiometry import Calibration
+from core.acquisition.calibration.fits import RigCalibration
+from core.acquisition.radiometry import RadiometricScale
 from core.acquisition.scan import Binned
 from core.acquisition.session import Session
 from core.grid import Grid
@@ -267,7 +267,7 @@ def nominal_calibration() -> RigCalibration:
         intrinsics=(cam.fx, cam.fy, cam.cx, cam.cy),
         sphere_centre_mm=tuple(bench.sphere.centre),
         sphere_radius_mm=bench.sphere.radius,
-        radiometry=Calibration(np.ones(3), residuals={"uncalibrated": True}),
+        radiometry=RadiometricScale(np.ones(3), residuals={"uncalibrated": True}),
         residuals={"uncalibrated": True},
         rig="sim",
     )

@@ -10,8 +10,8 @@ from app.gui import rig_editor
 from app.gui.arm_polar import arm_xy, format_duration
 from app.gui.pages.plan import is_ours, method_label
 from core import plans
+from core.acquisition.arm_angles import Timing, plan_scan
 from core.acquisition.hdr import read_exr
-from core.acquisition.scan_planner import Timing, plan_scan
 from core.errors import ConfigError
 from core.materials.models.registry import parse_spec
 from core.tabulate import tabulate

@@ -5,8 +5,8 @@ from __future__ import annotations
 import contextlib
 from collections.abc import Iterator
 
+from core.acquisition.bench import Bench
 from core.acquisition.hdr import binned_camera
-from core.acquisition.rig import Bench
 from core.acquisition.scan import ScanDevices
 from devices.cameras.sensor import SensorModel
 from devices.clock import FakeClock

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
+from core.acquisition.bench import Bench, local_directions, nominal_bench, sphere_pixels
 from core.acquisition.binning import (
     Accumulator,
     BinningOptions,
@@ -19,8 +20,7 @@ from core.acquisition.binning import (
     trimmed_mean,
 )
 from core.acquisition.hdr import NoiseModel, binned_camera, hdr_from_raws
-from core.acquisition.radiometry import Calibration
-from core.acquisition.rig import Bench, local_directions, nominal_bench, sphere_pixels
+from core.acquisition.radiometry import RadiometricScale
 from core.acquisition.sphere_render import render_sphere, to_image
 from core.coords import from_half_diff, half_diff
 from core.grid import MERL_GRID, Grid
@@ -80,7 +80,7 @@ def test_lambertian_render_bins_to_rho_over_pi_exactly(bench):
     out = render_sphere(cam, bench.sphere, light, Lambert(albedo=rho).eval)
     image = to_image(out.pixels, out.radiance * k, width=cam.width, height=cam.height)
     geo = SphereGeometry(bench)
-    s = brdf_samples(image.astype(np.float32), geo, light, MERL_GRID, Calibration(k))
+    s = brdf_samples(image.astype(np.float32), geo, light, MERL_GRID, RadiometricScale(k))
     assert len(s.bins) > 1000
     np.testing.assert_allclose(s.values, rho / np.pi, rtol=1e-4)
 
@@ -173,10 +173,10 @@ def test_restricted_scan_keeps_only_the_plans_bins(bench):
     geo = SphereGeometry(bench)
     light = bench.arm.light_position(50.0)
     image = np.ones((bench.camera.height, bench.camera.width, 3), np.float32)
-    everything = brdf_samples(image, geo, light, MERL_GRID, Calibration(np.ones(3)))
+    everything = brdf_samples(image, geo, light, MERL_GRID, RadiometricScale(np.ones(3)))
     keep = np.zeros(MERL_GRID.size, dtype=bool)
     keep[everything.bins[::7]] = True
-    some = brdf_samples(image, geo, light, MERL_GRID, Calibration(np.ones(3)), keep_bins=keep)
+    some = brdf_samples(image, geo, light, MERL_GRID, RadiometricScale(np.ones(3)), keep_bins=keep)
     assert 0 < len(some.bins) < len(everything.bins)
     assert np.all(keep[some.bins])
     assert set(some.bins) == set(everything.bins[keep[everything.bins]])
@@ -406,7 +406,7 @@ def test_kernel_samples_equal_the_numpy_path(rng, monkeypatch, grid, min_cos):
         opts = BinningOptions(min_cos=min_cos, light_radius_mm=rng.choice([0.0, 30.0]))
         geo = SphereGeometry(bench, options=opts)
         image = _random_image(rng, bench)
-        cal = Calibration(rng.uniform(0.5, 2.0, 3))
+        cal = RadiometricScale(rng.uniform(0.5, 2.0, 3))
         keep = rng.random(grid.size) < 0.5
         for angle in rng.uniform(-175.0, 175.0, 3):
             light = bench.arm.light_position(angle)
@@ -454,7 +454,7 @@ def test_add_image_equals_adding_the_samples(rng, monkeypatch, bench, numba):
     geo = SphereGeometry(bench)
     image = _random_image(rng, bench)
     image[..., 1] = np.minimum(image[..., 1], 5.0)  # channel 1: no saturated pixel
-    cal = Calibration(np.array([1.0, 1.3, 0.8]))
+    cal = RadiometricScale(np.array([1.0, 1.3, 0.8]))
     keep = rng.random(MERL_GRID.size) < 0.7
     fused, split = Accumulator(MERL_GRID), Accumulator(MERL_GRID)
     for angle in (25.0, 60.0, -110.0):

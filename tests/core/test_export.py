@@ -10,9 +10,9 @@ import pytest
 
 from core import merl, metrics
 from core.acquisition.binning import Samples
-from core.acquisition.calibration import RigCalibration
+from core.acquisition.calibration.fits import RigCalibration
 from core.acquisition.hdr import read_exr
-from core.acquisition.radiometry import Calibration
+from core.acquisition.radiometry import RadiometricScale
 from core.acquisition.session import Session
 from core.brdf import TabulatedBrdf
 from core.errors import BrdflabError, ConfigError
@@ -159,7 +159,7 @@ def test_report_shows_the_session_its_coverage_and_calibration_residuals(small_g
     session = filled_session(tmp_path / "s", truth, rng)
     # Today's form: the radiometric calibration with its residuals.
     session.set_calibration(
-        Calibration(np.array([1.5, 1.25, 1.125]), 0.99, {"relative_mad": 0.0123})
+        RadiometricScale(np.array([1.5, 1.25, 1.125]), 0.99, {"relative_mad": 0.0123})
     )
     text = export.report_html(truth, session=Session.open(session.folder))
     assert "0.0123" in text and "1.25" in text and "3 of 4 done" in text
@@ -174,7 +174,7 @@ def test_report_shows_the_session_its_coverage_and_calibration_residuals(small_g
         sphere_centre_mm=(0.5, -0.25, 600.0),
         sphere_radius_mm=12.7,
         arm_zero_offset_deg=2.013,
-        radiometry=Calibration(np.ones(3), 0.99, {"relative_mad": 0.0456}),
+        radiometry=RadiometricScale(np.ones(3), 0.99, {"relative_mad": 0.0456}),
         residuals={"outline_px": 0.0371, "arm_deg": 0.0189},
     )
     session.update(calibration=rig.to_dict())

@@ -7,6 +7,7 @@ import itertools
 import numpy as np
 import pytest
 
+from core.acquisition.bench import PinholeCamera
 from core.acquisition.hdr import (
     NoiseModel,
     bin_rgb,
@@ -20,7 +21,6 @@ from core.acquisition.hdr import (
     read_raw,
     write_exr,
 )
-from core.acquisition.rig import PinholeCamera
 from core.errors import FormatError
 from devices.cameras.dng import write_dng
 from devices.cameras.sensor import SensorModel, cfa_colours

@@ -1,4 +1,4 @@
-"""Error metrics of DESIGN.md's quality bars: values, invariances, and the bins they use."""
+"""The error metrics of docs/architecture.md: values, invariances, and the bins they use."""
 
 from __future__ import annotations
 

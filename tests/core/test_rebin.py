@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from core import plans
-from core.acquisition.calibrate import calibrate, run_calibration
-from core.acquisition.calibration import RigCalibration
+from core.acquisition.calibration.fits import RigCalibration
+from core.acquisition.calibration.procedure import calibrate, run_calibration
 from core.acquisition.rebin import rebin
 from core.acquisition.scan import scan
 from core.acquisition.session import Session, measured_table

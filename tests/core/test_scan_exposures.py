@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from core import plans
+from core.acquisition.bench import sphere_pixels
 from core.acquisition.binning import SphereGeometry, map_pixels, trimmed_mean
 from core.acquisition.hdr import SATURATION, NoiseModel, bin_rgb, read_exr, read_raw
-from core.acquisition.radiometry import Calibration
-from core.acquisition.rig import sphere_pixels
+from core.acquisition.radiometry import RadiometricScale
 from core.acquisition.scan import AUTO, Binned, measure_reference, scan
 from core.acquisition.session import Session
 from core.errors import ConfigError
@@ -33,7 +33,7 @@ def new_session(folder, *, angles=ANGLES):
         plan=plans.dense(GRID),
         angles_deg=angles,
         exposures_s=EXPOSURES,
-        calibration=Calibration(np.ones(3)),
+        calibration=RadiometricScale(np.ones(3)),
     )
 
 

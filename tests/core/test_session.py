@@ -9,12 +9,11 @@ import pytest
 
 from core import plans
 from core.acquisition import session as session_mod
-from core.acquisition.radiometry import Calibration
+from core.acquisition.radiometry import RadiometricScale
 from core.acquisition.scan import (
     Binned,
     Captured,
     Moved,
-    Progress,
     Skipped,
     measure_reference,
     scan,
@@ -22,6 +21,7 @@ from core.acquisition.scan import (
 from core.acquisition.session import Session, bench_from_dict, bench_to_dict, measured_table
 from core.errors import BrdflabError, FormatError
 from core.grid import Grid
+from core.progress import Progress
 
 from .scan_rig import EXPOSURES, sim_bench, sim_devices
 
@@ -36,7 +36,7 @@ def new_session(folder, *, angles=ANGLES, plan=None):
         plan=plan or plans.dense(GRID),
         angles_deg=angles,
         exposures_s=EXPOSURES,
-        calibration=Calibration(np.ones(3)),
+        calibration=RadiometricScale(np.ones(3)),
         material={"name": "gold ggx"},
     )
 
@@ -223,7 +223,7 @@ def test_reference_calibration_on_the_simulated_rig(tmp_path):
 
 
 def rig_calibration(**changes):
-    from core.acquisition.calibration import RigCalibration
+    from core.acquisition.calibration.fits import RigCalibration
 
     bench = sim_bench()
     fields = {
@@ -232,7 +232,7 @@ def rig_calibration(**changes):
         "sphere_radius_mm": bench.sphere.radius,
         "arm_zero_offset_deg": 1.25,
         "arm_tilt_deg": (0.3, -0.6),
-        "radiometry": Calibration(np.array([2.0, 3.0, 4.0])),
+        "radiometry": RadiometricScale(np.array([2.0, 3.0, 4.0])),
         "residuals": {"outline_px": 0.24, "arm_deg": 0.1},
         "rig": "sim",
     }
@@ -260,14 +260,14 @@ def test_rig_calibration_round_trips_and_sets_the_bench(tmp_path):
         again.bench.arm.light_position(30.0), cal.bench(sim_bench()).arm.light_position(30.0)
     )
     # A radiometric scale alone replaces the rig calibration's radiometry, not the geometry.
-    again.set_calibration(Calibration(np.array([5.0, 5.0, 5.0])))
+    again.set_calibration(RadiometricScale(np.array([5.0, 5.0, 5.0])))
     third = Session.open(s.folder)
     assert third.calibration.scale.tolist() == [5.0, 5.0, 5.0]
     assert third.rig_calibration.arm_zero_offset_deg == 1.25
 
 
 def test_older_radiometry_only_sessions_still_open(tmp_path):
-    s = new_session(tmp_path / "old")  # stores a radiometry-only Calibration, as before
+    s = new_session(tmp_path / "old")  # stores a radiometry-only RadiometricScale, as before
     assert "schema" not in s.info["calibration"] and "scale" in s.info["calibration"]
     again = Session.open(s.folder)
     assert again.calibration.scale.tolist() == [1, 1, 1]

@@ -14,7 +14,7 @@ import pytest
 import rawpy
 
 from core import merl
-from core.acquisition.rig import light_terms, sphere_pixels
+from core.acquisition.bench import light_terms, sphere_pixels
 from core.brdf import TabulatedBrdf
 from core.errors import ConfigError
 from devices.cameras.charuco import CharucoSpec, facing_pose

@@ -1,7 +1,7 @@
 """Calibrate: photograph the sphere and its highlights on the rig, see the fitted outline and
 highlight over each view, read the residuals, then accept (the Scan page uses it) or redo.
 
-The procedure is :func:`core.acquisition.calibrate.calibrate`, set up on the rig by
+The procedure is :func:`core.acquisition.calibration.procedure.calibrate`, set up on the rig by
 :func:`app.scan_runner.open_calibration` and iterated by a worker; each view arrives
 tone-mapped (on the worker thread) with its fit, and is drawn here with pyqtgraph items: the
 outline as a circle, the highlight as a cross. An accepted calibration goes into
@@ -36,13 +36,13 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from core.acquisition.calibrate import (
+from core.acquisition.calibration.procedure import (
     Calibrated,
     CalibrationImage,
-    CalibrationProgress,
     check_rig,
     residual_lines,
 )
+from core.progress import Progress
 
 from ...scan_runner import open_calibration
 from ..calibration_store import ACCEPTED, load_calibration, remembered_key, save_calibration
@@ -133,7 +133,7 @@ class CalibrationJob:
                         "view",
                         View(ev.step, ev.angle_deg, hdr_rgb8(ev.image), outline, ev.highlight_px),
                     )
-                elif isinstance(ev, CalibrationProgress):
+                elif isinstance(ev, Progress):
                     yield ("progress", (ev.done, ev.total, ev.message))
                 elif isinstance(ev, Calibrated):
                     yield ("calibrated", (ev.calibration, residual_lines(ev.calibration)))

@@ -7,10 +7,7 @@ import pytest
 from scipy import sparse
 
 from core import plans
-from core.acquisition.binning import SphereGeometry, map_pixels
-from core.acquisition.hdr import binned_camera
-from core.acquisition.rig import Bench
-from core.acquisition.scan_planner import (
+from core.acquisition.arm_angles import (
     Timing,
     candidate_angles,
     coverage,
@@ -18,6 +15,9 @@ from core.acquisition.scan_planner import (
     plan_scan,
     reach,
 )
+from core.acquisition.bench import Bench
+from core.acquisition.binning import SphereGeometry, map_pixels
+from core.acquisition.hdr import binned_camera
 from core.grid import Grid
 
 from .scan_rig import sim_bench

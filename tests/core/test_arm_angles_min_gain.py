@@ -7,7 +7,7 @@ import pytest
 from scipy import sparse
 
 from core import plans
-from core.acquisition.scan_planner import greedy_cover, plan_scan
+from core.acquisition.arm_angles import greedy_cover, plan_scan
 from core.errors import ConfigError
 from core.grid import Grid
 

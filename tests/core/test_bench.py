@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from core.acquisition.rig import (
+from core.acquisition.bench import (
     LightArm,
     PinholeCamera,
     Sphere,

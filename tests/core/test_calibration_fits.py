@@ -7,7 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from core.acquisition.calibration import (
+from core.acquisition.bench import Bench, PinholeCamera
+from core.acquisition.calibration.fits import (
     RigCalibration,
     adjusted_arm,
     detect_charuco,
@@ -18,8 +19,7 @@ from core.acquisition.calibration import (
     sphere_from_outline,
 )
 from core.acquisition.hdr import bin_rgb, binned_camera, hdr_from_raws
-from core.acquisition.radiometry import Calibration
-from core.acquisition.rig import Bench, PinholeCamera
+from core.acquisition.radiometry import RadiometricScale
 from core.errors import FormatError
 from devices.cameras.charuco import CharucoSpec, facing_pose, render_charuco
 from devices.cameras.sensor import cfa_colours
@@ -169,7 +169,7 @@ def test_rig_calibration_round_trips_through_json(bench):
         sphere_radius_mm=12.7,
         arm_zero_offset_deg=2.0,
         arm_tilt_deg=(0.1, -0.2),
-        radiometry=Calibration(np.array([1.0, 2.0, 3.0])),
+        radiometry=RadiometricScale(np.array([1.0, 2.0, 3.0])),
         residuals={"outline_px": np.float64(0.2), "arm_deg": 0.04},
     )
     back = RigCalibration.from_dict(json.loads(json.dumps(cal.to_dict())))

@@ -1,9 +1,9 @@
 """Geometric calibration of the bench from images: sphere outline, arm zero, intrinsics.
 
-Pure numpy/OpenCV and no device I/O: every function takes images (radiance, a raw mosaic
-or one channel) and the bench's parts (:mod:`core.acquisition.rig`), and returns numbers with their
-residuals. :class:`RigCalibration` bundles the results as plain JSON-able data, so that a
-session can store it and a later session of the same rig can reuse it.
+Pure numpy/OpenCV and no device I/O: every function takes images (radiance, a raw mosaic or one
+channel) and the bench's parts (:mod:`core.acquisition.bench`), and returns numbers with their
+residuals. :class:`RigCalibration` bundles the results as plain JSON-able data, so that a session
+can store it and a later session of the same rig can reuse it.
 
 Sphere outline
 --------------
@@ -40,8 +40,8 @@ from typing import Any, NamedTuple
 import cv2
 import numpy as np
 
-from core.acquisition.radiometry import Calibration
-from core.acquisition.rig import Bench, LightArm, PinholeCamera, Sphere
+from core.acquisition.bench import Bench, LightArm, PinholeCamera, Sphere
+from core.acquisition.radiometry import RadiometricScale
 from core.errors import FormatError
 
 #: Version of :meth:`RigCalibration.to_dict`'s layout.
@@ -515,7 +515,7 @@ def fit_arm_zero(
 # Intrinsics from ChArUco views
 
 
-class Intrinsics(NamedTuple):
+class IntrinsicsFit(NamedTuple):
     """Result of :func:`intrinsics_from_charuco` (OpenCV's model and distortion order)."""
 
     fx: float
@@ -555,7 +555,7 @@ def intrinsics_from_charuco(
     flags: int = cv2.CALIB_ZERO_TANGENT_DIST | cv2.CALIB_FIX_K3,
     guess: PinholeCamera | None = None,
     min_corners: int = 6,
-) -> Intrinsics:
+) -> IntrinsicsFit:
     """Camera intrinsics from views of a ChArUco board (``cv2.calibrateCamera``).
 
     Parameters
@@ -594,7 +594,7 @@ def intrinsics_from_charuco(
     if guess is not None:
         flags |= cv2.CALIB_USE_INTRINSIC_GUESS
     rms, k, dist, _, _ = cv2.calibrateCamera(obj_pts, img_pts, size, k0, None, flags=flags)
-    return Intrinsics(
+    return IntrinsicsFit(
         float(k[0, 0]),
         float(k[1, 1]),
         float(k[0, 2]),
@@ -631,7 +631,7 @@ class RigCalibration:
     arm_zero_offset_deg : float
     arm_tilt_deg : (tx, tz)
         See :func:`adjusted_arm`.
-    radiometry : Calibration or None
+    radiometry : RadiometricScale or None
         Per-channel scale from the white reference.
     residuals : dict
         ``outline_px``, ``arm_deg``, ``charuco_rms_px``, ... (JSON-able numbers).
@@ -645,7 +645,7 @@ class RigCalibration:
     sphere_radius_mm: float = 1.0
     arm_zero_offset_deg: float = 0.0
     arm_tilt_deg: tuple[float, float] = (0.0, 0.0)
-    radiometry: Calibration | None = None
+    radiometry: RadiometricScale | None = None
     residuals: Mapping[str, Any] = field(default_factory=dict)
     rig: str | None = None
 
@@ -718,7 +718,7 @@ class RigCalibration:
                 arm_tilt_deg=data["arm"].get("tilt_deg", (0.0, 0.0)),
                 radiometry=None
                 if rad is None
-                else Calibration.from_dict(rad, where=f"{where}: radiometry"),
+                else RadiometricScale.from_dict(rad, where=f"{where}: radiometry"),
                 residuals=dict(data.get("residuals", {})),
                 rig=None if data.get("rig") is None else str(data["rig"]),
             )

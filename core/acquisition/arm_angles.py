@@ -28,9 +28,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import sparse
 
+from core.acquisition.bench import Bench
 from core.acquisition.binning import BinningOptions, SphereGeometry, map_pixels
 from core.acquisition.hdr import binned_camera
-from core.acquisition.rig import Bench
 from core.errors import ConfigError
 from core.grid import Grid
 from core.plans import Plan, dense

@@ -7,26 +7,23 @@ worker, a test with a ``for`` loop). Closing the generator stops it between view
 Steps (each view is a bracket merged to HDR with :mod:`core.acquisition.hdr`, on the 2×2-binned
 grid):
 
-1. **Sphere.** The sample sphere lit from ``±sphere_angle_deg``: the outline of the two
-   views' pixelwise maximum, a fully lit disk
-   (:func:`core.acquisition.calibration.fit_sphere_outline`), gives the direction to the centre, and
-   the
-   apparent radius with the known diameter gives the distance
-   (:func:`core.acquisition.calibration.sphere_from_outline`).
+1. **Sphere.** The sample sphere lit from ``±sphere_angle_deg``: the outline of the two views'
+   pixelwise maximum, a fully lit disk
+   (:func:`core.acquisition.calibration.fits.fit_sphere_outline`), gives the direction to the
+   centre, and the apparent radius with the known diameter gives the distance
+   (:func:`core.acquisition.calibration.fits.sphere_from_outline`).
 2. **Highlights.** The specular highlight at several arm angles
-   (:func:`core.acquisition.calibration.find_highlight`) fixes the arm's zero offset and the tilt of
-   its
-   axis (:func:`core.acquisition.calibration.fit_arm_zero`), the arm pivoting about the fitted
-   centre.
-   A glossy sample gives the sharpest highlight; a diffuse one has none, and the fit then
-   reports a large residual (see :func:`residual_lines`).
+   (:func:`core.acquisition.calibration.fits.find_highlight`) fixes the arm's zero offset and the
+   tilt of its axis (:func:`core.acquisition.calibration.fits.fit_arm_zero`), the arm pivoting about
+   the fitted centre. A glossy sample gives the sharpest highlight; a diffuse one has none, and the
+   fit then reports a large residual (see :func:`residual_lines`).
 3. **Reference** (when a stage and its reference position exist): the white reference of
    known albedo, binned with the calibrated geometry, gives the per-channel radiometric
    scale (:func:`core.acquisition.binning.reference_calibration`).
 
 Intrinsics are the nominal bench's (or a given calibration's, e.g. from ChArUco views with
-:func:`core.acquisition.calibration.intrinsics_from_charuco`): at the rig's long focal length the
-sphere and highlights cannot separate them from the pose.
+:func:`core.acquisition.calibration.fits.intrinsics_from_charuco`): at the rig's long focal length
+the sphere and highlights cannot separate them from the pose.
 
 Raw brackets go to ``directory/raw/``, merged HDR images to ``directory/hdr/`` (stems
 ``cal_sphere_a``, ``cal_sphere_b``, ``cal_highlight_NN`` and ``reference``), so that a
@@ -45,8 +42,9 @@ from typing import Any
 
 import numpy as np
 
+from core.acquisition.bench import Bench, LightArm, PinholeCamera
 from core.acquisition.binning import BinningOptions, SphereGeometry, reference_calibration
-from core.acquisition.calibration import (
+from core.acquisition.calibration.fits import (
     OutlineFit,
     RigCalibration,
     find_highlight,
@@ -56,12 +54,12 @@ from core.acquisition.calibration import (
     sphere_from_outline,
 )
 from core.acquisition.hdr import HdrImage, NoiseModel, binned_camera, hdr_from_raws, write_exr
-from core.acquisition.radiometry import Calibration
-from core.acquisition.rig import Bench, LightArm, PinholeCamera
+from core.acquisition.radiometry import RadiometricScale
 from core.acquisition.scan import ScanDevices
 from core.atomic import atomic_write, fsync_file
 from core.errors import BrdflabError, ConfigError, FormatError
 from core.jsonfile import read_json_object
+from core.progress import Progress
 
 #: Arm angles (degrees) of the highlight views: both sides of the camera, unevenly spaced
 #: so that the zero offset and both tilts are conditioned.
@@ -109,22 +107,13 @@ class CalibrationImage:
 
 
 @dataclass(frozen=True)
-class CalibrationProgress:
-    """Views done out of the total, and what happens next."""
-
-    done: int
-    total: int
-    message: str
-
-
-@dataclass(frozen=True)
 class Calibrated:
     """The last event: the finished calibration (with its residuals)."""
 
     calibration: RigCalibration
 
 
-CalibrationEvent = CalibrationImage | CalibrationProgress | Calibrated
+CalibrationEvent = CalibrationImage | Progress | Calibrated
 
 
 # ---------------------------------------------------------------------------------------------
@@ -181,7 +170,7 @@ def calibrate(
 
     Yields
     ------
-    CalibrationImage, CalibrationProgress, and last :class:`Calibrated`.
+    CalibrationImage, Progress, and last :class:`Calibrated`.
 
     Raises
     ------
@@ -243,7 +232,7 @@ def calibrate(
         devices.stage.move_to(sample_mm, timeout=move_timeout_s)
     views = []
     for stem, target in (("cal_sphere_a", sphere_angle_deg), ("cal_sphere_b", -sphere_angle_deg)):
-        yield CalibrationProgress(done, total, f"photographing the sphere at {target:g}°")
+        yield Progress(done, total, f"photographing the sphere at {target:g}°")
         views.append(shoot(stem, target))
         done += 1
     lit = np.fmax(views[0][1].radiance, views[1][1].radiance)  # NaN (saturated) only if both
@@ -261,7 +250,7 @@ def calibrate(
     arm = LightArm(nominal.arm.radius, nominal.arm.axis, nominal.arm.zero, sphere.centre)
     highlights, actuals = [], []
     for i, target in enumerate(angles):
-        yield CalibrationProgress(done, total, f"photographing the highlight at {target:g}°")
+        yield Progress(done, total, f"photographing the highlight at {target:g}°")
         actual, hdr = shoot(f"cal_highlight_{i:02d}", target)
         try:
             # Green only: a binned pixel's red and blue sit ¼ px off its centre in opposite
@@ -306,7 +295,7 @@ def calibrate(
     # 3. The white reference, binned with the calibrated geometry.
     if with_reference:
         assert devices.stage is not None and albedo is not None and reference_mm is not None
-        yield CalibrationProgress(done, total, "photographing the white reference")
+        yield Progress(done, total, "photographing the white reference")
         devices.stage.move_to(reference_mm, timeout=move_timeout_s)
         try:
             actual, hdr = shoot("reference", sphere_angle_deg)
@@ -323,7 +312,7 @@ def calibrate(
             )
         except BrdflabError as err:
             raise CalibrationError(str(err)) from None
-        radiometry = Calibration(
+        radiometry = RadiometricScale(
             radiometry.scale,
             radiometry.reference_albedo,
             {**radiometry.residuals, "arm_angle_deg": actual},
@@ -333,9 +322,9 @@ def calibrate(
         yield CalibrationImage("reference", actual, hdr.radiance)
     else:
         # Without a white reference in view the values stay relative, and the file says so.
-        radiometry = Calibration(np.ones(3), residuals={"uncalibrated": True})
+        radiometry = RadiometricScale(np.ones(3), residuals={"uncalibrated": True})
         residuals["uncalibrated"] = True
-    yield CalibrationProgress(done, total, "calibrated")
+    yield Progress(done, total, "calibrated")
     yield Calibrated(
         dataclasses.replace(
             geometry_only,
@@ -371,12 +360,10 @@ def charuco_intrinsics(
     """Camera intrinsics from raw views of a ChArUco board, as a calibration to pass on.
 
     Each raw file is decoded and binned 2×2 like every calibration view
-    (:mod:`core.acquisition.hdr`);
-    the corners are fitted on the binned grid with the nominal camera as the guess
-    (:func:`core.acquisition.calibration.intrinsics_from_charuco`) and the result is moved back to
-    the
-    raw pixel grid (``f = 2 f'``, ``c = 2 c' + 0.5``; distortion is in normalised
-    coordinates and does not change).
+    (:mod:`core.acquisition.hdr`); the corners are fitted on the binned grid with the nominal camera
+    as the guess (:func:`core.acquisition.calibration.fits.intrinsics_from_charuco`) and the result
+    is moved back to the raw pixel grid (``f = 2 f'``, ``c = 2 c' + 0.5``; distortion is in
+    normalised coordinates and does not change).
 
     Parameters
     ----------

@@ -7,19 +7,19 @@ import json
 import numpy as np
 import pytest
 
-from core.acquisition.calibrate import (
+from core.acquisition.calibration.fits import RigCalibration
+from core.acquisition.calibration.procedure import (
     Calibrated,
     CalibrationImage,
-    CalibrationProgress,
     calibrate,
     read_calibration,
     residual_lines,
     run_calibration,
     write_calibration,
 )
-from core.acquisition.calibration import RigCalibration
 from core.acquisition.scan import ScanDevices
 from core.errors import ConfigError, FormatError
+from core.progress import Progress
 from devices.cameras.sim_camera import true_bench
 from devices.config import load_rig
 
@@ -89,7 +89,7 @@ def test_events_views_and_files(measured):
     # The highlight moves across the disk as the arm turns (left to right in u).
     u = [e.highlight_px[0] for e in images if e.step == "highlight"]
     assert np.all(np.diff(u) > 0) or np.all(np.diff(u) < 0)
-    progress = [e for e in events if isinstance(e, CalibrationProgress)]
+    progress = [e for e in events if isinstance(e, Progress)]
     assert [p.done for p in progress] == sorted(p.done for p in progress)
     assert progress[-1].done == progress[-1].total == 9
     assert isinstance(events[-1], Calibrated)

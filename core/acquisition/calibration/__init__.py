@@ -1,0 +1,1 @@
+"""Calibration of a sphere rig: the procedure that photographs it, the fits, the file."""
