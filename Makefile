@@ -39,9 +39,10 @@ gui-demo: setup
 screenshots: gui-demo
 	cp $(OUT)/screenshots/gui-*.png docs/images/
 
-# The main job, headless: make a material, inspect and preview it, compare it with a real MERL
-# material decoded from the shared Neural-BRDF networks, then measure one on the simulated rig
-# and reconstruct it.
+# The main job, headless: make a material, inspect and preview it, decode a real MERL material
+# from the shared Neural-BRDF networks, build a plan, reconstruct that material from the plan's
+# bins and compare it with its full table, then measure one on the simulated rig and
+# reconstruct it.
 run-cli: setup
 	@mkdir -p $(OUT)
 	$(BIN)/brdflab synth ggx --param roughness=0.15 --param fresnel=gold --param diffuse=0.05 --out $(OUT)/ggx.binary
@@ -50,13 +51,26 @@ run-cli: setup
 	$(BIN)/brdflab render $(OUT)/ggx.binary --view slice --out $(OUT)/ggx-slice.png
 	$(BIN)/brdflab render $(OUT)/ggx.binary --view polar --out $(OUT)/ggx-polar.png
 	@if [ -f $(SHARED) ]; then \
+	  echo "== MERL's gold-paint, decoded from the shared Neural-BRDF networks, and its lit sphere" && \
 	  $(BIN)/brdflab import-nbrdf $(SHARED) --name gold-paint --out $(OUT) && \
-	  $(BIN)/brdflab render $(OUT)/gold-paint.binary --view sphere --out $(OUT)/gold-paint-sphere.png && \
-	  $(BIN)/brdflab compare $(OUT)/ggx.binary $(OUT)/gold-paint.binary; \
+	  $(BIN)/brdflab render $(OUT)/gold-paint.binary --view sphere --out $(OUT)/gold-paint-sphere.png; \
 	else echo "($(SHARED) not found: skipping the MERL material)"; fi
-	@echo "== A measurement on the simulated rig (Modbus turntable, Zaber stage, DNG camera) on a 16x16x32 grid"
+	@echo "== A CWB plan of the bins the simulated rig measures, on a 16x16x32 grid"
 	$(BIN)/brdflab corpus build --source synthetic:12 --grid 16x16x32 --out $(OUT)/corpus
 	$(BIN)/brdflab analyze --corpus $(OUT)/corpus --out $(OUT)/plans --lincomb-n 0 --rig sim
+	@if [ -f $(SHARED) ]; then \
+	  echo "== gold-paint (a test material of the paper, not in the corpus) sampled at the plan's bins," && \
+	  echo "   reconstructed, and compared with its own full 16x16x32 table: the two should agree where" && \
+	  echo "   the rig measures (compare: θd below the 78.5° grazing limit); evaluate scores every bin," && \
+	  echo "   the grazing ones too, where the solve only extrapolates" && \
+	  $(BIN)/brdflab import-nbrdf $(SHARED) --name gold-paint --grid 16x16x32 \
+	    --out $(OUT)/gold-paint-16x16x32.binary && \
+	  $(BIN)/brdflab evaluate --truth $(OUT)/gold-paint-16x16x32.binary --plan $(OUT)/plans/cwb.npz \
+	    --method cwb --out $(OUT)/gold-paint-cwb.binary && \
+	  $(BIN)/brdflab compare $(OUT)/gold-paint-cwb.binary $(OUT)/gold-paint-16x16x32.binary \
+	    --max-theta-d 78.5; \
+	fi
+	@echo "== A measurement on the simulated rig (Modbus turntable, Zaber stage, DNG camera) at that plan"
 	rm -rf $(OUT)/session
 	$(BIN)/brdflab scan --rig sim --plan $(OUT)/plans/cwb.npz --session $(OUT)/session --instant \
 	  --material "ggx(roughness=0.2,fresnel=gold)"
