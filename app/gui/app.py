@@ -7,6 +7,14 @@ import sys
 
 from core.errors import BrdflabError
 
+#: Qt messages the GUI drops, exactly as Qt words them. Platform plugins that cannot pass a
+#: window's size hints on to a window manager (offscreen, which the demo and CI run on) warn so
+#: each time a top-level window is shown or resized: nothing the operator can act on.
+DROPPED_QT_MESSAGES = frozenset({"This plugin does not support propagateSizeHints()"})
+
+#: The message handler :func:`install_qt_message_filter` replaced (None: Qt's own).
+_previous_handler = None
+
 
 def _check_display() -> None:
     # Without a display Qt aborts the whole process; say what to do instead.
@@ -21,11 +29,36 @@ def _check_display() -> None:
         )
 
 
+def _qt_message(mode, context, message: str) -> None:
+    """Qt's message handler: :data:`DROPPED_QT_MESSAGES` dropped, every other message passed
+    on to the handler that was there before (Qt's own writes it to stderr as formatted)."""
+    if message in DROPPED_QT_MESSAGES:
+        return
+    if _previous_handler is not None:
+        _previous_handler(mode, context, message)
+        return
+    from PySide6.QtCore import qFormatLogMessage
+
+    sys.stderr.write(qFormatLogMessage(mode, context, message) + "\n")
+    sys.stderr.flush()
+
+
+def install_qt_message_filter() -> None:
+    """Drop :data:`DROPPED_QT_MESSAGES` from Qt's log, keeping every other message."""
+    global _previous_handler
+    from PySide6.QtCore import qInstallMessageHandler
+
+    previous = qInstallMessageHandler(_qt_message)
+    if previous is not _qt_message:  # installed again: keep the handler it first replaced
+        _previous_handler = previous
+
+
 def _application(argv: list[str] | None):
     from PySide6.QtWidgets import QApplication
 
     from .main_window import icon
 
+    install_qt_message_filter()
     app = QApplication.instance() or QApplication(argv or [sys.argv[0]])
     app.setOrganizationName("brdflab")
     app.setApplicationName("brdflab")
