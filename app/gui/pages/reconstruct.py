@@ -37,7 +37,7 @@ from core.reconstruction.reconstruct import (
     sample,
 )
 
-from ..images import ImagePane, SlicePane, polar_rgb8, sphere_rgb8
+from ..images import ImagePane, IncidencePane, SlicePane, incidence_curves, sphere_rgb8
 from ..state import AppState
 from ..user_folders import user_data
 from ..workers import WorkerPool
@@ -129,7 +129,7 @@ def reconstruct_job(
         "seconds": seconds,
         "sphere": sphere_rgb8(result, size=256),
         "slice": preview.slice_rgb8(result.values),
-        "polar": polar_rgb8(result),
+        "polar": incidence_curves(result),
         "metrics": None,
     }
     if reference is not None:
@@ -210,7 +210,7 @@ class ReconstructPage(Page):
 
         self.sphere = ImagePane("lit sphere")
         self.slice = SlicePane()
-        self.polar = ImagePane("incidence plane, θi = 45° (log)")
+        self.polar = IncidencePane()
         split = QSplitter()
         for w in (self.sphere, self.slice, self.polar):
             split.addWidget(w)
@@ -429,7 +429,7 @@ class ReconstructPage(Page):
         self.state.set_reconstruction(result)
         self.sphere.set_image(out["sphere"])
         self.slice.set_image(out["slice"])
-        self.polar.set_image(out["polar"])
+        self.polar.set_curves(out["polar"])
         m = out["metrics"]
         if m is not None:
             self.metrics.setText(
