@@ -4,6 +4,11 @@ from __future__ import annotations
 
 from core.errors import BrdflabError
 
+try:  # pyserial lets termios.error out of tcflush/tcsetattr; it is not an OSError
+    from termios import error as TermiosError
+except ImportError:  # no termios (Windows): nothing extra to catch
+    TermiosError = OSError  # type: ignore[misc, assignment]
+
 
 class DeviceError(BrdflabError):
     """A device refused, failed or could not be reached; ``str(err)`` says which and why."""

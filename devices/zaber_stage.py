@@ -22,10 +22,21 @@ from .errors import (
     DeviceTimeoutError,
     MoveStoppedError,
     ProtocolError,
+    TermiosError,
 )
 from .protocols import AxisStatus, Clock, SoftLimits
 from .settings import Section
 from .zaber_ascii import NO_REFERENCE, Reply, command_line, is_message, parse_reply
+
+#: What the serial layer raises when the port fails under it (an adapter unplugged, a pty whose
+#: other end closed: ``termios.error`` (5, EIO) from ``reset_input_buffer``), or when
+#: its settings are refused or a dead descriptor is polled (``ValueError``).
+LINK_ERRORS: tuple[type[BaseException], ...] = (
+    serial.SerialException,
+    OSError,
+    TermiosError,
+    ValueError,
+)
 
 
 class ZaberStage(PolledAxis):
@@ -157,9 +168,11 @@ class ZaberStage(PolledAxis):
                     raise DeviceTimeoutError(f"{self.name}: no reply")
         except DeviceError:
             raise  # DeviceTimeoutError is an OSError too: keep it from the handler below
-        except (serial.SerialException, OSError) as err:
+        except LINK_ERRORS as err:
             self._drop_port()
-            raise DeviceConnectionError(f"{self.name}: link to {self.url} failed: {err}") from err
+            raise DeviceConnectionError(
+                f"{self.name}: link to {self.url} failed: {_describe(err)}"
+            ) from err
 
     def _open_port(self) -> serial.SerialBase:
         # Also the reconnect: a dropped socket or re-plugged adapter is reopened on next use.
@@ -171,8 +184,10 @@ class ZaberStage(PolledAxis):
                     timeout=self.timeout_s,
                     write_timeout=self.timeout_s,
                 )
-            except (serial.SerialException, OSError, ValueError) as err:
-                raise DeviceConnectionError(f"{self.name}: cannot open {self.url}: {err}") from err
+            except LINK_ERRORS as err:
+                raise DeviceConnectionError(
+                    f"{self.name}: cannot open {self.url}: {_describe(err)}"
+                ) from err
             self.reconnect_count += self._opened_once
             self._opened_once = True
         return self._port
@@ -188,7 +203,7 @@ class ZaberStage(PolledAxis):
             sock.close()
             port._socket = None
             port.is_open = False
-        with contextlib.suppress(serial.SerialException, OSError):  # broken: just let it go
+        with contextlib.suppress(*LINK_ERRORS):  # broken: just let it go
             port.close()
 
     # -- reads --------------------------------------------------------------------------------
@@ -255,6 +270,14 @@ class ZaberStage(PolledAxis):
             kind = MoveStoppedError if self._stopped.is_set() else DeviceError
             raise kind(f"{self.name}: stopped at {st.position:g} mm, short of {self.target:g} mm")
         return st
+
+
+def _describe(err: BaseException) -> str:
+    """A transport error as text: ``termios.error`` is a bare ``(errno, text)`` tuple."""
+    args = getattr(err, "args", ())
+    if isinstance(err, TermiosError) and len(args) == 2 and isinstance(args[0], int):
+        return f"[Errno {args[0]}] {args[1]}"
+    return str(err) or type(err).__name__
 
 
 def from_settings(

@@ -7,7 +7,8 @@ Commands it understands: ``/1`` (status), ``get pos``, ``move abs|rel N``, ``mov
 Zaber's reason word (``BADCOMMAND``, ``BADDATA``, ``BADAXIS``).
 
 Fault hooks: :meth:`StageSimulator.set_silent`, :meth:`~StageSimulator.garble_next`,
-:meth:`~StageSimulator.raise_fault`, :meth:`~StageSimulator.drop_connections`.
+:meth:`~StageSimulator.raise_fault`, :meth:`~StageSimulator.drop_connections`,
+:meth:`~StageSimulator.unplug`.
 """
 
 from __future__ import annotations
@@ -87,6 +88,7 @@ class StageSimulator:
         self._pty_buf = bytearray()
         self._wake_r, self._wake_w = -1, -1
         self._drop: threading.Event | None = None
+        self._unplug: threading.Event | None = None
 
     # -- lifecycle ----------------------------------------------------------------------------
     def start(self) -> StageSimulator:
@@ -175,6 +177,16 @@ class StageSimulator:
         os.write(self._wake_w, b"d")
         done.wait(5)
 
+    def unplug(self) -> None:
+        """The device vanishes (a USB-serial adapter pulled): the pty closes on this side, so
+        the driver's port fails with EIO, and every TCP client and the listener close, so
+        nothing reconnects. Returns once it is done; :meth:`stop` still ends the thread."""
+        done = threading.Event()
+        with self._lock:
+            self._unplug = done
+        os.write(self._wake_w, b"u")
+        done.wait(5)
+
     # -- loop ---------------------------------------------------------------------------------
     def _loop(self) -> None:
         while not self._stopping:
@@ -188,6 +200,8 @@ class StageSimulator:
                 if r == self._wake_r:
                     os.read(self._wake_r, 64)
                     self._maybe_drop()
+                    if self._maybe_unplug():
+                        break  # the descriptors in `ready` may be closed now
                 elif r is self._listener:
                     conn, _ = self._listener.accept()
                     self._clients[conn] = bytearray()
@@ -208,6 +222,24 @@ class StageSimulator:
                 sock.close()
             self._clients.clear()
             drop.set()
+
+    def _maybe_unplug(self) -> bool:
+        with self._lock:
+            unplug, self._unplug = self._unplug, None
+        if unplug is None:
+            return False
+        for sock in list(self._clients):
+            sock.close()
+        self._clients.clear()
+        if self._listener is not None:
+            self._listener.close()
+            self._listener = None
+        for fd in (self._master, self._slave):
+            if fd is not None:
+                os.close(fd)
+        self._master = self._slave = None
+        unplug.set()
+        return True
 
     def _serve_client(self, sock: socket.socket) -> None:
         try:

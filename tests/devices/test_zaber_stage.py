@@ -8,6 +8,8 @@ import pytest
 
 from devices.errors import (
     DeviceAlarmError,
+    DeviceConnectionError,
+    DeviceError,
     DeviceRejectedError,
     DeviceTimeoutError,
     MoveStoppedError,
@@ -167,3 +169,30 @@ def test_info_and_alert_lines_are_skipped(stage_sim, clock):
     with axis:
         stage_sim.prefix_next("#01 1 some info\r\n!01 1 IDLE --\r\n")
         assert axis.position() == 0.0
+
+
+def test_stage_unplugged_mid_move_is_a_device_error(stage_sim, clock):
+    """The pty's other end closes (an adapter pulled): termios.error (EIO) from pyserial's
+    reset_input_buffer must surface as the driver's DeviceConnectionError, and so must the
+    stop that follows and the reopen that fails."""
+    axis = ZaberStage(
+        stage_sim.pty_path,
+        limits=SoftLimits(0, 90),
+        microsteps_per_mm=20000.0,
+        clock=clock,
+        timeout_s=IO_TIMEOUT,
+        retries=0,  # the first failure is the error: EIO, not the failed reopen after it
+    )
+    axis.connect()
+    try:
+        axis.start_move(40.0)
+        clock.advance(1.0)
+        assert axis.status().moving
+        stage_sim.unplug()
+        with pytest.raises(DeviceConnectionError, match=r"Errno 5\] Input/output error") as err:
+            axis.wait()
+        assert not isinstance(err.value.__cause__, DeviceError)
+        with pytest.raises(DeviceConnectionError, match="cannot open"):
+            axis.stop()
+    finally:
+        axis.close()
