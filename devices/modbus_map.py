@@ -67,6 +67,10 @@ class RegisterMap:
         """Protocol address (0-based) of register ``name``."""
         return int(getattr(self, name)) - self.base
 
+    def labels(self) -> dict[int, tuple[str, int]]:
+        """Protocol address -> (key in the rig file, width in registers) of each register."""
+        return {self.address(n): (n, 2 if n in ("target", "actual") else 1) for n in self.REGISTERS}
+
     def block(self) -> tuple[int, int]:
         """``(first, count)`` of the smallest contiguous block holding every register."""
         spans = [(self.address(n), 2 if n in ("target", "actual") else 1) for n in self.REGISTERS]

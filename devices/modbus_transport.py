@@ -2,19 +2,27 @@
 
 This layer knows nothing of turntables: it moves 16-bit words and turns every pymodbus
 failure into a :class:`~devices.errors.DeviceError` that names the register and the cause.
-The driver above it (:mod:`devices.modbus_turntable`) holds the device logic.
+The driver above it (:mod:`devices.modbus_turntable`) holds the device logic; it tells the
+transport how the rig file numbers the registers (:attr:`ModbusTransport.base`,
+:attr:`ModbusTransport.names`), so that messages name a register as the operator wrote it.
 """
 
 from __future__ import annotations
 
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 
 from pymodbus import FramerType
 from pymodbus.client import ModbusSerialClient, ModbusTcpClient
 from pymodbus.exceptions import ConnectionException, ModbusException, ModbusIOException
 
-from .errors import DeviceConnectionError, DeviceError, DeviceRejectedError, DeviceTimeoutError
+from .errors import (
+    DeviceConnectionError,
+    DeviceError,
+    DeviceRejectedError,
+    DeviceTimeoutError,
+    TermiosError,
+)
 
 EXCEPTION_NAMES = {
     1: "illegal function",
@@ -46,6 +54,15 @@ class ModbusTransport:
     on_reconnect
         Called after a successful reconnect, before the call is retried; the driver
         re-reads state there (the drive may have moved while the link was down).
+
+    Attributes
+    ----------
+    base
+        Added to a protocol address to give the register number messages use (the rig
+        file's ``map.base``: 40001 for a manual's 4xxxx numbers).
+    names
+        Protocol address -> (name, width in registers) of the mapped registers; a request
+        for exactly one of them is named (``target``) in messages.
     """
 
     def __init__(
@@ -63,6 +80,8 @@ class ModbusTransport:
         self.max_reconnects = reconnects
         self.on_reconnect = on_reconnect
         self.reconnect_count = 0
+        self.base = 0
+        self.names: Mapping[int, tuple[str, int]] = {}
         self._in_reconnect = False
         self._lock = threading.RLock()  # one request at a time; stop() from another thread waits
 
@@ -117,23 +136,44 @@ class ModbusTransport:
             self.client.close()
 
     # -- registers ----------------------------------------------------------------------------
+    def registers(self, address: int, count: int = 1) -> str:
+        """How messages name ``count`` registers from protocol ``address``: as the rig file
+        numbers them (``registers 40101-40102``), then the map's name for them and, when the
+        numbering is not the protocol's, the protocol address (``target, protocol address
+        100``)."""
+        first = address + self.base
+        text = f"register {first}" if count == 1 else f"registers {first}-{first + count - 1}"
+        notes = []
+        name, width = self.names.get(address, ("", 0))
+        if name and width == count:
+            notes.append(name)
+        if self.base:
+            last = address + count - 1
+            notes.append(
+                f"protocol address {address}"
+                if count == 1
+                else f"protocol addresses {address}-{last}"
+            )
+        return f"{text} ({', '.join(notes)})" if notes else text
+
     def read(self, address: int, count: int = 1) -> list[int]:
         """Read ``count`` holding registers from 0-based ``address``."""
+        where = self.registers(address, count)
         rr = self._call(
-            f"read {count} register(s) at {address}",
+            f"read {where}",
             lambda: self.client.read_holding_registers(
                 address, count=count, device_id=self.device_id
             ),
         )
         if len(rr.registers) != count:
             raise DeviceError(
-                f"{self.name}: asked for {count} registers at {address}, got {len(rr.registers)}"
+                f"{self.name}: asked for {where}, got {len(rr.registers)} register(s)"
             )
         return list(rr.registers)
 
     def write(self, address: int, values: list[int]) -> None:
         """Write holding registers from 0-based ``address`` (function 6 for one, 16 for more)."""
-        what = f"write {values} at register {address}"
+        what = f"write {values} to {self.registers(address, len(values))}"
         if len(values) == 1:
             self._call(
                 what,
@@ -157,7 +197,8 @@ class ModbusTransport:
                         f"(timeout {self.client.comm_params.timeout_connect:g} s, "
                         f"{self.client.retries + 1} tries)"
                     ) from err
-                except (ConnectionException, OSError) as err:
+                except (ConnectionException, OSError, TermiosError) as err:
+                    # TermiosError: a serial adapter unplugged under pyserial (RTU).
                     attempt += 1
                     self._reconnect(what, attempt, err)
                     continue

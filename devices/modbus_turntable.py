@@ -77,6 +77,9 @@ class ModbusTurntable(PolledAxis):
         self.last_position: float | None = None
         transport.name = name
         transport.on_reconnect = self._after_reconnect
+        # Messages name registers as the rig file numbers them, not by protocol address.
+        transport.base = self.map.base
+        transport.names = self.map.labels()
 
     # -- link ---------------------------------------------------------------------------------
     def connect(self) -> None:

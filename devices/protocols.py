@@ -51,11 +51,22 @@ class SoftLimits:
         value = float(target)
         if not math.isfinite(value) or value not in self:
             unit = f" {units}" if units else ""
+            by = ""  # how far out, so that a target a hair beyond a limit is seen to be
+            if math.isfinite(value):
+                side = "above the upper" if value > self.high else "below the lower"
+                by = f" ({max(value - self.high, self.low - value):.3g}{unit} {side} limit)"
             raise SoftLimitError(
-                f"{axis}: target {value:g}{unit} is outside the soft limits "
-                f"[{self.low:g}, {self.high:g}]{unit}; nothing was sent"
+                f"{axis}: target {_exact(value)}{unit} is outside the soft limits "
+                f"[{_exact(self.low)}, {_exact(self.high)}]{unit}{by}; nothing was sent"
             )
         return value
+
+
+def _exact(x: float) -> str:
+    """``x`` short (``:g``) where that is exact, else all the digits it takes (``repr``): a
+    target of 170.0004 must not read as 170 next to a limit of 170."""
+    short = f"{x:g}"
+    return short if not math.isfinite(x) or float(short) == x else repr(x)
 
 
 @dataclass(frozen=True)

@@ -254,3 +254,59 @@ def test_simulator_register_image_follows_the_model(turntable, turntable_sim):
     regs = turntable_sim.registers()
     assert regs[2:4] == [0xFFFF, 0x10000 - 100]  # actual = -100 counts
     assert regs[6] == 0b0010  # in position, not moving, not homed, no alarm
+
+
+def test_errors_name_the_rig_files_register_numbers_with_a_base(clock):
+    """With ``base = 40001`` the rig file says 40103 for the actual position; messages must
+    say that number (the protocol address, 102, only in brackets)."""
+    rmap = RegisterMap(
+        base=40001,
+        target=40101,
+        actual=40103,
+        speed=40110,
+        command=40111,
+        status=40112,
+        alarm_code=40113,
+    )
+    with TurntableSimulator(clock=clock, register_map=rmap) as sim:
+        transport = ModbusTransport.tcp(*sim.address, timeout=IO_TIMEOUT, retries=0)
+        axis = ModbusTurntable(transport, register_map=rmap, limits=SoftLimits(-9, 9), clock=clock)
+        with axis:
+            with pytest.raises(
+                DeviceRejectedError,
+                match=r"refused to write \[0, 5\] to registers 40103-40104 "
+                r"\(actual, protocol addresses 102-103\): Modbus exception 2",
+            ):
+                transport.write(rmap.address("actual"), [0, 5])
+            sim.fail_requests(4, count=1)
+            with pytest.raises(
+                DeviceRejectedError,
+                match=r"refused to write \[1\] to register 40111 \(command, protocol address 110\)",
+            ):
+                transport.write(rmap.address("command"), [1])
+            sim.set_silent()
+            with pytest.raises(
+                DeviceTimeoutError,
+                match=r"to read registers 40101-40104 \(protocol addresses 100-103\)",
+            ):
+                axis.status()
+            sim.set_silent(False)
+
+
+def test_errors_with_the_default_map_name_the_register_without_a_protocol_address(turntable):
+    with pytest.raises(DeviceRejectedError, match=r"to registers 2-3 \(actual\): Modbus") as err:
+        turntable.transport.write(turntable.map.address("actual"), [0, 5])
+    assert "protocol address" not in str(err.value)
+
+
+@pytest.mark.parametrize(
+    ("target", "shown"),
+    [
+        (170.0004, r"target 170.0004 deg .* \[-170, 170\] deg \(0.0004 deg above the upper"),
+        (-170.25, r"target -170.25 deg .* \(0.25 deg below the lower limit\)"),
+        (171.0, r"target 171 deg .* \(1 deg above the upper limit\); nothing was sent"),
+    ],
+)
+def test_soft_limit_message_shows_the_digits_that_make_it_true(turntable, target, shown):
+    with pytest.raises(SoftLimitError, match=shown):
+        turntable.move_to(target)
