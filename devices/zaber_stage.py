@@ -127,11 +127,14 @@ class ZaberStage(PolledAxis):
         shown = line.decode("ascii").strip()
         with self._lock:
             problem: DeviceError | None = None
+            lost: DeviceConnectionError | None = None  # the first link failure, if any
             for _ in range(self.retries + 1):
                 try:
                     reply = self._exchange(line)
                 except (ProtocolError, DeviceTimeoutError, DeviceConnectionError) as err:
                     problem = err
+                    if lost is None and isinstance(err, DeviceConnectionError):
+                        lost = err
                     continue
                 if check and not reply.ok:
                     raise DeviceRejectedError(
@@ -145,7 +148,11 @@ class ZaberStage(PolledAxis):
                     f"within {self.timeout_s:g} s ({tries} tries)"
                 )
             if isinstance(problem, DeviceConnectionError):
-                raise DeviceConnectionError(f"{problem} ({tries} tries)")
+                # A port that failed and then would not reopen (an adapter pulled): say both.
+                text = str(problem)
+                if lost is not None and lost is not problem and str(lost) != text:
+                    text = f"{lost}; then {text.removeprefix(f'{self.name}: ')}"
+                raise DeviceConnectionError(f"{text} ({tries} tries)")
             raise ProtocolError(f"{self.name}: {problem} in answer to {shown!r} ({tries} tries)")
 
     def _exchange(self, line: bytes) -> Reply:

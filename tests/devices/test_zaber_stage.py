@@ -9,7 +9,6 @@ import pytest
 from devices.errors import (
     DeviceAlarmError,
     DeviceConnectionError,
-    DeviceError,
     DeviceRejectedError,
     DeviceTimeoutError,
     MoveStoppedError,
@@ -181,7 +180,7 @@ def test_stage_unplugged_mid_move_is_a_device_error(stage_sim, clock):
         microsteps_per_mm=20000.0,
         clock=clock,
         timeout_s=IO_TIMEOUT,
-        retries=0,  # the first failure is the error: EIO, not the failed reopen after it
+        retries=1,
     )
     axis.connect()
     try:
@@ -189,9 +188,12 @@ def test_stage_unplugged_mid_move_is_a_device_error(stage_sim, clock):
         clock.advance(1.0)
         assert axis.status().moving
         stage_sim.unplug()
-        with pytest.raises(DeviceConnectionError, match=r"Errno 5\] Input/output error") as err:
+        with pytest.raises(
+            DeviceConnectionError,
+            match=r"^stage: link to /dev/\S+ failed: \[Errno 5\] Input/output error; "
+            r"then cannot open /dev/\S+: .* \(2 tries\)$",
+        ):
             axis.wait()
-        assert not isinstance(err.value.__cause__, DeviceError)
         with pytest.raises(DeviceConnectionError, match="cannot open"):
             axis.stop()
     finally:
