@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import threading
+from collections.abc import Mapping
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -18,6 +19,40 @@ from typing import Any
 from devices.config import AXIS_ROLES, RigConfig, load_rig
 from devices.protocols import AxisStatus, Clock
 from devices.sim.rig import start_simulators, stop_simulators
+
+
+def stop_axes(axes: Mapping[str, Any]) -> dict[str, str | None]:
+    """Send stop to every axis: role -> None where it went out, else why it could not.
+
+    Never raises: a failed stop must not keep the others from being stopped, nor hide the
+    error that made the caller stop.
+    """
+    report: dict[str, str | None] = {}
+    for role, axis in list(axes.items()):
+        try:
+            axis.stop()
+        except Exception as err:  # keep stopping the others
+            text = str(err)
+            report[role] = text.removeprefix(f"{role}: ") or type(err).__name__
+        else:
+            report[role] = None
+    return report
+
+
+def stop_note(report: Mapping[str, str | None]) -> str:
+    """One line for the operator on what :func:`stop_axes` did ("" when it stopped nothing).
+
+    ``sent stop to the turntable``; ``could not send stop to the stage (cannot open
+    /dev/ttyUSB0): make sure it is not moving``.
+    """
+    sent = [role for role, why in report.items() if why is None]
+    parts = [f"sent stop to the {' and the '.join(sent)}"] if sent else []
+    parts += [
+        f"could not send stop to the {role} ({why}): make sure it is not moving"
+        for role, why in report.items()
+        if why is not None
+    ]
+    return "; ".join(parts)
 
 
 class RigLink:
@@ -56,6 +91,7 @@ class RigLink:
         self.axes: dict[str, Any] = {}
         self.camera: Any = None
         self._sims: list[Any] = []
+        self._live: list[str] = []  # roles whose connect() succeeded
         self._lock = threading.Lock()  # connect / close from different workers, one at a time
 
     @property
@@ -84,6 +120,7 @@ class RigLink:
                         axis = config.build(role, clock=self.clock)
                         self.axes[role] = axis
                         axis.connect()
+                        self._live.append(role)
                 camera = config.build("camera", clock=self.clock)
                 self.camera = camera
                 camera.connect()
@@ -128,23 +165,21 @@ class RigLink:
 
     def stop_all(self) -> list[str]:
         """Stop every axis; errors (as text) of those whose stop failed. Never raises."""
-        errors = []
-        for role, axis in list(self.axes.items()):
-            try:
-                axis.stop()
-            except Exception as err:  # keep stopping the others
-                errors.append(f"{role}: {err}")
-        return errors
+        return [f"{role}: {why}" for role, why in stop_axes(self.axes).items() if why is not None]
 
-    def close(self) -> None:
-        """Stop motion, close devices, stop simulators (idempotent)."""
+    def close(self) -> dict[str, str | None]:
+        """Stop motion, close devices, stop simulators (idempotent).
+
+        Returns what the stop did for each axis that was connected (:func:`stop_axes`;
+        empty when nothing was), for a caller to tell the operator (:func:`stop_note`).
+        """
         with self._lock:
-            self._close_locked()
+            return self._close_locked()
 
-    def _close_locked(self) -> None:
-        for axis in self.axes.values():
-            with contextlib.suppress(Exception):
-                axis.stop()
+    def _close_locked(self) -> dict[str, str | None]:
+        stopped = stop_axes(self.axes)
+        report = {role: stopped[role] for role in self._live if role in stopped}
+        self._live = []
         devices = [*self.axes.values(), self.camera]
         for dev in devices:
             if dev is not None:
@@ -153,3 +188,4 @@ class RigLink:
         self.axes.clear()
         self.camera = None
         stop_simulators(self._sims)
+        return report

@@ -18,6 +18,7 @@ every refusal is a :class:`core.errors.BrdflabError` with a one-line message.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import logging
 import shutil
@@ -52,7 +53,7 @@ from devices.cameras.sim_camera import load_material
 from devices.config import RigConfig, load_rig
 from devices.protocols import Clock
 
-from .rig_link import RigLink
+from .rig_link import RigLink, stop_axes, stop_note
 
 #: Arm angle (degrees) for the white reference: the sphere fully lit, the light clear of
 #: the lens (arm angle 0 puts the light in front of the camera).
@@ -135,6 +136,9 @@ class _RigRun:
     link: RigLink
     _owns_link: bool
     _closed: bool
+    #: What :meth:`close` did to stop each axis (:func:`app.rig_link.stop_axes`): role ->
+    #: None where stop went out, else why not. None until closed.
+    stopped: dict[str, str | None] | None = None
 
     def __enter__(self) -> Self:
         return self
@@ -158,10 +162,7 @@ class _RigRun:
             if close is not None:
                 close()
         finally:
-            if self._owns_link:
-                self.link.close()
-            else:
-                self.link.stop_all()
+            self.stopped = _release(self.link, self._owns_link)
 
 
 @dataclass
@@ -382,8 +383,7 @@ def open_scan(
             ),
         )
     except BaseException:
-        if owns:
-            link.close()
+        _say_stopped(say, _release(link, owns))  # the calibration moves the axes
         raise
     return ScanRun(
         session=session,
@@ -394,6 +394,19 @@ def open_scan(
         done_before=done_before,
         _owns_link=owns,
     )
+
+
+def _release(link: RigLink, owns: bool) -> dict[str, str | None]:
+    """Stop every axis and, if this run connected the rig, close it; what the stop did."""
+    return link.close() if owns else stop_axes(link.axes)
+
+
+def _say_stopped(say: Callable[[str], None], report: dict[str, str | None]) -> None:
+    """Tell the log what the stop after a failed setup did (nothing when no axis was up)."""
+    note = stop_note(report)
+    if note:
+        with contextlib.suppress(Exception):  # the GUI's log may raise to abort: not now
+            say(f"stopping the rig: {note}")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -778,7 +791,6 @@ def open_calibration(
             intrinsics=given,
         )
     except BaseException:
-        if owns:
-            link.close()
+        _say_stopped(say, _release(link, owns))
         raise
     return CalibrationRun(events=events, link=link, directory=folder, _owns_link=owns)

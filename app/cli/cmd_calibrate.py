@@ -22,7 +22,7 @@ from devices.cameras.charuco import CharucoSpec
 from devices.config import load_rig
 
 from ..scan_runner import open_calibration
-from .cmd_scan import add_instant_argument, add_rig_argument, instant_clock
+from .cmd_scan import add_instant_argument, add_rig_argument, instant_clock, say_stopped
 
 
 def register(sub):
@@ -87,9 +87,15 @@ def run(args, out) -> dict:
             log=lambda line: print(line, file=out.err),
         )
         with run_:
-            for ev in run_:
-                if isinstance(ev, CalibrationProgress):
-                    out.progress(ev.done, ev.total, ev.message, started=started)
+            try:
+                for ev in run_:
+                    if isinstance(ev, CalibrationProgress):
+                        out.progress(ev.done, ev.total, ev.message, started=started)
+            except BaseException:  # an error or Ctrl-C while the axes move: stop, say so
+                run_.close()
+                print(file=out.err)  # off the progress line
+                say_stopped(out, run_.stopped)
+                raise
         cal = run_.calibration
     if cal is None:  # the generator always ends with the result; a guard, not a path
         raise ConfigError("the calibration did not finish")

@@ -1,4 +1,9 @@
-"""``brdflab device ROLE status|home|move --to X --rig RIG.toml|sim``: drive one axis."""
+"""``brdflab device ROLE status|home|move --to X --rig RIG.toml|sim``: drive one axis.
+
+A command that moves the axis (``home``, ``move``) sends it stop on every way out that is not
+a finished move — an error (a timeout, a lost link, an alarm), Ctrl-C — and says so before
+the error line.
+"""
 
 from __future__ import annotations
 
@@ -8,12 +13,21 @@ from collections.abc import Iterator
 from dataclasses import asdict
 
 from core.errors import ConfigError
+from devices.errors import SoftLimitError
+
+from ..rig_link import stop_axes, stop_note
+
+ACTIONS = ("status", "home", "move")
 
 
 def register(sub):
     p = sub.add_parser("device", help="read or move one axis of a rig (turntable, stage)")
     p.add_argument("role", choices=("turntable", "stage"), help="which axis")
-    p.add_argument("action", choices=("status", "home", "move"), help="what to do")
+    p.add_argument(
+        "action",
+        choices=ACTIONS,
+        help="what to do: read the status, home, or move --to X",
+    )
     p.add_argument("--to", type=float, default=None, help="target of move (degrees or mm)")
     p.add_argument("--rig", default="sim", help="rig file, or 'sim' (simulators in-process)")
     p.add_argument("--timeout", type=float, default=None, help="seconds a move or home may take")
@@ -50,9 +64,11 @@ def run(args, out) -> dict:
             if args.action == "status":
                 st = axis.status()
             elif args.action == "home":
-                st = _interruptible(axis, lambda: axis.home(timeout=args.timeout))
+                st = _stopping(axis, args.role, out, lambda: axis.home(timeout=args.timeout))
             else:
-                st = _interruptible(axis, lambda: axis.move_to(args.to, timeout=args.timeout))
+                st = _stopping(
+                    axis, args.role, out, lambda: axis.move_to(args.to, timeout=args.timeout)
+                )
         finally:
             axis.close()
     result = {
@@ -68,10 +84,14 @@ def run(args, out) -> dict:
     return result
 
 
-def _interruptible(axis, action):
-    """Run a move; Ctrl-C stops the axis before the interrupt goes on."""
+def _stopping(axis, role: str, out, action):
+    """Run a move or homing; on any way out but its end (an error, Ctrl-C) stop the axis
+    and say so on stderr before the error goes on."""
     try:
         return action()
-    except KeyboardInterrupt:
-        axis.stop()
+    except BaseException as err:
+        if not isinstance(err, SoftLimitError):  # refused before anything moved
+            report = stop_axes({role: axis})
+            lead = "\n" if isinstance(err, KeyboardInterrupt) else ""  # off the ^C
+            print(f"{lead}brdflab: {stop_note(report)}", file=out.err)
         raise

@@ -3,7 +3,9 @@
 The work is :func:`app.scan_runner.open_scan` (shared with the GUI); this module drives the
 generator and talks to the terminal. Ctrl-C pauses: the generator is closed (the session is
 marked ``paused``; the journal keeps every finished arm angle), the rig stops, and the
-command says how to go on; the exit status is then 130.
+command says how to go on; the exit status is then 130. A device error (a move that times
+out, a lost link, a drive alarm) ends the scan the same way: the rig is sent stop, the
+command says so and how to resume, and the error is the last line (exit status 2).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from core.errors import ConfigError
 from core.grid import parse_grid
 from core.scan import Binned, Moved, Progress
 
+from ..rig_link import stop_note
 from ..scan_runner import AUTO_EXPOSURES, LADDER, open_scan
 
 
@@ -159,9 +162,14 @@ def run(args, out) -> dict:
                         what if angle is None else f"{what} (arm {angle:.1f}°)",
                         started=run_started,
                     )
-        except KeyboardInterrupt:
+        except BaseException as err:
             run_.close()  # before the message: the session is "paused" on disk when it shows
-            _say_paused(args, out, f"after {len(s.finished())} of {total} arm angles")
+            print(file=out.err)  # off the progress line
+            say_stopped(out, run_.stopped)
+            why = "" if isinstance(err, KeyboardInterrupt) else "by an error "
+            _say_paused(
+                args, out, f"{why}after {len(s.finished())} of {total} arm angles", newline=False
+            )
             raise
     summary = run_.summary()
     summary["measured_here"] = measured_here
@@ -214,6 +222,16 @@ def parse_exposures(text: str | None) -> list[float] | str | None:
     return times
 
 
-def _say_paused(args, out, when: str) -> None:
-    print(f"\nbrdflab: scan paused {when}; resume with:\n  {resume_command(args)}", file=out.err)
+def say_stopped(out, report) -> None:
+    """Say on stderr what stopping the rig did (:func:`app.rig_link.stop_note`)."""
+    note = stop_note(report or {})
+    if note:
+        print(f"brdflab: {note}", file=out.err)
+
+
+def _say_paused(args, out, when: str, *, newline: bool = True) -> None:
+    lead = "\n" if newline else ""
+    print(
+        f"{lead}brdflab: scan paused {when}; resume with:\n  {resume_command(args)}", file=out.err
+    )
     out.err.flush()

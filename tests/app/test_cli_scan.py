@@ -8,10 +8,13 @@ bins, sessions on disk.
 from __future__ import annotations
 
 import os
+import shlex
 import signal
 import subprocess
 import sys
+import threading
 import time
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -19,12 +22,27 @@ import pytest
 from app.cli import output
 from app.cli.main import main
 from core import merl, plans
+from core.calibrate import write_calibration
+from core.calibration import RigCalibration
 from core.models.registry import parse_spec
+from core.radiometry import Calibration
 from core.session import Session, measured_table
 from core.tabulate import tabulate
+from devices.clock import FakeClock
 from devices.config import load_rig
+from devices.sim.stage import StageSimulator
+from devices.sim.turntable import TurntableSimulator
 
 from ..conftest import REPO
+from ..live_rig import (
+    FastClock,
+    FaultyTurntable,
+    on_driver_sleep,
+    rig_file,
+    stage_keys,
+    stop_writes,
+    turntable_keys,
+)
 from . import sim_plan
 from .cli_run import run_json, scan_args
 
@@ -108,6 +126,7 @@ def test_ctrl_c_pauses_and_resume_gives_the_same_bins(
     assert main(scan_args(tiny_plan, folder)) == 130
     err = capsys.readouterr().err
     assert "paused after 2 of 5 arm angles" in err and "--resume" in err
+    assert "brdflab: sent stop to the turntable and the stage\n" in err  # and says so
     s = Session.open(folder)
     assert s.state == "paused" and len(s.journal()) == 2
     monkeypatch.setattr(output.Output, "progress", real)
@@ -208,3 +227,139 @@ def test_bad_planner_options_are_refused_before_the_rig_is_used(tiny_plan, tmp_p
         err = one_line_error(capsys, scan_args(tiny_plan, tmp_path / "s", option, "0"))
         assert f"{option[2:].replace('-', '_')} must be a whole number of at least 1" in err
         assert not (tmp_path / "s").exists()
+
+
+# -- a rig file whose simulators the test runs (and breaks) --------------------------------------
+
+
+@pytest.fixture(scope="module")
+def calibration_file(tmp_path_factory):
+    """The sim rig's nominal geometry as a calibration file: ``--calibration`` skips the
+    calibration's photos (the scans below are about their devices)."""
+    geometry = load_rig("sim").geometry
+    cam, bench = geometry.camera, geometry.bench()
+    cal = RigCalibration(
+        intrinsics=(cam.fx, cam.fy, cam.cx, cam.cy),
+        sphere_centre_mm=tuple(bench.sphere.centre),
+        sphere_radius_mm=bench.sphere.radius,
+        radiometry=Calibration(np.ones(3), residuals={"uncalibrated": True}),
+        residuals={"uncalibrated": True},
+        rig="sim",
+    )
+    return write_calibration(tmp_path_factory.mktemp("cal") / "calibration.json", cal)
+
+
+@pytest.fixture
+def live(tmp_path):
+    """Turntable and stage simulators on a fast clock, and a rig file (``--rig FILE``, the
+    drivers on the wall clock) that reaches them."""
+    clock = FastClock()
+    with (
+        FaultyTurntable(clock=clock) as turntable,
+        StageSimulator(clock=clock, pty=True, port=None) as stage,
+    ):
+        rig = rig_file(
+            tmp_path / "rig.toml",
+            turntable=turntable_keys(turntable),
+            stage=stage_keys(stage.pty_path),
+        )
+        yield SimpleNamespace(clock=clock, turntable=turntable, stage=stage, rig=rig)
+
+
+def live_scan(live, plan, session, *more):
+    """``brdflab scan`` on the live rig file."""
+    args = ["scan", "--rig", live.rig, "--plan", plan, "--session", session, *more]
+    return [str(a) for a in args]
+
+
+def scan_failure(capsys, args):
+    """Run a scan that must fail: (stderr lines after the setup's, the resume command)."""
+    capsys.readouterr()
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err, err
+    lines = err.split("\n\n")[-1].strip().splitlines()  # after the planner's progress
+    resume = [line.strip() for line in lines if line.startswith("  brdflab scan")]
+    return lines, resume
+
+
+def test_a_drive_alarm_mid_scan_stops_the_rig_and_says_how_to_resume(
+    live, tiny_plan, calibration_file, tmp_path, capsys
+):
+    folder = tmp_path / "s"
+    live.turntable.on_move[2] = lambda: live.turntable.raise_alarm(17)
+    lines, resume = scan_failure(
+        capsys, live_scan(live, tiny_plan, folder, "--calibration", calibration_file)
+    )
+    assert lines[0] == "brdflab: sent stop to the turntable and the stage"
+    assert lines[1] == "brdflab: scan paused by an error after 1 of 5 arm angles; resume with:"
+    assert resume == [shlex.join(["brdflab", "scan", "--rig", str(live.rig), "--session",
+                                  str(folder), "--resume"])]  # fmt: skip
+    assert lines[-1].startswith("brdflab: error: turntable: drive alarm 17 at ")
+    assert len(lines) == 4
+    assert stop_writes(live.turntable) >= 1 and "/1 stop" in live.stage.received
+    s = Session.open(folder)
+    assert s.state == "paused" and len(s.journal()) == 1
+    # Clear the alarm, then the printed command finishes the scan.
+    live.turntable.axis.reset_alarm()
+    assert main(shlex.split(resume[0])[1:]) == 0
+    s = Session.open(folder)
+    assert s.state == "finished" and sorted(s.finished()) == list(range(5))
+
+
+def test_turntable_server_gone_mid_scan_is_one_error_line_and_the_resume_command(
+    live, tiny_plan, calibration_file, tmp_path, capsys
+):
+    folder = tmp_path / "s"
+    stopper = threading.Thread(target=live.turntable.stop)
+
+    def vanish() -> None:  # the move never ends, and the server goes away under it
+        live.clock.freeze()
+        stopper.start()
+
+    live.turntable.on_move[2] = vanish
+    try:
+        lines, resume = scan_failure(
+            capsys, live_scan(live, tiny_plan, folder, "--calibration", calibration_file)
+        )
+    finally:
+        stopper.join(10)
+    assert lines[0].startswith("brdflab: sent stop to the stage; could not send stop to the "
+                               "turntable (link to 127.0.0.1:")  # fmt: skip
+    assert lines[0].endswith("): make sure it is not moving")
+    assert lines[1] == "brdflab: scan paused by an error after 1 of 5 arm angles; resume with:"
+    assert len(resume) == 1 and resume[0].endswith(f"--session {folder} --resume")
+    assert lines[-1].startswith("brdflab: error: turntable: link to 127.0.0.1:")
+    assert "reconnect(s) failed" in lines[-1] and len(lines) == 4
+    assert Session.open(folder).state == "paused"
+
+
+def test_stage_unplugged_while_the_scan_calibrates_is_one_error_line(
+    tiny_plan, tmp_path, capsys, monkeypatch
+):
+    """The stage moves first when the scan calibrates (to the sample's position): pulled
+    then, the scan ends with one error line and says the rig was stopped; no session yet."""
+    with (
+        TurntableSimulator(clock=FakeClock()) as turntable,
+        StageSimulator(clock=FakeClock(), pty=True, port=None) as stage,  # frozen: never there
+    ):
+        rig = rig_file(
+            tmp_path / "rig.toml",
+            turntable=turntable_keys(turntable),
+            stage=stage_keys(stage.pty_path),
+            geometry={"stage_sample_mm": 10.0},
+        )
+        on_driver_sleep(monkeypatch)(stage.unplug)
+        folder = tmp_path / "s"
+        capsys.readouterr()
+        assert main(["scan", "--rig", str(rig), "--plan", str(tiny_plan), "--session",
+                     str(folder)]) == 2  # fmt: skip
+        err = capsys.readouterr().err
+        assert "Traceback" not in err and "/1 1 move abs 200000" in stage.received
+        lines = err.strip().splitlines()
+        assert lines[-2].startswith(
+            "stopping the rig: sent stop to the turntable; could not send stop to the stage"
+        )
+        assert lines[-1].startswith(f"brdflab: error: stage: link to {stage.pty_path} failed: ")
+        assert stop_writes(turntable) == 1
+        assert not folder.exists()
