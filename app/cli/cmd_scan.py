@@ -87,9 +87,19 @@ def add_instant_argument(p) -> None:
 
 
 def instant_clock(args):
-    """A :class:`devices.clock.FakeClock` with ``--instant``, else None (the real clock)."""
+    """A :class:`devices.clock.FakeClock` with ``--instant``, else None (the real clock).
+
+    Only ``--rig sim`` may have it: its simulators run in-process on the same fake clock.
+    Real drives (or ``brdflab sim`` servers) move in wall time, so drivers on a fake clock
+    would time out a move after a second; that is refused here.
+    """
     if not args.instant:
         return None
+    if str(args.rig) != "sim":
+        raise ConfigError(
+            f"--instant is for the simulated rig (--rig sim) only: rig {args.rig} moves in "
+            "real time, and its drivers would time out; leave --instant out"
+        )
     from devices.clock import FakeClock
 
     return FakeClock()

@@ -272,6 +272,18 @@ def live_scan(live, plan, session, *more):
     return [str(a) for a in args]
 
 
+def test_instant_is_refused_on_a_rig_that_is_not_simulated(tiny_plan, tmp_path, capsys):
+    rig = rig_file(tmp_path / "lab.toml")
+    args = ["--rig", str(rig), "--instant"]
+    err = one_line_error(
+        capsys, ["scan", *args, "--plan", str(tiny_plan), "--session", str(tmp_path / "s")]
+    )
+    assert "--instant is for the simulated rig (--rig sim) only" in err and "lab.toml" in err
+    err = one_line_error(capsys, ["calibrate", *args, "--out", str(tmp_path / "c.json")])
+    assert "--instant is for the simulated rig" in err
+    assert not (tmp_path / "s").exists()
+
+
 def scan_failure(capsys, args):
     """Run a scan that must fail: (stderr lines after the setup's, the resume command)."""
     capsys.readouterr()
