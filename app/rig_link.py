@@ -16,7 +16,9 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+from core.errors import ConfigError
 from devices.config import AXIS_ROLES, RigConfig, load_rig
+from devices.errors import DeviceAlarmError
 from devices.protocols import AxisStatus, Clock
 from devices.sim.rig import start_simulators, stop_simulators
 
@@ -53,6 +55,32 @@ def stop_note(report: Mapping[str, str | None]) -> str:
         if why is not None
     ]
     return "; ".join(parts)
+
+
+def reset_alarm(axis: Any, role: str) -> tuple[AxisStatus, int | str | None]:
+    """Reset a drive alarm (the driver's ``reset_alarm``, e.g. a Modbus turntable's
+    ``map.commands.reset``): the status after it, and the alarm code it cleared (None when
+    no alarm was set).
+
+    Raises
+    ------
+    ConfigError
+        The axis's driver has no alarm reset.
+    DeviceAlarmError
+        The alarm is still set after the reset (its cause persists, or the rig file's
+        reset code is not the drive's).
+    """
+    if not hasattr(axis, "reset_alarm"):
+        raise ConfigError(f"the {role}'s driver has no alarm reset; clear the fault on the device")
+    before = axis.status()
+    st = axis.reset_alarm()
+    if st.alarm:
+        raise DeviceAlarmError(
+            f"{role}: alarm {st.alarm_code} is still set after the reset command; clear its "
+            "cause (or check map.commands.reset in the rig file) and reset again",
+            code=st.alarm_code,
+        )
+    return st, before.alarm_code if before.alarm else None
 
 
 class RigLink:
@@ -101,6 +129,11 @@ class RigLink:
     @property
     def connected(self) -> bool:
         return bool(self.axes)
+
+    @property
+    def simulators(self) -> list[Any]:
+        """The in-process simulators behind ``sim`` (for their fault hooks); else empty."""
+        return list(self._sims)
 
     def connect(self) -> RigLink:
         """Load the rig, start simulators for ``sim``, build and connect every device.

@@ -312,8 +312,9 @@ def test_a_drive_alarm_mid_scan_stops_the_rig_and_says_how_to_resume(
     assert stop_writes(live.turntable) >= 1 and "/1 stop" in live.stage.received
     s = Session.open(folder)
     assert s.state == "paused" and len(s.journal()) == 1
-    # Clear the alarm, then the printed command finishes the scan.
-    live.turntable.axis.reset_alarm()
+    # Reset the alarm from the command line, then the printed command finishes the scan.
+    assert main(["device", "turntable", "reset", "--rig", str(live.rig)]) == 0
+    assert not live.turntable.axis.alarm
     assert main(shlex.split(resume[0])[1:]) == 0
     s = Session.open(folder)
     assert s.state == "finished" and sorted(s.finished()) == list(range(5))

@@ -3,6 +3,8 @@ and the Export page's EXR slices and report."""
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 import pytest
 
@@ -16,6 +18,7 @@ from core.models.registry import parse_spec
 from core.scan_planner import Timing, plan_scan
 from core.tabulate import tabulate
 from devices.config import load_rig
+from devices.sim.turntable import TurntableSimulator
 
 from .sim_plan import GRID, tiny_plan
 
@@ -93,6 +96,37 @@ def test_apply_reconnects_the_simulated_rig_with_the_edited_file(window, qtbot):
     qtbot.waitUntil(lambda: page.validation.text().startswith("✗"), timeout=WAIT_MS)
     assert "unknown key stage.bogus" in page.validation.text()
     assert window.state.rig is link and link.connected
+
+
+def test_reset_alarm_clears_a_drive_alarm_in_a_worker(window, qtbot, monkeypatch):
+    page = window.pages["rig"]
+    page.connect_button.click()
+    qtbot.waitUntil(lambda: window.state.rig is not None, timeout=WAIT_MS)
+    link = window.state.rig
+    sim = next(s for s in link.simulators if isinstance(s, TurntableSimulator))
+    panel = page.panels["turntable"]
+    assert panel.reset.isEnabled()
+    assert not page.panels["stage"].reset.isEnabled()  # the Zaber driver has no alarm reset
+    sim.raise_alarm(17)
+    qtbot.waitUntil(lambda: "ALARM 17" in panel.status.text(), timeout=WAIT_MS)
+    axis, threads = link.axes["turntable"], []
+    real = axis.reset_alarm
+
+    def spy():
+        threads.append(threading.get_ident())
+        return real()
+
+    monkeypatch.setattr(axis, "reset_alarm", spy)
+    panel.reset.click()
+    qtbot.waitUntil(
+        lambda: any("turntable: alarm 17 reset" in t for t in page.messages.texts()),
+        timeout=WAIT_MS,
+    )
+    assert not sim.axis.alarm
+    assert threads and threads[0] != threading.get_ident()  # not on the GUI thread
+    cmd = sim.map.address("command")
+    assert [r.values for r in sim.writes() if r.address == cmd] == [(sim.map.commands.reset,)]
+    qtbot.waitUntil(lambda: "ALARM" not in panel.status.text(), timeout=WAIT_MS)
 
 
 # -- the plan's arm angles ----------------------------------------------------------------------

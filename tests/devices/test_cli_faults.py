@@ -1,4 +1,4 @@
-"""``brdflab device`` on a rig file whose simulators break mid-move.
+"""``brdflab device`` on a rig file whose simulators break mid-move, stop, reset an alarm.
 
 Each fault lands while the CLI's driver waits on a move (:func:`tests.live_rig.on_driver_sleep`,
 the simulators on a frozen clock so the move never ends by itself): the error is one
@@ -8,10 +8,13 @@ sent stop (the simulator saw it) and the command said so.
 
 from __future__ import annotations
 
+import json
+
 import pytest
 
 from app.cli.main import main
 from devices.clock import FakeClock
+from devices.modbus_map import Commands, RegisterMap
 from devices.sim.stage import StageSimulator
 from devices.sim.turntable import TurntableSimulator
 
@@ -116,3 +119,47 @@ def test_a_refused_move_sends_nothing_not_even_stop(capsys, rig, turntable_sim):
     assert code == 2 and len(lines) == 1
     assert "target 170.0004 deg is outside the soft limits [-170, 170] deg" in lines[0]
     assert turntable_sim.writes() == []
+
+
+def test_reset_clears_a_drive_alarm(capsys, rig, turntable_sim):
+    turntable_sim.raise_alarm(17)
+    capsys.readouterr()
+    assert main(["device", "turntable", "reset", "--rig", str(rig), "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["alarm_reset"] == 17 and not res["alarm"] and res["alarm_code"] is None
+    assert not turntable_sim.axis.alarm
+    cmd = turntable_sim.map.address("command")
+    assert [r.values for r in turntable_sim.writes() if r.address == cmd] == [(4,)]
+    assert main(["device", "turntable", "reset", "--rig", str(rig)]) == 0
+    assert "turntable: no alarm was set" in capsys.readouterr().out
+
+
+def test_reset_writes_the_code_the_rig_file_names(capsys, tmp_path):
+    rmap = RegisterMap(commands=Commands(reset=9))
+    with TurntableSimulator(clock=FakeClock(), register_map=rmap) as sim:
+        keys = turntable_keys(sim, map={"commands": {"reset": 9}})
+        rig = rig_file(tmp_path / "rig.toml", turntable=keys)
+        sim.raise_alarm(5)
+        code, lines = cli(capsys, "device", "turntable", "reset", "--rig", rig)
+        assert code == 0 and not sim.axis.alarm, lines
+        assert (6, 5, (9,)) in [(r.function_code, r.address, r.values) for r in sim.writes()]
+
+
+def test_reset_that_leaves_the_alarm_set_fails(capsys, rig, turntable_sim, monkeypatch):
+    turntable_sim.raise_alarm(3)
+    monkeypatch.setattr(turntable_sim.axis, "reset_alarm", lambda: None)  # the cause persists
+    code, lines = cli(capsys, "device", "turntable", "reset", "--rig", rig)
+    assert code == 2
+    assert lines == [
+        "brdflab: error: turntable: alarm 3 is still set after the reset command; clear its "
+        "cause (or check map.commands.reset in the rig file) and reset again"
+    ]
+
+
+def test_reset_of_an_axis_without_one_is_a_clear_error(capsys, rig):
+    code, lines = cli(capsys, "device", "stage", "reset", "--rig", rig)
+    assert code == 2
+    assert lines == [
+        "brdflab: error: reset: the stage's driver (zaber) has no alarm reset; clear the "
+        "fault on the device"
+    ]

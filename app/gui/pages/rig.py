@@ -1,4 +1,5 @@
-"""Rig: choose the rig, view and edit its file, connect, watch each axis, jog / home / stop it."""
+"""Rig: choose the rig, view and edit its file, connect, watch each axis, jog / home / stop it,
+reset a drive alarm."""
 
 from __future__ import annotations
 
@@ -24,7 +25,7 @@ from PySide6.QtWidgets import (
 
 from devices.config import RigConfig
 
-from ...rig_link import RigLink
+from ...rig_link import RigLink, reset_alarm
 from .. import rig_editor
 from ..state import AppState
 from ..workers import WorkerPool
@@ -64,11 +65,14 @@ class AxisPanel(QGroupBox):
         self.move = QPushButton("Move to")
         self.stop = QPushButton("Stop")
         self.stop.setStyleSheet("QPushButton { color: #fff; background: #a33; font-weight: bold }")
+        self.reset = QPushButton("Reset alarm")
+        self.reset.setToolTip("send the drive's alarm-reset command (clear the cause first)")
         self.minus.clicked.connect(lambda: self.jog(-1))
         self.plus.clicked.connect(lambda: self.jog(+1))
         self.home.clicked.connect(self.do_home)
         self.move.clicked.connect(lambda: self.move_to(self.target.value()))
         self.stop.clicked.connect(self.do_stop)
+        self.reset.clicked.connect(self.do_reset)
         grid = QGridLayout(self)
         grid.addWidget(self.status, 0, 0, 1, 7)
         for col, w in enumerate(
@@ -78,6 +82,7 @@ class AxisPanel(QGroupBox):
         grid.addWidget(QLabel("target"), 2, 0)
         grid.addWidget(self.target, 2, 1)
         grid.addWidget(self.move, 2, 2)
+        grid.addWidget(self.reset, 2, 4)
         self.last: dict[str, Any] = {}
         self.set_enabled(False)
 
@@ -89,6 +94,7 @@ class AxisPanel(QGroupBox):
     def set_enabled(self, on: bool) -> None:
         for w in (self.minus, self.plus, self.home, self.move, self.stop, self.step, self.target):
             w.setEnabled(on)
+        self.reset.setEnabled(on and hasattr(self.axis, "reset_alarm"))
 
     def configure(self, axis: Any) -> None:
         units = axis.units
@@ -128,6 +134,28 @@ class AxisPanel(QGroupBox):
         axis = self.axis
         if axis is not None:
             self.page.run_motion(f"home-{self.role}", axis, axis.home)
+
+    def do_reset(self) -> None:
+        """Reset a drive alarm in a worker; the answer comes back as a message."""
+        axis, name = self.axis, f"reset-{self.role}"
+        if axis is None:
+            return
+        if self.page.pool.busy(name):
+            self.page.message(f"{name}: already running", "warning")
+            return
+        self.page.pool.start(
+            reset_alarm,
+            axis,
+            self.role,
+            name=name,
+            on_returned=self._was_reset,
+            on_errored=lambda err: self.page.error(err, name),
+        )
+
+    def _was_reset(self, result: tuple[Any, Any]) -> None:
+        _st, cleared = result
+        what = "no alarm was set" if cleared is None else f"alarm {cleared} reset"
+        self.page.message(f"{self.role}: {what}")
 
     def do_stop(self) -> None:
         axis = self.axis
