@@ -5,7 +5,8 @@ generator and talks to the terminal. Ctrl-C pauses: the generator is closed (the
 marked ``paused``; the journal keeps every finished arm angle), the rig stops, and the
 command says how to go on; the exit status is then 130. A device error (a move that times
 out, a lost link, a drive alarm) ends the scan the same way: the rig is sent stop, the
-command says so and how to resume, and the error is the last line (exit status 2).
+command says so and how to resume, and the error is the last line (exit status 2). Any other
+error mid-scan also stops the rig and says so.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from pathlib import Path
 from core.errors import ConfigError
 from core.grid import parse_grid
 from core.scan import Binned, Moved, Progress
+from devices.errors import DeviceError
 
 from ..rig_link import stop_note
 from ..scan_runner import AUTO_EXPOSURES, LADDER, open_scan
@@ -176,10 +178,10 @@ def run(args, out) -> dict:
             run_.close()  # before the message: the session is "paused" on disk when it shows
             print(file=out.err)  # off the progress line
             say_stopped(out, run_.stopped)
-            why = "" if isinstance(err, KeyboardInterrupt) else "by an error "
-            _say_paused(
-                args, out, f"{why}after {len(s.finished())} of {total} arm angles", newline=False
-            )
+            if isinstance(err, KeyboardInterrupt | DeviceError):  # resuming goes on from here
+                why = "" if isinstance(err, KeyboardInterrupt) else "by a device failure "
+                when = f"{why}after {len(s.finished())} of {total} arm angles"
+                _say_paused(args, out, when, newline=False)
             raise
     summary = run_.summary()
     summary["measured_here"] = measured_here

@@ -266,6 +266,9 @@ def live(tmp_path):
         yield SimpleNamespace(clock=clock, turntable=turntable, stage=stage, rig=rig)
 
 
+PAUSED_AFTER_ONE = "brdflab: scan paused by a device failure after 1 of 5 arm angles; resume with:"
+
+
 def live_scan(live, plan, session, *more):
     """``brdflab scan`` on the live rig file."""
     args = ["scan", "--rig", live.rig, "--plan", plan, "--session", session, *more]
@@ -304,9 +307,9 @@ def test_a_drive_alarm_mid_scan_stops_the_rig_and_says_how_to_resume(
         capsys, live_scan(live, tiny_plan, folder, "--calibration", calibration_file)
     )
     assert lines[0] == "brdflab: sent stop to the turntable and the stage"
-    assert lines[1] == "brdflab: scan paused by an error after 1 of 5 arm angles; resume with:"
-    assert resume == [shlex.join(["brdflab", "scan", "--rig", str(live.rig), "--session",
-                                  str(folder), "--resume"])]  # fmt: skip
+    assert lines[1] == PAUSED_AFTER_ONE
+    want = ["brdflab", "scan", "--rig", str(live.rig), "--session", str(folder), "--resume"]
+    assert resume == [shlex.join(want)]
     assert lines[-1].startswith("brdflab: error: turntable: drive alarm 17 at ")
     assert len(lines) == 4
     assert stop_writes(live.turntable) >= 1 and "/1 stop" in live.stage.received
@@ -337,10 +340,10 @@ def test_turntable_server_gone_mid_scan_is_one_error_line_and_the_resume_command
         )
     finally:
         stopper.join(10)
-    assert lines[0].startswith("brdflab: sent stop to the stage; could not send stop to the "
-                               "turntable (link to 127.0.0.1:")  # fmt: skip
+    stopped = "brdflab: sent stop to the stage; could not send stop to the turntable (link to "
+    assert lines[0].startswith(stopped + "127.0.0.1:")
     assert lines[0].endswith("): make sure it is not moving")
-    assert lines[1] == "brdflab: scan paused by an error after 1 of 5 arm angles; resume with:"
+    assert lines[1] == PAUSED_AFTER_ONE
     assert len(resume) == 1 and resume[0].endswith(f"--session {folder} --resume")
     assert lines[-1].startswith("brdflab: error: turntable: link to 127.0.0.1:")
     assert "reconnect(s) failed" in lines[-1] and len(lines) == 4
@@ -365,8 +368,8 @@ def test_stage_unplugged_while_the_scan_calibrates_is_one_error_line(
         on_driver_sleep(monkeypatch)(stage.unplug)
         folder = tmp_path / "s"
         capsys.readouterr()
-        assert main(["scan", "--rig", str(rig), "--plan", str(tiny_plan), "--session",
-                     str(folder)]) == 2  # fmt: skip
+        args = ["scan", "--rig", rig, "--plan", tiny_plan, "--session", folder]
+        assert main([str(a) for a in args]) == 2
         err = capsys.readouterr().err
         assert "Traceback" not in err and "/1 1 move abs 200000" in stage.received
         lines = err.strip().splitlines()
