@@ -254,10 +254,6 @@ class Demo:
 
     def scan(self) -> None:
         page = self.go("scan")
-        if page.scan_source is None and "DEMO" in page.source_label.text():
-            raise DemoError(
-                "demo: core.acquisition.scan is not in this build; nothing real to scan"
-            )
         page.session_dir.setText(str(self.session))
         self.wait("the Start button", page.start_button.isEnabled)
         page.start_button.click()

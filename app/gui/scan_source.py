@@ -1,23 +1,32 @@
-"""Where the Scan page's events come from: a generator of :class:`ScanEvent` run by a worker.
+"""The Scan page's source: :func:`app.scan_runner.open_scan` and core.acquisition.scan's events.
 
-The real scan is ``core.acquisition.scan`` (a plain generator over the rig's devices, being written
-alongside this GUI); :func:`make_source` wraps it when it is importable and usable. Until then
-:class:`DemoScan` stands in, clearly labelled as a demo: it fills the plan's bins from a material
-model with :func:`core.reconstruction.reconstruct.sample`, one simulated arm angle at a time, so the
-page's live preview, progress, pause and abort are the real machinery.
+:func:`scan_source` is what the Scan page calls. It is cheap (the page builds one just to show
+its label); the rig is connected, the session created or resumed and the white reference
+measured inside :meth:`CoreScan.events`, which a worker iterates, so none of it runs on the GUI
+thread. core.acquisition.scan's events become :class:`ScanEvent` events: a ``binned`` event carries
+the bins whose running means (``Binned.accumulator``) changed with that arm angle and the arm
+angle's merged HDR frame (the EXR the journal names, tone-mapped here on the worker thread), and
+the last event carries the session's measured table (trimmed means).
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterator
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
 
-from core.brdf import TabulatedBrdf
+from core.acquisition.hdr import read_exr
+from core.acquisition.scan import Binned, Captured, Moved, Skipped
+from core.acquisition.session import Session, measured_table
 from core.plans import Plan
-from core.reconstruction.reconstruct import sample
+from core.progress import Progress
+
+from ..rig_link import RigLink
+from ..scan_runner import ScanRun, open_scan
+from .images import hdr_rgb8
 
 #: The simulated rig's sample material (resources/rigs/sim.toml).
 DEFAULT_MATERIAL = "ggx(roughness=0.2,fresnel=gold)"
@@ -51,97 +60,174 @@ class ScanEvent:
 
 
 class ScanSource(Protocol):
-    """What the Scan page runs: ``events(worker)`` is the generator a worker iterates."""
+    """What the Scan page runs: ``events(worker)`` is the generator a worker iterates.
+
+    ``session`` is the folder the scan records into (None for a source without one).
+    """
 
     label: str
-    demo: bool
     plan: Plan
+    session: Path | None
 
     def events(self, worker: Any) -> Iterator[ScanEvent]: ...
 
 
-class DemoScan:
-    """A demo scan: the plan's bins filled from a material model, one θd group per "angle".
+def hdr_frame(session: Session, index: int) -> dict[str, Any]:
+    """The merged HDR frame of arm angle ``index`` as the journal names it, tone-mapped
+    (``hdr_rgb8``: uint8 (H, W, 3)) with its ``hdr_path``; empty when there is none."""
+    entry = session.finished().get(index)
+    rel = entry.get("hdr") if entry else None
+    if not rel:
+        return {}
+    path = session.folder / rel
+    radiance, _meta = read_exr(path)
+    return {"hdr_rgb8": hdr_rgb8(radiance), "hdr_path": path}
 
-    On the simulated bench the arm angle is the phase angle between light and camera, and
-    every sphere pixel of one photograph has θd = angle / 2; so one arm angle fills one θd
-    column of the table, which is the order bins fill here.
 
-    Parameters
-    ----------
-    plan
-        Bins to fill.
-    material
-        A :mod:`core.materials.models` spec (``"ggx(roughness=0.2,fresnel=gold)"``) or a table on
-        the plan's grid.
-    noise
-        Relative measurement noise (e.g. 0.02).
-    pace_s
-        Wall time per simulated arm angle (0 in tests), spent in an abortable wait.
-    """
-
-    demo = True
+class CoreScan:
+    """A scan of ``plan`` into a session folder on a rig (see :func:`source`)."""
 
     def __init__(
         self,
         plan: Plan,
-        material: str | TabulatedBrdf = DEFAULT_MATERIAL,
         *,
-        noise: float = 0.01,
-        pace_s: float = 0.15,
-        seed: int = 0,
+        rig: str | Path | RigLink | None,
+        material: str | None,
+        session: str | Path | None,
+        resume: bool = False,
+        clock: Any = None,
+        plans_folder: str | None = None,
+        calibration: Any = None,
     ) -> None:
         self.plan = plan
-        self.material = material
-        self.noise = noise
-        self.pace_s = pace_s
-        self.seed = seed
-        name = material if isinstance(material, str) else material.name
-        self.label = f"DEMO scan: plan {plan.name}, material {name} (no camera, no motion)"
+        #: An accepted rig calibration for a new session (None: the runner calibrates).
+        self.calibration = calibration
+        self.rig = rig if rig is not None else "sim"
+        self.material = material or None
+        self.session = Path(session) if session is not None else None
+        self.resume = resume
+        self.clock = clock
+        self.plans_folder = plans_folder
+        self._run: ScanRun | None = None
+        name = self.rig.source if isinstance(self.rig, RigLink) else str(self.rig)
+        where = f", session {self.session}" if self.session else ""
+        what = "resume" if resume else "scan"
+        self.label = (
+            f"core.acquisition.scan ({what}) on rig <b>{name}</b>: plan {plan.name}, "
+            f"material {self.material or 'the rig’s'}{where}"
+        )
 
-    def truth(self) -> TabulatedBrdf:
-        if isinstance(self.material, TabulatedBrdf):
-            return self.material
-        from core.materials.models.registry import parse_spec
-        from core.tabulate import tabulate
-
-        model = parse_spec(self.material)
-        return tabulate(model.eval, self.plan.grid, name=self.material)
+    def stop(self) -> None:
+        """Stop the rig's axes (an abort callback; any thread)."""
+        if self._run is not None:
+            self._run.stop()
 
     def events(self, worker: Any) -> Iterator[ScanEvent]:
-        yield ScanEvent("log", f"demo: tabulating {self.material} on {self.plan.grid}…")
-        truth = self.truth()
-        rng = np.random.default_rng(self.seed)
-        measured = sample(truth, self.plan, noise=self.noise, rng=rng)
-        flat = measured.values.reshape(3, -1)
-        bins = np.unique(self.plan.bins)
-        _, i_td, _ = self.plan.grid.unravel(bins)
-        groups = [bins[i_td == k] for k in np.unique(i_td)]
-        total = len(groups)
-        yield ScanEvent("log", f"demo: {bins.size:,} bins in {total} arm angles", total=total)
-        for done, group in enumerate(groups, start=1):
-            td = self.plan.grid.theta_d_edges()[self.plan.grid.unravel(group[:1])[1][0]]
-            angle = float(np.degrees(2 * td))
-            yield ScanEvent("moved", f"arm at {angle:.1f}°", done - 1, total, arm_angle=angle)
-            if self.pace_s > 0:
-                worker.sleep(self.pace_s)  # ends at once on abort
-            yield ScanEvent(
-                "binned",
-                f"{group.size} bins at arm {angle:.1f}°",
-                done,
-                total,
-                arm_angle=angle,
-                bins=group,
-                values=flat[:, group].copy(),
-            )
-        yield ScanEvent("finished", "demo scan complete", total, total)
+        """Set up, then translate core.acquisition.scan's events; the run closes however this
+        ends."""
+        if self.session is None:
+            raise ValueError("choose a session folder first")
+        resume = self.resume or (self.session / "session.json").is_file()
+        extra: dict[str, Any] = {}
+        if self.calibration is not None and not resume:
+            extra["calibration"] = self.calibration
+        self._run = open_scan(
+            self.rig,
+            None if resume else self.plan,
+            self.session,
+            material=None if resume else self.material,
+            resume=resume,
+            plans_folder=self.plans_folder,
+            clock=self.clock,
+            log=lambda line: _checked(worker, ScanEvent("log", line)),
+            progress=lambda what, done, total: _setup_progress(worker, what, done, total),
+            **extra,
+        )
+        with self._run as run:
+            total = run.total
+            grid = run.session.grid
+            seen = np.zeros((3, grid.size), dtype=np.int32)
+            done = run.done_before
+            yield ScanEvent("log", f"session {run.session.folder}: {total} arm angles", done, total)
+            for ev in run:
+                if isinstance(ev, Skipped):
+                    yield ScanEvent("log", f"arm {ev.angle_deg:.1f}° already measured", done, total)
+                elif isinstance(ev, Moved):
+                    yield ScanEvent(
+                        "moved",
+                        f"arm at {ev.actual_deg:.2f}°",
+                        done,
+                        total,
+                        arm_angle=ev.actual_deg,
+                    )
+                elif isinstance(ev, Captured):
+                    yield ScanEvent("log", f"{len(ev.frames)} raw frames captured", done, total)
+                elif isinstance(ev, Binned):
+                    acc = ev.accumulator  # shared with the scan: read it before the next step
+                    changed = np.flatnonzero(np.any(acc.count != seen, axis=0))
+                    seen = acc.count.copy()
+                    values = acc.mean().reshape(3, -1)[:, changed]
+                    try:
+                        frame = hdr_frame(run.session, ev.index)
+                    except Exception as err:  # a preview: the scan goes on without it
+                        frame = {}
+                        yield ScanEvent("log", f"no HDR preview: {err}", done, total)
+                    yield ScanEvent(
+                        "binned",
+                        f"{ev.samples:,} samples at arm {ev.angle_deg:.1f}°",
+                        done + 1,
+                        total,
+                        arm_angle=ev.angle_deg,
+                        bins=changed,
+                        values=values,
+                        extra=frame,
+                    )
+                elif isinstance(ev, Progress):
+                    done = ev.done
+                    yield ScanEvent("progress", "", done, total, extra={"eta_s": ev.eta_s})
+            session = run.session
+            table = measured_table(session)
+        yield ScanEvent(
+            "finished",
+            f"scan finished: {len(session.finished())} arm angles in {session.folder}",
+            total,
+            total,
+            extra={"session": session.folder, "info": dict(session.info), "measured": table},
+        )
 
 
-def make_source(plan: Plan, *, rig: Any = None, material: str = DEFAULT_MATERIAL, **kw: Any):
-    """The real scan over ``rig`` when core.acquisition.scan is there and usable, else the demo."""
-    try:
-        from . import core_scan_adapter
-    except Exception:  # a broken adapter must not take the page down: fall back, labelled
-        demo_kw = {k: kw[k] for k in ("noise", "pace_s", "seed") if k in kw}
-        return DemoScan(plan, material or DEFAULT_MATERIAL, **demo_kw)
-    return core_scan_adapter.source(plan, rig=rig, material=material, **kw)
+def scan_source(plan: Plan, *, rig: Any = None, material: str | None = None, **kw: Any) -> CoreScan:
+    """The Scan page's source over the real scan procedure.
+
+    Parameters
+    ----------
+    plan : Plan
+    rig : RigLink, str or None, keyword-only
+        The GUI's connected rig (used, not closed), or ``"sim"`` / a rig file to connect
+        for this scan only.
+    material : str, keyword-only
+        The simulated camera's sample.
+    **kw
+        ``session`` (folder), ``resume``, ``clock``, ``plans_folder``, ``calibration``
+        (an accepted ``RigCalibration`` for a new session).
+    """
+    kw.setdefault("session", None)
+    return CoreScan(plan, rig=rig, material=material, **kw)
+
+
+def _checked(worker: Any, event: ScanEvent) -> None:
+    """Report a setup event, then end the setup here if the operator aborted (or wait if paused).
+
+    The setup (calibration, planning) is one plain call, not a generator: its callbacks are
+    where an abort can land before the first arm angle.
+    """
+    worker.report(event)
+    worker.check()
+
+
+def _setup_progress(worker: Any, what: str, done: int, total: int) -> None:
+    """A long setup step's progress: a log line every tenth of it, an abort check each call."""
+    step = max(1, total // 10)
+    if done == total or done % step == 0:
+        worker.report(ScanEvent("log", f"{what}: {done}/{total}"))
+    worker.check()

@@ -10,10 +10,9 @@ import numpy as np
 import pytest
 from PySide6.QtCore import QSettings, QTimer
 
-from app.gui import core_scan_adapter
 from app.gui.main_window import MainWindow
 from app.gui.pages.plan import DENSE, QUICK, method_label
-from app.gui.scan_source import DemoScan
+from app.gui.scan_source import scan_source
 from app.scan_runner import open_scan
 from core import merl, plans
 from core.acquisition.calibration.fits import RigCalibration
@@ -27,6 +26,7 @@ from core.tabulate import tabulate
 from devices.clock import FakeClock
 from devices.config import load_rig
 
+from .demo_scan import DemoScan
 from .sim_plan import tiny_plan
 
 SMALL = Grid(16, 16, 32)
@@ -283,7 +283,7 @@ def test_a_real_scan_through_the_scan_page_fills_bins_and_finishes(
         and "DEMO" not in page.source_label.text()
     )
     folder = tmp_path / "session"
-    src = core_scan_adapter.source(
+    src = scan_source(
         plan_tiny, rig="sim", session=folder, clock=FakeClock(), calibration=nominal_calibration()
     )
     worker = page.start_source(src)
@@ -357,7 +357,7 @@ def test_abort_while_the_scan_plans_its_arm_angles_ends_it_there(
     window.state.set_plan(plan_tiny)
     page = window.show_page("scan")
     folder = tmp_path / "session"
-    src = core_scan_adapter.source(
+    src = scan_source(
         plan_tiny, rig="sim", session=folder, clock=FakeClock(), calibration=nominal_calibration()
     )
     lines = []

@@ -9,9 +9,9 @@ from PySide6.QtCore import QSettings
 from PySide6.QtGui import QImage
 
 from app.cli.main import main as cli_main
-from app.gui import core_scan_adapter
 from app.gui.demo import PAGES, DemoError, demo_plan, run_demo
 from app.gui.main_window import MainWindow
+from app.gui.scan_source import scan_source
 from core import merl
 from core.acquisition.hdr import read_exr
 from core.acquisition.session import Session
@@ -136,7 +136,7 @@ def test_emergency_stop_stops_the_rig_a_scan_connected_itself(qtbot, tmp_path):
         plan = demo_plan()
         w.state.set_plan(plan)
         page = w.show_page("scan")
-        src = core_scan_adapter.source(
+        src = scan_source(
             plan,
             rig="sim",
             session=tmp_path / "s",

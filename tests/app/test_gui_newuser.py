@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.gui import core_scan_adapter
 from app.gui.images import theta_h_ticks
 from app.gui.pages.plan import DENSE, QUICK
 from app.gui.quick_plan import QUICK_GRID
+from app.gui.scan_source import scan_source
 from core.acquisition.session import Session
 from core.materials import corpus as corpora
 from core.materials.models.registry import parse_spec
@@ -119,7 +119,7 @@ def test_a_camera_failing_mid_scan_is_reported_and_the_session_resumes(
 
     monkeypatch.setattr(SimCamera, "capture_bracket", failing)
     folder = tmp_path / "session"
-    src = core_scan_adapter.source(
+    src = scan_source(
         plan, rig="sim", session=folder, clock=FakeClock(), calibration=nominal_calibration()
     )
     worker = page.start_source(src)

@@ -10,7 +10,6 @@ from typing import Any
 import numpy as np
 from PySide6.QtCore import QTimer
 from PySide6.QtWidgets import (
-    QDoubleSpinBox,
     QFormLayout,
     QHBoxLayout,
     QLabel,
@@ -27,7 +26,7 @@ from core.brdf import TabulatedBrdf
 from core.output import preview
 
 from ..images import ImagePane, SlicePane, sphere_rgb8
-from ..scan_source import DEFAULT_MATERIAL, ScanEvent, ScanSource, make_source
+from ..scan_source import DEFAULT_MATERIAL, ScanEvent, ScanSource, scan_source
 from ..state import AppState
 from ..user_folders import stamped_folder
 from ..workers import Worker, WorkerPool
@@ -81,15 +80,10 @@ class ScanPage(Page):
         self.session_dir.setToolTip(
             "a new folder for this scan's session, or an unfinished session to resume"
         )
-        self.noise = QDoubleSpinBox(decimals=3, minimum=0.0, maximum=0.5, value=0.01)
-        self.pace = QDoubleSpinBox(decimals=2, minimum=0.0, maximum=5.0, value=0.15, suffix=" s")
-        self.pace.setToolTip("demo: wall time per simulated arm angle")
         form = QFormLayout()
         form.addRow("Source:", self.source_label)
         form.addRow("Session folder:", self.session_dir)
         form.addRow("Material (simulated camera):", self.material)
-        form.addRow("Noise (demo):", self.noise)
-        form.addRow("Time per angle (demo):", self.pace)
         self.form = form
         self.body.addLayout(form)
 
@@ -160,29 +154,18 @@ class ScanPage(Page):
             self.set_header("Choose a plan on the <b>Plan</b> page first.")
             self.start_button.setEnabled(False)
             return
-        src = make_source(plan, rig=self._rig(), material=self.material.text())
-        for w in (self.noise, self.pace):
-            self.form.setRowVisible(w, src.demo)
-        self.form.setRowVisible(self.session_dir, not src.demo)
+        src = scan_source(plan, rig=self._rig(), material=self.material.text())
         folder = self.session_dir.text().strip()
-        if not src.demo and (not folder or _finished_session(Path(folder))):
+        if not folder or _finished_session(Path(folder)):
             # A finished session would only skip every angle: offer a fresh folder.
             self.session_dir.setText(str(default_session_folder(plan.name)))
-        if src.demo:
-            self.source_label.setText(
-                "<span style='color:#fb3'><b>DEMO</b></span> — the scan procedure "
-                "(core.acquisition.scan) "
-                "is not in this build: bins are filled from the material model via "
-                "core.reconstruction.reconstruct.sample, no camera or motion."
-            )
-        else:
-            cal = self.state.calibration
-            note = (
-                f"; the accepted calibration of rig {cal.rig or '(this rig)'}"
-                if cal is not None
-                else "; no calibration accepted: the scan calibrates first"
-            )
-            self.source_label.setText(src.label + note)
+        cal = self.state.calibration
+        note = (
+            f"; the accepted calibration of rig {cal.rig or '(this rig)'}"
+            if cal is not None
+            else "; no calibration accepted: the scan calibrates first"
+        )
+        self.source_label.setText(src.label + note)
         self.start_button.setEnabled(True)
         if self.values is None:
             self.set_header(f"Plan <b>{plan.name}</b>: press <b>Start</b> to scan.")
@@ -203,12 +186,10 @@ class ScanPage(Page):
         if plan is None or self.running:
             return
         folder = self.session_dir.text().strip()
-        src = make_source(
+        src = scan_source(
             plan,
             rig=self._rig(),
             material=self.material.text().strip() or DEFAULT_MATERIAL,
-            noise=self.noise.value(),
-            pace_s=self.pace.value(),
             session=Path(folder) if folder else None,
             plans_folder=self.state.plan_folder,
             clock=self.state.clock,
@@ -223,10 +204,7 @@ class ScanPage(Page):
         if plan is None or self.running:
             return None
         self.session_dir.setText(str(folder))
-        src = make_source(plan, rig=self._rig(), material=None, session=folder, resume=True, **kw)
-        if src.demo:
-            self.set_header("Resuming needs the scan procedure (core.acquisition.scan).", "error")
-            return None
+        src = scan_source(plan, rig=self._rig(), material=None, session=folder, resume=True, **kw)
         return self.start_source(src)
 
     def _rig(self) -> Any:
@@ -351,7 +329,7 @@ class ScanPage(Page):
     def _kept_session(self) -> Path | None:
         """The session folder the current real scan records into, once it exists."""
         src = self.scan_source
-        folder = getattr(src, "session", None) if src is not None and not src.demo else None
+        folder = src.session if src is not None else None
         if folder is None or not (Path(folder) / "session.json").is_file():
             return None
         return Path(folder)
@@ -366,8 +344,7 @@ class ScanPage(Page):
         if self.measured is not None:
             self.state.set_measured(self.measured)
         elif self.values is not None and self.filled:
-            name = self.material.text() if self.scan_source and self.scan_source.demo else "scan"
-            self.state.set_measured(TabulatedBrdf(self.values.copy(), name=name))
+            self.state.set_measured(TabulatedBrdf(self.values.copy(), name="scan"))
         if aborted:
             self._log("scan aborted")
             kept = self._kept_session()
