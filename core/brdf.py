@@ -56,7 +56,7 @@ class TabulatedBrdf:
         return np.all(np.isfinite(self.values), axis=0)
 
     def eval(self, wi: np.ndarray, wo: np.ndarray) -> np.ndarray:
-        """Nearest-bin lookup exactly as MERL's reference reader does it.
+        """Nearest-bin lookup exactly as MERL's reference reader does it (``Grid.lookup_index``).
 
         Parameters
         ----------
@@ -68,8 +68,7 @@ class TabulatedBrdf:
         ndarray, shape (N, 3)
             BRDF in 1/sr; NaN where the bin is unmeasured.
         """
-        theta_h, _, theta_d, phi_d = half_diff(wi, wo)
-        flat = self.grid.flat_index(*self.grid.index(theta_h, theta_d, phi_d))
+        flat = self.grid.lookup_index(wi, wo)
         return self.values.reshape(3, -1)[:, flat].T
 
     def eval_trilinear(self, wi: np.ndarray, wo: np.ndarray) -> np.ndarray:

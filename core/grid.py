@@ -19,6 +19,12 @@ matters (REFERENCE.md: ~27 % RMS on gold-paint). brdflab tabulates at the
 ``φd = k/n_pd · π`` — the positions at which the MERL fitting code placed the
 stored values. ``TABULATION = "lower-edge"`` names it wherever it is used;
 ``centres()`` gives the bin centres for validity and binning geometry.
+
+Lookups
+-------
+``lookup_index(wi, wo)`` finds the bin of direction pairs as ``BRDFRead.cpp`` does, also at
+exact bin edges: numpy's trigonometry for the bulk, the C library's for the few pairs within
+rounding of an edge.
 """
 
 from __future__ import annotations
@@ -28,12 +34,16 @@ from functools import cached_property
 
 import numpy as np
 
+from .coords import half_diff
 from .errors import ConfigError
 
 HALF_PI = np.pi / 2
 #: Largest bin count per axis (also the bound ``core.merl`` accepts in a file header).
 MAX_BINS = 4096
 TABULATION = "lower-edge"
+#: How close (in bins) an index argument must come to a bin edge for :meth:`Grid.lookup_index`
+#: to convert the pair again with the C library's trigonometry.
+EDGE_TOLERANCE = 1e-9
 
 
 @dataclass(frozen=True)
@@ -72,22 +82,73 @@ class Grid:
 
     def theta_h_index(self, theta_h: np.ndarray) -> np.ndarray:
         """θh (radians) → bin index, non-linear as in the reference reader."""
-        theta_h = np.asarray(theta_h, dtype=np.float64)
-        with np.errstate(invalid="ignore"):
-            t = np.sqrt(np.maximum(theta_h, 0.0) / HALF_PI * self.n_th * self.n_th)
-        return _clamped_floor(t, self.n_th)
+        return _clamped_floor(self._theta_h_arg(theta_h), self.n_th)
 
     def theta_d_index(self, theta_d: np.ndarray) -> np.ndarray:
         """θd (radians) → bin index."""
-        return _clamped_floor(
-            np.asarray(theta_d, dtype=np.float64) / HALF_PI * self.n_td, self.n_td
-        )
+        return _clamped_floor(self._theta_d_arg(theta_d), self.n_td)
 
     def phi_d_index(self, phi_d: np.ndarray) -> np.ndarray:
         """φd (radians, any sign in [-π, π]) → bin index, folded by reciprocity."""
+        return _clamped_floor(self._phi_d_arg(phi_d), self.n_pd)
+
+    # The index functions' arguments before the floor, in the reference reader's arithmetic.
+
+    def _theta_h_arg(self, theta_h: np.ndarray) -> np.ndarray:
+        theta_h = np.asarray(theta_h, dtype=np.float64)
+        with np.errstate(invalid="ignore"):
+            return np.sqrt(np.maximum(theta_h, 0.0) / HALF_PI * self.n_th * self.n_th)
+
+    def _theta_d_arg(self, theta_d: np.ndarray) -> np.ndarray:
+        return np.asarray(theta_d, dtype=np.float64) / HALF_PI * self.n_td
+
+    def _phi_d_arg(self, phi_d: np.ndarray) -> np.ndarray:
         phi_d = np.asarray(phi_d, dtype=np.float64)
         phi_d = np.where(phi_d < 0.0, phi_d + np.pi, phi_d)
-        return _clamped_floor(phi_d / np.pi * self.n_pd, self.n_pd)
+        return phi_d / np.pi * self.n_pd
+
+    def lookup_index(self, wi: np.ndarray, wo: np.ndarray) -> np.ndarray:
+        """Flat bin index (within a channel) of direction pairs, as MERL's reference reader finds.
+
+        :func:`core.coords.half_diff` with numpy's trigonometry, which may differ from the C
+        library's by an ulp; where that could matter — an index argument within ``EDGE_TOLERANCE``
+        (plus a margin that grows as θd → 0, where φd is ill-conditioned) of a bin edge — the
+        pair is converted again with the C library's functions (``half_diff(..., libm=True)``).
+        So the bins are those of ``BRDFRead.cpp`` compiled against the same C library, also on
+        structured sets (in-plane and mirror pairs, whole-degree angles) whose angles fall on
+        bin edges.
+
+        Parameters
+        ----------
+        wi, wo : ndarray, shape (N, 3) or (3,)
+            Unit directions in the local frame (z = normal).
+
+        Returns
+        -------
+        ndarray, shape (N,), intp
+        """
+        wi = np.atleast_2d(np.asarray(wi, dtype=np.float64))
+        wo = np.atleast_2d(np.asarray(wo, dtype=np.float64))
+        th, _, td, pd = half_diff(wi, wo)
+        args = self._theta_h_arg(th), self._theta_d_arg(td), self._phi_d_arg(pd)
+        flat = self.flat_index(
+            *(_clamped_floor(a, n) for a, n in zip(args, self.shape, strict=True))
+        )
+        # An ulp of φh or θh moves the difference vector by ~1e-16, so θd and φd by ~1e-16/sin θd
+        # radians; EDGE_TOLERANCE and 1e-11·n/sin θd (bins) leave a margin of about 10⁴.
+        with np.errstate(divide="ignore", invalid="ignore"):
+            margin = EDGE_TOLERANCE + 1e-11 * max(self.n_td, self.n_pd) / np.abs(np.sin(td))
+        # θh and θd cannot round past the ends of their range (acos ≥ 0; the index clamps at the
+        # top), φd can: −0 folds to π, the last bin.
+        near = (
+            _near_edge(args[0], EDGE_TOLERANCE, self.n_th)
+            | _near_edge(args[1], margin, self.n_td)
+            | _near_edge(args[2], margin)
+        )
+        if near.any():
+            th, _, td, pd = half_diff(wi[near], wo[near], libm=True)
+            flat[near] = self.flat_index(*self.index(th, td, pd))
+        return flat
 
     def flat_index(self, i_th: np.ndarray, i_td: np.ndarray, i_pd: np.ndarray) -> np.ndarray:
         """Index within one channel block: ``i_pd + n_pd·(i_td + n_td·i_th)``."""
@@ -153,6 +214,17 @@ class Grid:
 
 
 MERL_GRID = Grid(90, 90, 180)
+
+
+def _near_edge(t: np.ndarray, tol: np.ndarray | float, interior: int | None = None) -> np.ndarray:
+    """Where ``t`` lies within ``tol`` of an integer (NaN: nowhere); with ``interior = n``, of
+    an integer in 1..n−1 only."""
+    with np.errstate(invalid="ignore"):
+        k = np.round(t)
+        near = np.abs(t - k) <= tol
+        if interior is not None:
+            near &= (k >= 1) & (k <= interior - 1)
+    return near
 
 
 def _clamped_floor(t: np.ndarray, n: int) -> np.ndarray:

@@ -3,10 +3,15 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from core.brdf import TabulatedBrdf
 from core.coords import from_half_diff
+from core.grid import MERL_GRID
+from core.models.registry import make
 from core.tabulate import tabulate
+
+from .lookup_sets import assert_reads_the_readers_bins
 
 
 def test_trilinear_hits_table_values_at_tabulation_positions(small_grid, rng):
@@ -61,3 +66,13 @@ def test_nearest_eval_of_tabulated_function_at_positions(small_grid):
     np.testing.assert_array_equal(b.eval(wi, wo)[:, 0], b.values[0, i, j, k])
     assert np.isnan(b.values[:, ~small_grid.valid]).all()
     assert b.meta["tabulation"] == "lower-edge"
+
+
+@pytest.fixture(scope="module")
+def sharp_ggx():
+    """An analytic material with a sharp specular peak, on MERL's grid."""
+    return tabulate(make("ggx", roughness=0.05).eval, MERL_GRID, name="ggx-0.05")
+
+
+def test_eval_reads_the_reference_readers_bin_on_structured_sets(sharp_ggx):
+    assert_reads_the_readers_bins(sharp_ggx, seed=5)

@@ -8,7 +8,8 @@ import pytest
 from core.coords import cosines, from_half_diff, half_diff
 from core.grid import MERL_GRID
 
-from .reference_reader import lookup_index, std_coords_to_half_diff_coords
+from . import reference_reader as ref
+from .lookup_sets import SETS, angle_sets, numpy_vectors, reader_indices, reader_vectors
 
 
 def random_hemisphere(rng, n):
@@ -19,17 +20,42 @@ def random_hemisphere(rng, n):
 
 def test_half_diff_matches_reference_reader(rng):
     wi, wo = random_hemisphere(rng, 500), random_hemisphere(rng, 500)
-    got = np.stack(half_diff(wi, wo), axis=1)
-    want = np.array([std_coords_to_half_diff_coords(a, b) for a, b in zip(wi, wo, strict=True)])
-    np.testing.assert_allclose(got, want, atol=1e-12)
+    want = np.array(
+        [ref.half_diff_of_vectors(list(a), list(b)) for a, b in zip(wi, wo, strict=True)]
+    )
+    np.testing.assert_allclose(np.stack(half_diff(wi, wo), axis=1), want, atol=1e-12)
+    # With the C library's trigonometry the arithmetic is the reader's, bit for bit.
+    assert np.array_equal(np.stack(half_diff(wi, wo, libm=True), axis=1), want)
+
+
+@pytest.mark.parametrize("name", SETS)
+def test_half_diff_of_the_readers_vectors_is_the_reader_from_angles(name):
+    """The reader takes angles; core takes the vectors it builds from them. Both paths agree
+    bit for bit: the half vector is their sum as given, not a sum of normalised copies."""
+    angles = angle_sets(np.random.default_rng(7), 1500)[name]
+    wi, wo = reader_vectors(angles)
+    want = np.array([ref.std_coords_to_half_diff_coords(*a) for a in angles])
+    assert np.array_equal(np.stack(half_diff(wi, wo, libm=True), axis=1), want)
 
 
 def test_bin_index_matches_reference_reader(rng):
     wi, wo = random_hemisphere(rng, 2000), random_hemisphere(rng, 2000)
     th, _, td, pd = half_diff(wi, wo)
-    got = MERL_GRID.flat_index(*MERL_GRID.index(th, td, pd))
-    want = [lookup_index(a, b) for a, b in zip(wi, wo, strict=True)]
-    assert np.array_equal(got, want)
+    want = [ref.lookup_index(a, b) for a, b in zip(wi, wo, strict=True)]
+    assert np.array_equal(MERL_GRID.flat_index(*MERL_GRID.index(th, td, pd)), want)
+    assert np.array_equal(MERL_GRID.lookup_index(wi, wo), want)
+
+
+@pytest.mark.parametrize("name", SETS)
+def test_lookup_index_is_the_readers_on_structured_sets(name):
+    """In-plane pairs (φd on the 0/179 edge), mirror pairs (θh = 0) and whole-degree angles sit
+    on bin edges, where any rounding unlike the reader's reads the neighbouring bin."""
+    angles = angle_sets(np.random.default_rng(11), 3000)[name]
+    want = reader_indices(angles)
+    assert np.array_equal(MERL_GRID.lookup_index(*reader_vectors(angles)), want)
+    # Vectors a caller builds with numpy: the same wherever numpy's sin/cos round as libm's.
+    got = MERL_GRID.lookup_index(*numpy_vectors(angles))
+    assert np.mean(got != want) <= 0.001
 
 
 def test_round_trip_angles(rng):
@@ -87,7 +113,12 @@ def test_specular_configuration():
     assert td[0] == pytest.approx(theta)
 
 
-def test_accepts_single_vectors_and_unnormalised():
+def test_accepts_single_vectors_and_unnormalised(rng):
     th, _ph, td, _pd = half_diff([0.0, 0.0, 2.0], [0.0, 0.0, 5.0])
     assert th.shape == (1,)
     assert th[0] == pytest.approx(0.0) and td[0] == pytest.approx(0.0)
+    # Directions far from unit length are normalised first, so the half vector still bisects.
+    wi, wo = random_hemisphere(rng, 200), random_hemisphere(rng, 200)
+    scaled = half_diff(2.0 * wi, rng.uniform(0.1, 5.0, (200, 1)) * wo)
+    for a, b in zip(scaled, half_diff(wi, wo), strict=True):
+        np.testing.assert_allclose(a, b, atol=1e-12)

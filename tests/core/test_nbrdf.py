@@ -14,6 +14,8 @@ from core.coords import from_half_diff, half_diff
 from core.errors import ConfigError, FormatError
 from core.grid import MERL_GRID, Grid
 
+from .lookup_sets import assert_reads_the_readers_bins
+
 PAPER = ("dark-red-paint", "gold-paint", "alum-bronze", "specular-orange-phenolic")
 
 
@@ -236,3 +238,15 @@ def test_full_resolution_matches_independent_evaluation(nbrdf_zip, gold):
     want = mlp_reference(nbrdf_zip, "merl_nbrdf/gold-paint.h5", nbrdf.encode(th[m], td[m], pd[m]))
     np.testing.assert_allclose(b.values[:, m].T, want, rtol=5e-5, atol=1e-7)
     assert np.isnan(b.values[:, ~m]).all() and m.sum() > 1_000_000
+
+
+@pytest.fixture(scope="module")
+def gold_table(gold):
+    return nbrdf.decode(gold)
+
+
+@pytest.mark.shared_data
+def test_decoded_material_reads_the_reference_readers_bin_on_structured_sets(gold_table):
+    """gold-paint decoded at full resolution: eval reads BRDFRead.cpp's bin on random pairs,
+    in-plane pairs, mirror pairs and whole-degree angles (its peak makes neighbours differ)."""
+    assert_reads_the_readers_bins(gold_table, seed=9)
