@@ -20,6 +20,14 @@ matters (REFERENCE.md: ~27 % RMS on gold-paint). brdflab tabulates at the
 stored values. ``TABULATION = "lower-edge"`` names it wherever it is used;
 ``centres()`` gives the bin centres for validity and binning geometry.
 
+Validity
+--------
+``valid`` is judged at bin centres (the bins metrics, corpora and reconstructions use);
+``reachable`` holds every bin with any point where both directions are above the horizon —
+the bins a lookup of a valid direction pair can land in. ``tabulation_points()`` is where a
+table takes each reachable bin's value: the lower edge where that is valid, else a valid point
+inside the bin (2,612 of MERL's bins, all near grazing).
+
 Lookups
 -------
 ``lookup_index(wi, wo)`` finds the bin of direction pairs as ``BRDFRead.cpp`` does, also at
@@ -29,12 +37,13 @@ rounding of an edge.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
 
-from .coords import half_diff
+from .coords import cosines, from_half_diff, half_diff
 from .errors import ConfigError
 
 HALF_PI = np.pi / 2
@@ -209,11 +218,101 @@ class Grid:
         mask.setflags(write=False)
         return mask
 
+    @property
+    def reachable(self) -> np.ndarray:
+        """Bool mask, shape ``self.shape``: bins that hold *any* point with both directions above
+        the horizon — the bins a lookup of a valid direction pair can land in.
+
+        Both cosines are positive where ``cos θd cos θh > |sin θd cos φd sin θh|``, easiest at
+        the lowest θh and θd of a bin and at the φd nearest π/2, so a bin holds a valid point
+        when that corner does (the upper φd edge of a bin below π/2 as a limit from inside).
+        A superset of :attr:`valid` (centres) and of the bins valid at their lower edges.
+        """
+        return _tabulation_points(self)[1]
+
+    def tabulation_points(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """3-D arrays (θh, θd, φd) of shape ``self.shape``: where a table takes each bin's value.
+
+        The **lower edge** (:meth:`positions`) where both directions are above the horizon
+        there; in the other :attr:`reachable` bins a valid point inside the bin instead — the
+        centre where that is valid, else the middle of the valid part of the segment from the
+        bin's most valid corner (lowest θh and θd, φd nearest π/2) to its centre. Unreachable
+        bins get their lower edge (a table leaves them unmeasured). Read-only arrays.
+        """
+        return _tabulation_points(self)[0]
+
     def __str__(self) -> str:
         return f"{self.n_th}x{self.n_td}x{self.n_pd}"
 
 
 MERL_GRID = Grid(90, 90, 180)
+
+
+def _both_up(theta_h: np.ndarray, theta_d: np.ndarray, phi_d: np.ndarray) -> np.ndarray:
+    """Both directions strictly above the horizon, judged on the vectors ``from_half_diff`` makes
+    (what a material's ``eval`` tests): the cosine formula, and the vectors where it is close."""
+    ci, co = (np.ravel(c) for c in cosines(theta_h, theta_d, phi_d))
+    up = (ci > 0) & (co > 0)
+    close = np.flatnonzero(np.minimum(np.abs(ci), np.abs(co)) < 1e-9)
+    if close.size:
+        th, td, pd = (np.ravel(a)[close] for a in np.broadcast_arrays(theta_h, theta_d, phi_d))
+        wi, wo = from_half_diff(th, td, pd)
+        up[close] = (wi[:, 2] > 0) & (wo[:, 2] > 0)
+    return up
+
+
+@functools.lru_cache(maxsize=4)
+def _tabulation_points(
+    grid: Grid,
+) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], np.ndarray]:
+    """:meth:`Grid.tabulation_points` and :attr:`Grid.reachable` (read-only, shared by equal
+    grids)."""
+
+    # 1-D axes shaped to broadcast over the grid: (n_th, 1, 1), (1, n_td, 1), (1, 1, n_pd).
+    def axes(th, td, pd):
+        return th[:, None, None], td[None, :, None], pd[None, None, :]
+
+    lower = axes(*grid.positions())
+    at_edge = _both_up(*lower)
+    # The corner where the cosines are largest; the bin holds a valid point iff it is valid
+    # there (strictly, so that points just inside it are valid too).
+    pd_best = np.clip(HALF_PI, grid.phi_d_edges()[:-1], grid.phi_d_edges()[1:])
+    best = axes(grid.positions()[0], grid.positions()[1], pd_best)
+    reach = at_edge | _both_up(*best)
+    todo = np.flatnonzero(reach & ~at_edge)
+
+    def at(points):
+        return np.stack([np.broadcast_to(a, grid.shape).ravel()[todo] for a in points])
+
+    corner, centre = at(best), at(axes(*grid.centres()))
+
+    def along(t: np.ndarray) -> np.ndarray:
+        return corner + t * (centre - corner)
+
+    # Validity along the segment is an interval [0, t*): the cosines only fall from the corner
+    # towards the centre. Bisect for t*, then take its middle (t = 1 where the centre is valid).
+    lo, hi = np.zeros(todo.size), np.ones(todo.size)
+    centre_ok = _both_up(*centre)
+    for _ in range(60):
+        mid = (lo + hi) / 2
+        ok = _both_up(*along(mid))
+        lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
+    t = np.where(centre_ok, 1.0, lo / 2)
+    flat = np.arange(grid.size)[todo]
+    for _ in range(60):  # within rounding of the boundary or of the bin's own edge: go closer
+        p = along(t)
+        good = _both_up(*p) & (grid.flat_index(*grid.index(*p)) == flat)
+        if good.all():
+            break
+        t = np.where(good, t, t / 2)
+    points = [np.broadcast_to(a, grid.shape).flatten() for a in lower]
+    for axis in range(3):
+        points[axis][todo[good]] = p[axis][good]
+    reach[todo[~good]] = False  # a sliver thinner than rounding: no point of it can be named
+    shaped = tuple(a.reshape(grid.shape) for a in points)
+    for a in (*shaped, reach):
+        a.setflags(write=False)
+    return shaped, reach.reshape(grid.shape)
 
 
 def _near_edge(t: np.ndarray, tol: np.ndarray | float, interior: int | None = None) -> np.ndarray:

@@ -4,8 +4,9 @@ Each network is a small MLP fitted to one MERL material:
 Dense 6→21 (ReLU), Dense 21→21 (ReLU), Dense 21→3 (linear), then ``exp(x) − 1``. Its input is
 the half vector and the difference vector in Cartesian form with φh = 0,
 ``(sin θh, 0, cos θh, sin θd cos φd, sin θd sin φd, cos θd)``; its output is the RGB BRDF in
-1/sr. It was trained only where both directions are above the horizon, so bins outside
-``grid.valid`` are left unmeasured (NaN) and small negative outputs are clamped to 0.
+1/sr. It was trained only where both directions are above the horizon, so bins that hold no such
+point (outside ``grid.reachable``) are left unmeasured (NaN) and small negative outputs are
+clamped to 0.
 
 Tabulation convention
 ---------------------
@@ -13,7 +14,10 @@ Tabulation convention
 (``core.grid.Grid.positions``: θh = (i/n_th)²·π/2, θd = j/n_td·π/2, φd = k/n_pd·π), the
 positions at which the fitting code's interpolation placed the MERL values; on the MERL grid
 this gives back the table the network was fitted to. Bin centres would change gold-paint by
-~27 % relative RMS. The tables carry ``meta["tabulation"] = "lower-edge"``.
+~27 % relative RMS. A bin whose lower edge is below the horizon but that holds valid points
+elsewhere (2,612 of MERL's bins, near grazing) is evaluated at a valid point inside it
+(``Grid.tabulation_points``), so that every direction pair above the horizon reads a value.
+The tables carry ``meta["tabulation"] = "lower-edge"``.
 
 Files are read either from the zip the networks are published in
 (``merl_nbrdf/<material>.h5`` beside the ``.json`` architecture, read in memory) or from a
@@ -298,7 +302,7 @@ def decode(
     Returns
     -------
     TabulatedBrdf
-        float64 values (3, n_th, n_td, n_pd) in 1/sr, NaN outside ``grid.valid``;
+        float64 values (3, n_th, n_td, n_pd) in 1/sr, NaN outside ``grid.reachable``;
         ``meta`` records the source, model and ``"tabulation": "lower-edge"``.
     """
     values = decode_values(network, grid, dtype=dtype, out=np.empty((3, *grid.shape)))
@@ -330,12 +334,12 @@ def decode_values(
     out : ndarray, shape (3, n_th, n_td, n_pd), keyword-only
         Written in place when given (any float dtype, C-contiguous); else a new ``dtype`` array.
     invalid : float, keyword-only
-        Value of bins outside ``grid.valid`` (NaN, or 0 for corpora).
+        Value of bins outside ``grid.reachable`` (NaN, or 0 for corpora).
 
     Returns
     -------
     ndarray, shape (3, n_th, n_td, n_pd)
-        ``out``, BRDF in 1/sr at the lower-edge positions.
+        ``out``, BRDF in 1/sr at the grid's tabulation points (lower edges where valid).
 
     Raises
     ------
@@ -366,12 +370,20 @@ def decode_values(
         np.add(pre_d[None, :, :], pre_h[i0:i1, None, :], out=h)
         np.maximum(h, 0, out=h)
         y = _tail(h.reshape(-1, h.shape[-1]), k2, b2, k3, b3)
-        ok &= bool(np.isfinite(y[grid.valid[i0:i1].ravel()]).all())
+        ok &= bool(np.isfinite(y[grid.reachable[i0:i1].ravel()]).all())
         out[:, i0:i1] = y.T.reshape(3, i1 - i0, grid.n_td, grid.n_pd)
+    # The few bins whose lower edge is below the horizon but that hold valid points elsewhere:
+    # at a valid point inside (Grid.tabulation_points), where the network was trained.
+    pth, ptd, ppd = grid.tabulation_points()
+    moved = (pth != th[:, None, None]) | (ptd != td[None, :, None]) | (ppd != pd[None, None, :])
+    if moved.any():
+        y = evaluate(network, pth[moved], ptd[moved], ppd[moved], dtype=dtype)
+        ok &= bool(np.isfinite(y).all())
+        out[:, moved] = y.T
     if not ok:
         where = network.source or network.name
         raise FormatError(f"{where}: the network produces NaN or infinite values")
-    out[:, ~grid.valid] = invalid
+    out[:, ~grid.reachable] = invalid
     return out
 
 

@@ -22,7 +22,12 @@ def tabulate(
     invalid: float = np.nan,
     meta: dict | None = None,
 ) -> TabulatedBrdf:
-    """Tabulate ``fn(wi, wo) -> (N, 3)`` at the grid's lower-edge positions.
+    """Tabulate ``fn(wi, wo) -> (N, 3)`` at the grid's tabulation points.
+
+    Each bin's value is taken at its lower edge (``core.grid``) where both directions are above
+    the horizon there, else at a valid point inside the bin (``Grid.tabulation_points``), so
+    that every bin a valid direction pair can reach (``Grid.reachable``) holds the material's
+    value there.
 
     Parameters
     ----------
@@ -32,7 +37,7 @@ def tabulate(
     grid : Grid
     name : str, keyword-only
     invalid : float, keyword-only
-        Value of bins that are not physically valid (``grid.valid`` false):
+        Value of bins that hold no physically valid point (``grid.reachable`` false):
         NaN (unmeasured, the default) or 0.
     meta : dict, keyword-only
 
@@ -41,15 +46,14 @@ def tabulate(
     TabulatedBrdf
         Values (3, n_th, n_td, n_pd).
     """
-    th, td, pd = grid.positions()
+    th, td, pd = (a.ravel() for a in grid.tabulation_points())
     flat = np.empty((3, grid.size))
-    valid = grid.valid.ravel()
-    idx = np.flatnonzero(valid)
-    i_th, i_td, i_pd = grid.unravel(idx)
+    reach = grid.reachable.ravel()
+    idx = np.flatnonzero(reach)
     for start in range(0, idx.size, CHUNK):
-        sl = slice(start, start + CHUNK)
-        wi, wo = from_half_diff(th[i_th[sl]], td[i_td[sl]], pd[i_pd[sl]])
-        flat[:, idx[sl]] = np.asarray(fn(wi, wo), dtype=np.float64).T
-    flat[:, ~valid] = invalid
+        sl = idx[start : start + CHUNK]
+        wi, wo = from_half_diff(th[sl], td[sl], pd[sl])
+        flat[:, sl] = np.asarray(fn(wi, wo), dtype=np.float64).T
+    flat[:, ~reach] = invalid
     meta = {"tabulation": TABULATION, **(meta or {})}
     return TabulatedBrdf(flat.reshape(3, *grid.shape), name=name, meta=meta)

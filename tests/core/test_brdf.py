@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from core import merl
 from core.brdf import TabulatedBrdf
 from core.coords import from_half_diff
 from core.grid import MERL_GRID
@@ -64,7 +65,8 @@ def test_nearest_eval_of_tabulated_function_at_positions(small_grid):
     i, j, k = i[keep], j[keep], k[keep]
     wi, wo = from_half_diff(th[i] + 1e-9, td[j] + 1e-9, pd[k] + 1e-9)
     np.testing.assert_array_equal(b.eval(wi, wo)[:, 0], b.values[0, i, j, k])
-    assert np.isnan(b.values[:, ~small_grid.valid]).all()
+    assert np.isnan(b.values[:, ~small_grid.reachable]).all()
+    assert np.isfinite(b.values[:, small_grid.reachable]).all()
     assert b.meta["tabulation"] == "lower-edge"
 
 
@@ -76,3 +78,23 @@ def sharp_ggx():
 
 def test_eval_reads_the_reference_readers_bin_on_structured_sets(sharp_ggx):
     assert_reads_the_readers_bins(sharp_ggx, seed=5)
+
+
+def test_synthesised_lambertian_reads_albedo_over_pi_at_every_valid_pair(tmp_path, rng):
+    """What `brdflab synth lambert` writes: every bin a valid pair reaches holds albedo/π."""
+    albedo = 0.5
+    merl.save(tabulate(make("lambert", albedo=albedo).eval, MERL_GRID), tmp_path / "l.binary")
+    table = merl.load(tmp_path / "l.binary")
+    n = 500_000
+    wi, wo = rng.normal(size=(2, n, 3))
+    wi[:, 2], wo[:, 2] = np.abs(wi[:, 2]), np.abs(wo[:, 2])
+    wi /= np.linalg.norm(wi, axis=1, keepdims=True)
+    wo /= np.linalg.norm(wo, axis=1, keepdims=True)
+    got = table.eval(wi, wo)
+    assert np.mean(np.isnan(got).any(axis=1)) <= 1e-4
+    ok = np.isfinite(got).all(axis=1)
+    assert (got[ok] == albedo / np.pi).all()
+    # No bin holds 0 (valid at its centre, tabulated at a lower edge below the horizon).
+    finite = table.values[np.isfinite(table.values)]
+    assert (finite == albedo / np.pi).all()
+    assert np.array_equal(table.measured(), MERL_GRID.reachable)

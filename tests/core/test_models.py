@@ -286,15 +286,16 @@ def test_mixture_is_the_weighted_sum(rng):
 
 
 @pytest.mark.parametrize("key", ["ggx-gold", "lafortune-retro", "mixture"])
-def test_tabulation_is_nan_exactly_at_invalid_bins_and_matches_eval(key, small_grid):
+def test_tabulation_is_nan_exactly_at_unreachable_bins_and_matches_eval(key, small_grid):
     m = MATERIALS[key]
     table = tabulate(m.eval, small_grid)
-    assert np.array_equal(np.isnan(table.values).any(axis=0), ~small_grid.valid)
-    assert np.array_equal(np.isnan(table.values).all(axis=0), ~small_grid.valid)
-    th, td, pd = small_grid.mesh()
-    valid = small_grid.valid
-    wi, wo = from_half_diff(th[valid], td[valid], pd[valid])
-    np.testing.assert_allclose(table.values[:, valid].T, m.eval(wi, wo), rtol=1e-12)
+    reach = small_grid.reachable
+    assert np.array_equal(np.isnan(table.values).any(axis=0), ~reach)
+    assert np.array_equal(np.isnan(table.values).all(axis=0), ~reach)
+    th, td, pd = small_grid.tabulation_points()
+    wi, wo = from_half_diff(th[reach], td[reach], pd[reach])
+    assert ((wi[:, 2] > 0) & (wo[:, 2] > 0)).all()  # never a value from below the horizon
+    np.testing.assert_allclose(table.values[:, reach].T, m.eval(wi, wo), rtol=1e-12)
 
 
 # -- registry ----------------------------------------------------------------------------------

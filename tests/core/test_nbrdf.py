@@ -177,7 +177,12 @@ def test_small_grid_equals_full_grid_where_positions_coincide(gold):
     coarse_grid = Grid(9, 9, 18)  # positions are every 10th of MERL's
     coarse = nbrdf.decode(gold, coarse_grid).values
     sub = full[:, ::10, ::10, ::10]
-    both = np.isfinite(coarse) & np.isfinite(sub)
+    # Bins whose lower edge is below the horizon take their value elsewhere in the bin, which
+    # differs between the grids.
+    th, td, pd = coarse_grid.tabulation_points()
+    lo = coarse_grid.mesh()
+    at_edge = (th == lo[0]) & (td == lo[1]) & (pd == lo[2])
+    both = np.isfinite(coarse) & np.isfinite(sub) & at_edge
     assert both[0].sum() > 0.6 * coarse_grid.size
     np.testing.assert_allclose(coarse[both], sub[both], rtol=1e-5)
 
@@ -185,7 +190,7 @@ def test_small_grid_equals_full_grid_where_positions_coincide(gold):
 def test_valid_bins_finite_non_negative_and_invalid_nan(nbrdf_zip, small_grid):
     for net in nbrdf.iter_networks(nbrdf_zip, ["chrome", "white-diffuse-bball", "black-fabric"]):
         v = nbrdf.decode(net, small_grid).values
-        valid = small_grid.valid
+        valid = small_grid.reachable
         assert np.isfinite(v[:, valid]).all()
         assert (v[:, valid] >= 0).all()
         assert np.isnan(v[:, ~valid]).all()
@@ -200,7 +205,7 @@ def test_float64_arithmetic_agrees_with_float32(gold, small_grid):
 def test_decode_values_writes_into_a_given_array_with_zero_invalid(gold, small_grid):
     out = np.full((3, *small_grid.shape), -7.0, dtype=np.float32)
     got = nbrdf.decode_values(gold, small_grid, out=out, invalid=0.0)
-    assert got is out and (out[:, ~small_grid.valid] == 0).all() and (out >= 0).all()
+    assert got is out and (out[:, ~small_grid.reachable] == 0).all() and (out >= 0).all()
     with pytest.raises(ValueError, match="C-contiguous"):
         nbrdf.decode_values(gold, small_grid, out=np.empty((3, 4, 4, 4)))
 
@@ -233,8 +238,8 @@ def test_physically_sensible_materials(nbrdf_zip, small_grid):
 @pytest.mark.slow
 def test_full_resolution_matches_independent_evaluation(nbrdf_zip, gold):
     b = nbrdf.decode(gold)
-    th, td, pd = MERL_GRID.mesh()
-    m = MERL_GRID.valid
+    th, td, pd = MERL_GRID.tabulation_points()
+    m = MERL_GRID.reachable
     want = mlp_reference(nbrdf_zip, "merl_nbrdf/gold-paint.h5", nbrdf.encode(th[m], td[m], pd[m]))
     np.testing.assert_allclose(b.values[:, m].T, want, rtol=5e-5, atol=1e-7)
     assert np.isnan(b.values[:, ~m]).all() and m.sum() > 1_000_000
@@ -250,3 +255,14 @@ def test_decoded_material_reads_the_reference_readers_bin_on_structured_sets(gol
     """gold-paint decoded at full resolution: eval reads BRDFRead.cpp's bin on random pairs,
     in-plane pairs, mirror pairs and whole-degree angles (its peak makes neighbours differ)."""
     assert_reads_the_readers_bins(gold_table, seed=9)
+
+
+@pytest.mark.shared_data
+def test_every_bin_a_valid_pair_reaches_holds_a_value(gold, gold_table):
+    assert np.array_equal(gold_table.measured(), MERL_GRID.reachable)
+    # Lower edges where valid; the others at a valid point inside the bin.
+    points, lower = MERL_GRID.tabulation_points(), MERL_GRID.mesh()
+    moved = np.any([a != b for a, b in zip(points, lower, strict=True)], axis=0)
+    assert moved.sum() == 2612 and not (moved & ~MERL_GRID.reachable).any()
+    th, td, pd = (a[moved] for a in points)
+    np.testing.assert_allclose(gold_table.values[:, moved].T, nbrdf.evaluate(gold, th, td, pd))
