@@ -98,7 +98,9 @@ def test_nbrdf_corpus_values_equal_decode(nbrdf_corpus, nbrdf_zip):
         assert (row[:, ~grid.valid] == 0).all()
         b = c.brdf(name)
         assert b.values.dtype == np.float64 and b.name == name
-        np.testing.assert_array_equal(b.values, want)  # float32 arithmetic, exactly the same
+        # float32 arithmetic, exactly the same; a corpus keeps the bins valid at their centres
+        # (the decode also fills the few others a valid direction pair reaches).
+        np.testing.assert_array_equal(b.values, np.where(grid.valid, want, np.nan))
         assert b.meta["tabulation"] == "lower-edge"
 
 
