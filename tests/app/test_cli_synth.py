@@ -9,7 +9,6 @@ import pytest
 
 from app.cli.main import main
 from core import merl
-from core.coords import cosines
 from core.grid import MERL_GRID
 from core.models.registry import MODELS
 
@@ -26,9 +25,10 @@ def test_synth_lambert_writes_albedo_over_pi(tmp_path, capsys):
     assert rc == 0
     brdf = merl.load(out)
     assert brdf.grid.shape == (16, 16, 32)
-    valid = brdf.grid.valid
-    np.testing.assert_allclose(brdf.values[:, valid], 0.5 / np.pi, rtol=1e-12)
-    assert np.isnan(brdf.values[:, ~valid]).all()
+    # Every bin a direction pair above the horizon reaches holds ρ/π; the others are missing.
+    reach = brdf.grid.reachable
+    np.testing.assert_allclose(brdf.values[:, reach], 0.5 / np.pi, rtol=1e-12)
+    assert np.isnan(brdf.values[:, ~reach]).all()
     assert str(out) in capsys.readouterr().out
 
 
@@ -66,7 +66,7 @@ def test_synth_mixture_from_the_command_line(tmp_path):
     out = tmp_path / "mix.binary"
     spec = "components=0.5*lambert(albedo=0.8,0.4,0.2) + 0.5*ward(alpha=0.1)"
     assert main(["synth", "mixture", "--param", spec, "--grid", "8x8x16", "--out", str(out)]) == 0
-    assert merl.load(out).measured().sum() == merl.load(out).grid.valid.sum()
+    assert np.array_equal(merl.load(out).measured(), merl.load(out).grid.reachable)
 
 
 def test_synth_list_names_every_model(capsys):
@@ -115,11 +115,10 @@ def test_synth_full_resolution(tmp_path, capsys):
     assert main(["synth", "lambert", "--param", "albedo=0.5", "--out", str(out)]) == 0
     brdf = merl.load(out, require_merl_dims=True)
     assert out.stat().st_size == 34_992_012
-    # Valid bins hold ρ/π, except the few whose lower-edge position (where brdflab
-    # tabulates) dips below the horizon although their centre does not: those read 0.
-    th, td, pd = MERL_GRID.mesh()
-    ci, co = cosines(th, td, pd)
-    above = MERL_GRID.valid & (ci > 0) & (co > 0)
-    np.testing.assert_allclose(brdf.values[:, above], 0.5 / np.pi, rtol=1e-12)
-    assert np.all(brdf.values[:, MERL_GRID.valid & ~above] == 0)
+    # Every bin a valid direction pair reaches holds ρ/π, also those whose lower edge (where
+    # brdflab tabulates) dips below the horizon: they are evaluated at a valid point inside.
+    reach = MERL_GRID.reachable
+    assert reach.sum() == 1_114_044 and not (MERL_GRID.valid & ~reach).any()
+    np.testing.assert_allclose(brdf.values[:, reach], 0.5 / np.pi, rtol=1e-12)
+    assert np.isnan(brdf.values[:, ~reach]).all()
     assert "90 x 90 x 180" in capsys.readouterr().out
