@@ -108,7 +108,7 @@ def half_diff(
         its square) is normalised first.
     libm : bool, keyword-only
         Take every trigonometric function from the C library (Python's ``math``, element by
-        element, ~1 µs a pair) instead of numpy: then the angles are the compiled reader's bit
+        element, a few µs a pair) instead of numpy: then the angles are the compiled reader's bit
         for bit (on the same C library). ``core.grid.Grid.lookup_index`` uses it for the few
         pairs within rounding of a bin edge.
 

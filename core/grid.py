@@ -136,8 +136,10 @@ class Grid:
         -------
         ndarray, shape (N,), intp
         """
-        wi = np.atleast_2d(np.asarray(wi, dtype=np.float64))
-        wo = np.atleast_2d(np.asarray(wo, dtype=np.float64))
+        wi, wo = np.broadcast_arrays(
+            np.atleast_2d(np.asarray(wi, dtype=np.float64)),
+            np.atleast_2d(np.asarray(wo, dtype=np.float64)),
+        )
         th, _, td, pd = half_diff(wi, wo)
         args = self._theta_h_arg(th), self._theta_d_arg(td), self._phi_d_arg(pd)
         flat = self.flat_index(
