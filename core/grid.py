@@ -19,21 +19,40 @@ matters (docs/reference-facts.md: ~27 % RMS on gold-paint). brdflab tabulates at
 ``φd = k/n_pd · π`` — the positions at which the MERL fitting code placed the
 stored values. ``TABULATION = "lower-edge"`` names it wherever it is used;
 ``centres()`` gives the bin centres for validity and binning geometry.
+
+Validity
+--------
+``valid`` is judged at bin centres (the bins metrics, corpora and reconstructions use);
+``reachable`` holds every bin with any point where both directions are above the horizon —
+the bins a lookup of a valid direction pair can land in. ``tabulation_points()`` is where a
+table takes each reachable bin's value: the lower edge where that is valid, else a valid point
+inside the bin (2,612 of MERL's bins, all near grazing).
+
+Lookups
+-------
+``lookup_index(wi, wo)`` finds the bin of direction pairs as ``BRDFRead.cpp`` does, also at
+exact bin edges: numpy's trigonometry for the bulk, the C library's for the few pairs within
+rounding of an edge.
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
 
+from core.coords import cosines, from_half_diff, half_diff
 from core.errors import ConfigError
 
 HALF_PI = np.pi / 2
 #: Largest bin count per axis (also the bound ``core.merl`` accepts in a file header).
 MAX_BINS = 4096
 TABULATION = "lower-edge"
+#: How close (in bins) an index argument must come to a bin edge for :meth:`Grid.lookup_index`
+#: to convert the pair again with the C library's trigonometry.
+EDGE_TOLERANCE = 1e-9
 
 
 @dataclass(frozen=True)
@@ -72,22 +91,75 @@ class Grid:
 
     def theta_h_index(self, theta_h: np.ndarray) -> np.ndarray:
         """θh (radians) → bin index, non-linear as in the reference reader."""
-        theta_h = np.asarray(theta_h, dtype=np.float64)
-        with np.errstate(invalid="ignore"):
-            t = np.sqrt(np.maximum(theta_h, 0.0) / HALF_PI * self.n_th * self.n_th)
-        return _clamped_floor(t, self.n_th)
+        return _clamped_floor(self._theta_h_arg(theta_h), self.n_th)
 
     def theta_d_index(self, theta_d: np.ndarray) -> np.ndarray:
         """θd (radians) → bin index."""
-        return _clamped_floor(
-            np.asarray(theta_d, dtype=np.float64) / HALF_PI * self.n_td, self.n_td
-        )
+        return _clamped_floor(self._theta_d_arg(theta_d), self.n_td)
 
     def phi_d_index(self, phi_d: np.ndarray) -> np.ndarray:
         """φd (radians, any sign in [-π, π]) → bin index, folded by reciprocity."""
+        return _clamped_floor(self._phi_d_arg(phi_d), self.n_pd)
+
+    # The index functions' arguments before the floor, in the reference reader's arithmetic.
+
+    def _theta_h_arg(self, theta_h: np.ndarray) -> np.ndarray:
+        theta_h = np.asarray(theta_h, dtype=np.float64)
+        with np.errstate(invalid="ignore"):
+            return np.sqrt(np.maximum(theta_h, 0.0) / HALF_PI * self.n_th * self.n_th)
+
+    def _theta_d_arg(self, theta_d: np.ndarray) -> np.ndarray:
+        return np.asarray(theta_d, dtype=np.float64) / HALF_PI * self.n_td
+
+    def _phi_d_arg(self, phi_d: np.ndarray) -> np.ndarray:
         phi_d = np.asarray(phi_d, dtype=np.float64)
         phi_d = np.where(phi_d < 0.0, phi_d + np.pi, phi_d)
-        return _clamped_floor(phi_d / np.pi * self.n_pd, self.n_pd)
+        return phi_d / np.pi * self.n_pd
+
+    def lookup_index(self, wi: np.ndarray, wo: np.ndarray) -> np.ndarray:
+        """Flat bin index (within a channel) of direction pairs, as MERL's reference reader finds.
+
+        :func:`core.coords.half_diff` with numpy's trigonometry, which may differ from the C
+        library's by an ulp; where that could matter — an index argument within ``EDGE_TOLERANCE``
+        (plus a margin that grows as θd → 0, where φd is ill-conditioned) of a bin edge — the
+        pair is converted again with the C library's functions (``half_diff(..., libm=True)``).
+        So the bins are those of ``BRDFRead.cpp`` compiled against the same C library, also on
+        structured sets (in-plane and mirror pairs, whole-degree angles) whose angles fall on
+        bin edges.
+
+        Parameters
+        ----------
+        wi, wo : ndarray, shape (N, 3) or (3,)
+            Unit directions in the local frame (z = normal).
+
+        Returns
+        -------
+        ndarray, shape (N,), intp
+        """
+        wi, wo = np.broadcast_arrays(
+            np.atleast_2d(np.asarray(wi, dtype=np.float64)),
+            np.atleast_2d(np.asarray(wo, dtype=np.float64)),
+        )
+        th, _, td, pd = half_diff(wi, wo)
+        args = self._theta_h_arg(th), self._theta_d_arg(td), self._phi_d_arg(pd)
+        flat = self.flat_index(
+            *(_clamped_floor(a, n) for a, n in zip(args, self.shape, strict=True))
+        )
+        # An ulp of φh or θh moves the difference vector by ~1e-16, so θd and φd by ~1e-16/sin θd
+        # radians; EDGE_TOLERANCE and 1e-11·n/sin θd (bins) leave a margin of about 10⁴.
+        with np.errstate(divide="ignore", invalid="ignore"):
+            margin = EDGE_TOLERANCE + 1e-11 * max(self.n_td, self.n_pd) / np.abs(np.sin(td))
+        # θh and θd cannot round past the ends of their range (acos ≥ 0; the index clamps at the
+        # top), φd can: −0 folds to π, the last bin.
+        near = (
+            _near_edge(args[0], EDGE_TOLERANCE, self.n_th)
+            | _near_edge(args[1], margin, self.n_td)
+            | _near_edge(args[2], margin)
+        )
+        if near.any():
+            th, _, td, pd = half_diff(wi[near], wo[near], libm=True)
+            flat[near] = self.flat_index(*self.index(th, td, pd))
+        return flat
 
     def flat_index(self, i_th: np.ndarray, i_td: np.ndarray, i_pd: np.ndarray) -> np.ndarray:
         """Index within one channel block: ``i_pd + n_pd·(i_td + n_td·i_th)``."""
@@ -148,11 +220,112 @@ class Grid:
         mask.setflags(write=False)
         return mask
 
+    @property
+    def reachable(self) -> np.ndarray:
+        """Bool mask, shape ``self.shape``: bins that hold *any* point with both directions above
+        the horizon — the bins a lookup of a valid direction pair can land in.
+
+        Both cosines are positive where ``cos θd cos θh > |sin θd cos φd sin θh|``, easiest at
+        the lowest θh and θd of a bin and at the φd nearest π/2, so a bin holds a valid point
+        when that corner does (the upper φd edge of a bin below π/2 as a limit from inside).
+        A superset of :attr:`valid` (centres) and of the bins valid at their lower edges.
+        """
+        return _tabulation_points(self)[1]
+
+    def tabulation_points(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """3-D arrays (θh, θd, φd) of shape ``self.shape``: where a table takes each bin's value.
+
+        The **lower edge** (:meth:`positions`) where both directions are above the horizon
+        there; in the other :attr:`reachable` bins a valid point inside the bin instead — the
+        centre where that is valid, else the middle of the valid part of the segment from the
+        bin's most valid corner (lowest θh and θd, φd nearest π/2) to its centre. Unreachable
+        bins get their lower edge (a table leaves them unmeasured). Read-only arrays.
+        """
+        return _tabulation_points(self)[0]
+
     def __str__(self) -> str:
         return f"{self.n_th}x{self.n_td}x{self.n_pd}"
 
 
 MERL_GRID = Grid(90, 90, 180)
+
+
+def _both_up(theta_h: np.ndarray, theta_d: np.ndarray, phi_d: np.ndarray) -> np.ndarray:
+    """Both directions strictly above the horizon, judged on the vectors ``from_half_diff`` makes
+    (what a material's ``eval`` tests): the cosine formula, and the vectors where it is close."""
+    ci, co = (np.ravel(c) for c in cosines(theta_h, theta_d, phi_d))
+    up = (ci > 0) & (co > 0)
+    close = np.flatnonzero(np.minimum(np.abs(ci), np.abs(co)) < 1e-9)
+    if close.size:
+        th, td, pd = (np.ravel(a)[close] for a in np.broadcast_arrays(theta_h, theta_d, phi_d))
+        wi, wo = from_half_diff(th, td, pd)
+        up[close] = (wi[:, 2] > 0) & (wo[:, 2] > 0)
+    return up
+
+
+@functools.lru_cache(maxsize=4)
+def _tabulation_points(
+    grid: Grid,
+) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], np.ndarray]:
+    """:meth:`Grid.tabulation_points` and :attr:`Grid.reachable` (read-only, shared by equal
+    grids)."""
+
+    # 1-D axes shaped to broadcast over the grid: (n_th, 1, 1), (1, n_td, 1), (1, 1, n_pd).
+    def axes(th, td, pd):
+        return th[:, None, None], td[None, :, None], pd[None, None, :]
+
+    lower = axes(*grid.positions())
+    at_edge = _both_up(*lower)
+    # The corner where the cosines are largest; the bin holds a valid point iff it is valid
+    # there (strictly, so that points just inside it are valid too).
+    pd_best = np.clip(HALF_PI, grid.phi_d_edges()[:-1], grid.phi_d_edges()[1:])
+    best = axes(grid.positions()[0], grid.positions()[1], pd_best)
+    reach = at_edge | _both_up(*best)
+    todo = np.flatnonzero(reach & ~at_edge)
+
+    def at(points):
+        return np.stack([np.broadcast_to(a, grid.shape).ravel()[todo] for a in points])
+
+    corner, centre = at(best), at(axes(*grid.centres()))
+
+    def along(t: np.ndarray) -> np.ndarray:
+        return corner + t * (centre - corner)
+
+    # Validity along the segment is an interval [0, t*): the cosines only fall from the corner
+    # towards the centre. Bisect for t*, then take its middle (t = 1 where the centre is valid).
+    lo, hi = np.zeros(todo.size), np.ones(todo.size)
+    centre_ok = _both_up(*centre)
+    for _ in range(60):
+        mid = (lo + hi) / 2
+        ok = _both_up(*along(mid))
+        lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
+    t = np.where(centre_ok, 1.0, lo / 2)
+    flat = np.arange(grid.size)[todo]
+    for _ in range(60):  # within rounding of the boundary or of the bin's own edge: go closer
+        p = along(t)
+        good = _both_up(*p) & (grid.flat_index(*grid.index(*p)) == flat)
+        if good.all():
+            break
+        t = np.where(good, t, t / 2)
+    points = [np.broadcast_to(a, grid.shape).flatten() for a in lower]
+    for axis in range(3):
+        points[axis][todo[good]] = p[axis][good]
+    reach[todo[~good]] = False  # a sliver thinner than rounding: no point of it can be named
+    shaped = tuple(a.reshape(grid.shape) for a in points)
+    for a in (*shaped, reach):
+        a.setflags(write=False)
+    return shaped, reach.reshape(grid.shape)
+
+
+def _near_edge(t: np.ndarray, tol: np.ndarray | float, interior: int | None = None) -> np.ndarray:
+    """Where ``t`` lies within ``tol`` of an integer (NaN: nowhere); with ``interior = n``, of
+    an integer in 1..n−1 only."""
+    with np.errstate(invalid="ignore"):
+        k = np.round(t)
+        near = np.abs(t - k) <= tol
+        if interior is not None:
+            near &= (k >= 1) & (k <= interior - 1)
+    return near
 
 
 def _clamped_floor(t: np.ndarray, n: int) -> np.ndarray:
