@@ -31,6 +31,18 @@ representation's). By default the solve instead subtracts a corpus prior of that
 (:func:`core.cwb.residual_mean`, scaled to the channel) from the samples and adds it to
 the result. The inverse transform gives the full table. Optionally the coarsest levels
 (0–2) come from a 16³ collapse of the samples, as the paper does.
+
+Missing plan bins
+-----------------
+A scan never measures every bin, and MERL's own files have holes. A plan bin without a
+value (NaN, in any channel) is an unknown, not a 0: its equation is dropped, which leaves
+the system under-determined by one direction per missing bin, and the solve takes that
+direction from a prior of the missing value, :func:`fill_missing`: linear interpolation
+along φd between the nearest measured bins of the same (θh, θd) row (an isotropic BRDF
+varies least along φd, and not at all at θh = 0), pull-push of the measured bins where a
+row has none. Every measured equation is still met exactly: the measured rows are
+independent, so the least-squares fit over them has zero residual, and weighting them
+(by sample count, say) would change nothing. The square factorisation is the same.
 """
 
 from __future__ import annotations
@@ -412,6 +424,75 @@ def collapse_low_levels(
     return coarse[:h, :h, :h] * float(cell) ** 1.5
 
 
+_FILL_CHUNK = 1 << 14
+
+
+def fill_missing(measured: TabulatedBrdf, voxels: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    """Values at ``voxels``, a missing one (not finite) estimated from the measured bins.
+
+    A missing value is interpolated linearly along φd (periodic, as the grid folds it)
+    between the nearest measured bins of its (θh, θd) row, in that channel; where the row
+    has no measured bin, pull-push (:func:`core.reconstruct.pullpush_method`) of every
+    measured bin gives it. Measured values are returned unchanged.
+
+    Parameters
+    ----------
+    measured : TabulatedBrdf
+        Values where measured, NaN elsewhere; every channel must have some.
+    voxels : ndarray of int, shape (m, 3)
+        Bin index triples (θh, θd, φd), valid bins of ``measured.grid``.
+
+    Returns
+    -------
+    values : ndarray, shape (3, m)
+    missing : ndarray of bool, shape (3, m)
+        Which of them were estimated.
+    pulled : int
+        How many voxels (in any channel) had no measured bin in their row: pull-push's.
+
+    Raises
+    ------
+    ConfigError
+        A channel has no measured bin at all.
+    """
+    grid = measured.grid
+    have = np.isfinite(measured.values) & grid.valid
+    if empty := [name for c, name in enumerate("RGB") if not have[c].any()]:
+        raise ConfigError(
+            f"nothing measured in channel {', '.join(empty)}: the cwb solve needs some"
+        )
+    i, j, k = (np.asarray(voxels, dtype=np.intp).reshape(-1, 3)).T
+    values = measured.values[:, i, j, k].copy()
+    missing = ~np.isfinite(values)
+    c, q = np.nonzero(missing)
+    if c.size == 0:
+        return values, missing, 0
+    n = grid.n_pd
+    at = np.arange(n)
+    found = np.zeros(c.size, dtype=bool)
+    for s in range(0, c.size, _FILL_CHUNK):  # (chunk, n_pd) arrays: memory stays bounded
+        cs, qs = c[s : s + _FILL_CHUNK], q[s : s + _FILL_CHUNK]
+        ii, jj, kk = i[qs], j[qs], k[qs]
+        row = have[cs, ii, jj]  # the measured bins of each missing value's (θh, θd) row
+        ahead = np.where(row, (at[None, :] - kk[:, None]) % n, n + 1)
+        behind = np.where(row, (kk[:, None] - at[None, :]) % n, n + 1)
+        right, left = np.argmin(ahead, axis=1), np.argmin(behind, axis=1)
+        dr = np.take_along_axis(ahead, right[:, None], axis=1)[:, 0].astype(float)
+        dl = np.take_along_axis(behind, left[:, None], axis=1)[:, 0].astype(float)
+        ok = row.any(axis=1)
+        v = measured.values
+        est = (v[cs, ii, jj, left] * dr + v[cs, ii, jj, right] * dl) / np.maximum(dl + dr, 1.0)
+        values[cs[ok], qs[ok]] = est[ok]
+        found[s : s + _FILL_CHUNK] = ok
+    pulled = 0
+    if not found.all():
+        pp = pullpush_method(measured).values
+        cc, qq = c[~found], q[~found]
+        values[cc, qq] = pp[cc, i[qq], j[qq], k[qq]]
+        pulled = int(np.unique(qq).size)
+    return values, missing, pulled
+
+
 def _inverse(coeffs: np.ndarray, indices: np.ndarray, n: int) -> np.ndarray:
     """The (n, n, n) table of CWB coefficients ``coeffs`` at flat ``indices`` (0 elsewhere)."""
     cube = np.zeros(n**3, dtype=np.float32)
@@ -434,7 +515,9 @@ def cwb_method(
     Parameters
     ----------
     measured : TabulatedBrdf
-        Values at the plan's bins (all channels); NaN elsewhere.
+        Values at the plan's bins (all channels); NaN elsewhere. A plan bin without a value
+        is estimated from the measured bins (:func:`fill_missing`; module notes);
+        ``meta["missing_bins"]`` of the result counts them, of ``meta["plan_bins"]``.
     plan : Plan, keyword-only
         A plan from :func:`build_plan`.
     low_levels : {"solve", "collapse"}, keyword-only
@@ -464,14 +547,11 @@ def cwb_method(
     if grid != plan.grid:
         raise ConfigError(f"plan {plan.name} is on a {plan.grid} grid, the data on {grid}")
     meas = rows.pos[rows.measured]
-    mapped = to_domain(measured.values, grid, domain)[:, meas[:, 0], meas[:, 1], meas[:, 2]]
-    at = measured.values[:, meas[:, 0], meas[:, 1], meas[:, 2]]
-    if not np.all(np.isfinite(at)):
-        short = int(np.sum(~np.all(np.isfinite(at), axis=0)))
-        raise ConfigError(
-            f"the cwb solve needs every plan bin measured in R, G and B; {short:,} of "
-            f"{meas.shape[0]:,} are not (pullpush, lincomb and pca take what was measured)"
-        )
+    # A missing plan bin is an unknown: its equation takes the prior's estimate of it.
+    at, missing, pulled = fill_missing(measured, meas)
+    table = np.zeros((3, *grid.shape))
+    table[:, meas[:, 0], meas[:, 1], meas[:, 2]] = at
+    mapped = to_domain(table, grid, domain)[:, meas[:, 0], meas[:, 1], meas[:, 2]]
     H = design_matrix(rows, indices, n).tocsc()
     lu = spla.splu(H)
     out = np.empty((3, *grid.shape))
@@ -503,7 +583,16 @@ def cwb_method(
     values = from_domain(out, grid, domain)
     if domain == "linear":
         values = np.maximum(values, 0.0)  # ringing below zero is not a reflectance
-    meta = {"low_levels": low_levels, "outside": "prior" if prior is not None else "zero"}
+    meta = {
+        "low_levels": low_levels,
+        "outside": "prior" if prior is not None else "zero",
+        "plan_bins": int(meas.shape[0]),
+        "missing_bins": int(missing.any(axis=0).sum()),
+    }
+    if meta["missing_bins"]:
+        meta["missing_fill"] = "phi_d interpolation" + (
+            f", pull-push for {pulled:,}" if pulled else ""
+        )
     if prior is not None:
         meta["prior_weight"] = prior_weight
     if "reach_bins" in plan.data:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import scipy.sparse.linalg as spla
 
-from core import cwb_solve, plans
+from core import corpus, cwb_solve, metrics, plans
 from core.brdf import TabulatedBrdf
 from core.cwb import analyze, residual_energy, residual_mean, residual_stats
 from core.errors import ConfigError
@@ -94,14 +94,14 @@ def test_plan_file_round_trip_keeps_the_solve(analysis, small_grid, tmp_path):
     np.testing.assert_array_equal(a.values, b.values)
 
 
-def test_missing_plan_bins_and_wrong_plans_are_clear_errors(analysis, small_grid):
+def test_wrong_plans_and_an_empty_channel_are_clear_errors(analysis, small_grid):
     plan = cwb_solve.build_plan(analysis)
     truth = TabulatedBrdf(next(_corpus(small_grid, np.random.default_rng(5)))[1])
     measured = sample(truth, plan)
-    holes = measured.values.copy()
-    holes[(slice(None), *small_grid.unravel(plan.bins[0]))] = np.nan
-    with pytest.raises(ConfigError, match="needs every plan bin"):
-        reconstruct("cwb", TabulatedBrdf(holes), plan=plan)
+    no_green = measured.values.copy()
+    no_green[1] = np.nan
+    with pytest.raises(ConfigError, match="nothing measured in channel G"):
+        reconstruct("cwb", TabulatedBrdf(no_green), plan=plan)
     with pytest.raises(ConfigError, match="not a CWB plan"):
         reconstruct("cwb", measured, plan=plans.dense(small_grid))
     with pytest.raises(ConfigError, match="needs its plan"):
@@ -241,3 +241,86 @@ def test_a_bad_prior_or_outside_option_is_a_clear_error(analysis, small_grid):
         reconstruct("cwb", sample(truth, plan), plan=plan, outside="mean")
     with pytest.raises(ConfigError, match="prior_weight must be in"):
         reconstruct("cwb", sample(truth, plan), plan=plan, prior_weight=2.0)
+
+
+# -- plan bins without a value: unknowns for the solve, not refusals and not zeros ---------------
+
+
+@pytest.fixture(scope="module")
+def held_out(tmp_path_factory):
+    """A 3 % CWB plan with its prior from 12 synthetic materials at 16×16×32, and 4 unseen ones."""
+    grid = Grid(16, 16, 32)
+    c = corpus.build("synthetic:16", tmp_path_factory.mktemp("corpus") / "c", grid=grid)
+    train = [(n, c.values[i]) for i, n in enumerate(c.names[:12])]
+    a = analyze(train, grid, precision=0.03)
+    plan = cwb_solve.build_plan(a, prior=residual_mean(train, a))
+    return plan, [c.brdf(n) for n in c.names[12:]]
+
+
+def _holed(truth, bins, fraction, rng):
+    """``truth`` with NaN in every channel at ``fraction`` of ``bins`` (a MERL file's −1)."""
+    gone = rng.choice(bins, round(fraction * bins.size), replace=False)
+    values = truth.values.reshape(3, -1).copy()
+    values[:, gone] = np.nan
+    return TabulatedBrdf(values.reshape(truth.values.shape), name=truth.name), gone
+
+
+@pytest.mark.parametrize("fraction", [0.01, 0.05])
+def test_missing_plan_bins_cost_little_next_to_the_complete_data(held_out, fraction):
+    plan, truths = held_out
+    rng = np.random.default_rng(20031)
+    for truth in truths:
+        complete = reconstruct("cwb", sample(truth, plan), plan=plan)
+        assert complete.meta["missing_bins"] == 0 and "missing_fill" not in complete.meta
+        base = metrics.relative_rms(complete, truth)
+        for _ in range(3):
+            holed, gone = _holed(truth, plan.bins, fraction, rng)
+            est = reconstruct("cwb", sample(holed, plan), plan=plan)
+            assert est.meta["missing_bins"] == gone.size > 0
+            assert est.meta["plan_bins"] == plan.bins.size
+            assert np.all(np.isfinite(est.values[:, plan.grid.valid]))
+            # Scored as `brdflab evaluate` scores it: on the bins the truth has.
+            err = metrics.relative_rms(est, holed)
+            assert err <= 1.5 * base, (truth.name, fraction, err, base)  # measured: ≤ 1.06
+            # The missing bins were unknowns to estimate, not zeros.
+            at, want = est.values.reshape(3, -1)[:, gone], truth.values.reshape(3, -1)[:, gone]
+            assert np.linalg.norm(at - want) < 0.05 * np.linalg.norm(want), truth.name
+
+
+def test_a_missing_bin_is_interpolated_along_phi_d_and_pull_pushed_where_its_row_is_empty(
+    small_grid, monkeypatch
+):
+    th, td, pd = small_grid.mesh()
+    one = np.where(small_grid.valid, 1.0 + th + 2 * td + 0.1 * np.cos(2 * pd), np.nan)
+    truth = np.stack([one, 2 * one, 3 * one])
+    values = truth.copy()
+    values[:, 3, 4, 10] = np.nan  # a gap of one in a full row
+    values[1, 3, 5, 20] = np.nan  # green only
+    values[:, 6, 2, :] = np.nan  # a whole row, so nothing along φd
+    voxels = np.array([[3, 4, 10], [3, 5, 20], [3, 5, 21], [6, 2, 7]])
+    got, missing, pulled = cwb_solve.fill_missing(TabulatedBrdf(values), voxels)
+    np.testing.assert_array_equal(missing, [[1, 0, 0, 1], [1, 1, 0, 1], [1, 0, 0, 1]])
+    assert pulled == 1
+    # Between its φd neighbours (a cosine of φd: the chord, within its curvature) ...
+    np.testing.assert_allclose(got[:, :3], truth[:, [3, 3, 3], [4, 5, 5], [10, 20, 21]], rtol=2e-3)
+    # ... and pull-push's estimate where the row has nothing.
+    assert np.all(np.isfinite(got[:, 3])) and np.all(got[:, 3] > 0)
+    np.testing.assert_allclose(got[:, 3], truth[:, 6, 2, 7], rtol=0.15)
+    # Done in chunks (bounded memory), the same values.
+    monkeypatch.setattr(cwb_solve, "_FILL_CHUNK", 2)
+    again, _, _ = cwb_solve.fill_missing(TabulatedBrdf(values), voxels)
+    np.testing.assert_array_equal(again, got)
+
+
+def test_a_missing_bin_counts_once_whatever_channels_it_lacks(held_out):
+    plan, truths = held_out
+    measured = sample(truths[0], plan)
+    values = measured.values.reshape(3, -1).copy()
+    values[1, plan.bins[:4]] = np.nan  # green only
+    values[:, plan.bins[4:6]] = np.nan  # all three
+    est = reconstruct("cwb", TabulatedBrdf(values.reshape(measured.values.shape)), plan=plan)
+    assert est.meta["missing_bins"] == 6
+    assert est.meta["missing_fill"].startswith("phi_d interpolation")
+    # Red and blue of the green-only bins are the measured values, exactly.
+    r = est.values.reshape(3, -1)[[0, 2]][:, plan.bins[:4]]
+    np.testing.assert_allclose(r, values[[0, 2]][:, plan.bins[:4]], rtol=1e-5)
