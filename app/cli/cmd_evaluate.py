@@ -10,7 +10,7 @@ from core import merl, metrics
 from core.reconstruct import METHODS, load_methods, reconstruct, sample
 
 from ..scan_runner import resolve_plan
-from . import corpus_arg
+from . import corpus_arg, missing_bins
 
 
 def register(sub):
@@ -51,6 +51,8 @@ def run(args, out) -> dict:
     out.say(f"  relative RMS        {100 * scores['relative_rms']:.3f} %")
     out.say(f"  cos-weighted RMS    {100 * scores['cosine_weighted_rms']:.3f} %")
     out.say(f"  log RMSE            {scores['log_rmse']:.5f}")
+    if note := missing_bins.note(estimate, "have no value in the truth"):
+        out.say(note)
     return {
         "truth": args.truth,
         "plan": plan.name,
@@ -59,5 +61,6 @@ def run(args, out) -> dict:
         "noise": args.noise,
         "seconds": round(seconds, 3),
         "out": args.out,
+        **missing_bins.counts(estimate),
         **scores,
     }

@@ -22,7 +22,7 @@ from core.reconstruct import METHODS, load_methods, reconstruct
 from core.session import Session, measured_table
 
 from ..scan_runner import resolve_plan
-from . import corpus_arg
+from . import corpus_arg, missing_bins
 
 
 def register(sub):
@@ -74,6 +74,7 @@ def run(args, out) -> dict:
         "measured_bins": n_bins,
         "session_state": session.state,
         "negatives_clipped": estimate.meta.get("negatives_clipped", 0),
+        **missing_bins.counts(estimate),
         "when": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "sha256": hashlib.sha256(data).hexdigest(),  # a later file of that name is not this one
     }
@@ -84,6 +85,8 @@ def run(args, out) -> dict:
         f"{measured.name}: {args.method} from {n_bins:,} measured bins (plan {plan.name}) "
         f"in {seconds:.2f} s -> {written}"
     )
+    if note := missing_bins.note(estimate):
+        out.say(note)
     out.say(f"  also kept as {kept}")
     return {
         "session": str(session.folder),
@@ -95,4 +98,5 @@ def run(args, out) -> dict:
         "out": str(written),
         "kept": str(kept),
         "grid": list(session.grid.shape),
+        **missing_bins.counts(estimate),
     }

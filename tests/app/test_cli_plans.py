@@ -8,6 +8,7 @@ import pytest
 from app.cli.main import main
 from core import corpus as corpus_mod
 from core import merl, plans
+from core.brdf import TabulatedBrdf
 from core.grid import Grid
 from core.scan_planner import plan_scan, reach
 from devices.config import load_rig
@@ -65,6 +66,47 @@ def test_analyze_writes_a_cwb_plan_that_evaluate_uses(small_corpus, tmp_path, ca
         assert code == 0, m
         assert 0 <= res["relative_rms"] < 0.5 and res["samples"] == 3 * shown["bins"]
     assert out.stat().st_size == 12 + 3 * 8 * 16 * 16 * 32
+
+
+def test_evaluate_cwb_solves_a_truth_with_holes_at_plan_bins(small_corpus, tmp_path, capsys):
+    out = tmp_path / "p"
+    code, _, err = run_json(
+        capsys, ["analyze", "--corpus", str(small_corpus), "--out", str(out), "--lincomb-n", "0"]
+    )
+    assert code == 0, err
+    plan = plans.load(out / "cwb.npz")
+    truth = tmp_path / "truth.binary"
+    assert main(["synth", "ggx", "--param", "roughness=0.3", "--grid", "16x16x32",
+                 "--out", str(truth)]) == 0  # fmt: skip
+    whole = merl.load(truth)
+    rng = np.random.default_rng(20031)
+    scores = {}
+    for fraction in (0.0, 0.01, 0.05):
+        gone = rng.choice(plan.bins, round(fraction * plan.bins.size), replace=False)
+        values = whole.values.reshape(3, -1).copy()
+        values[:, gone] = np.nan
+        holed = tmp_path / f"holes-{fraction:g}.binary"
+        merl.save(TabulatedBrdf(values.reshape(whole.values.shape)), holed)
+        body = np.fromfile(holed, dtype="<f8", offset=12).reshape(3, -1)
+        assert np.all(body[:, gone] == merl.MISSING)  # holes as a MERL file has them: −1
+        code, res, err = run_json(
+            capsys,
+            ["evaluate", "--truth", str(holed), "--plan", str(out / "cwb.npz"), "--method", "cwb"],
+        )
+        assert code == 0, err
+        assert res["plan_bins"] == plan.bins.size and res["plan_bins_missing"] == gone.size
+        assert res["bins"] == int(whole.grid.valid.sum()) - gone.size  # scored where it has values
+        scores[fraction] = res
+    assert scores[0.01]["plan_bins_missing"] > 0
+    for key in ("relative_rms", "cosine_weighted_rms", "log_rmse"):
+        assert scores[0.01][key] <= 1.5 * scores[0.0][key], key
+        assert scores[0.05][key] <= 1.5 * scores[0.0][key], key
+    capsys.readouterr()
+    assert main(["evaluate", "--truth", str(holed), "--plan", str(out / "cwb.npz"),
+                 "--method", "cwb"]) == 0  # fmt: skip
+    said = capsys.readouterr().out
+    assert f"note: {scores[0.05]['plan_bins_missing']:,} of {plan.bins.size:,} plan bins" in said
+    assert "have no value in the truth" in said
 
 
 def test_evaluate_errors_are_one_line(tmp_path, capsys, monkeypatch):

@@ -4,14 +4,17 @@ is written; the messages name what the user typed."""
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
 from app.cli.main import main
 from app.scan_runner import _with_material
-from core import corpus, export, plans
+from core import corpus, export, merl, plans
 from core.errors import ConfigError, FormatError
 from core.grid import Grid
+from core.session import Session, measured_table
 from devices.config import load_rig
 
 from . import sim_plan
@@ -64,6 +67,43 @@ def test_export_names_the_plan_and_corpus_the_reconstruction_used(
     assert code == 0, err
     page = next((tmp_path / "e2").glob("*-report.html")).read_text()
     assert "everything (dense)" not in page
+
+
+def test_cwb_reconstructs_a_scan_that_missed_plan_bins_and_says_how_many(
+    scanned, corpus_dir, tmp_path, capsys
+):
+    # A CWB plan for the session's grid: the scan (of another plan) measured only part of it.
+    made = tmp_path / "p"
+    code, _, err = run_json(
+        capsys, ["analyze", "--corpus", str(corpus_dir), "--out", str(made), "--lincomb-n", "0"]
+    )
+    assert code == 0, err
+    plan = plans.load(made / "cwb.npz")
+    measured = measured_table(Session.open(scanned))
+    missed = int((~measured.measured().ravel()[plan.bins]).sum())
+    assert 0 < missed < plan.bins.size
+    out = tmp_path / "cwb.binary"
+    args = ["reconstruct", str(scanned), "--method", "cwb", "--plan", str(made / "cwb.npz"),
+            "--out", str(out)]  # fmt: skip
+    code, res, err = run_json(capsys, args)
+    assert code == 0, err
+    assert res["plan_bins"] == plan.bins.size and res["plan_bins_missing"] == missed
+    table = merl.load(out)
+    assert np.all(np.isfinite(table.values[:, GRID.valid]))
+    assert np.all(table.values[:, GRID.valid] >= 0)
+    # The estimate keeps the measured plan bins (the solve meets every measured equation).
+    have = measured.measured().ravel()[plan.bins]
+    got = table.values.reshape(3, -1)[:, plan.bins[have]]
+    want = measured.values.reshape(3, -1)[:, plan.bins[have]]
+    np.testing.assert_allclose(got, np.maximum(want, 0), rtol=1e-5, atol=1e-6)
+    kept = scanned / "reconstructions" / "cwb.binary"
+    prov = json.loads(export.provenance_path(kept).read_text())
+    assert prov["plan_bins_missing"] == missed and prov["plan_bins"] == plan.bins.size
+    capsys.readouterr()
+    assert main(args) == 0
+    said = capsys.readouterr().out
+    assert f"note: {missed:,} of {plan.bins.size:,} plan bins" in said
+    assert "were not measured" in said
 
 
 def test_analyze_checks_the_lincomb_options_before_writing(corpus_dir, tmp_path, capsys):

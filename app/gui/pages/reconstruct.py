@@ -430,9 +430,16 @@ class ReconstructPage(Page):
                 f"<b>{100 * m['cosine_weighted_rms']:.2f} %</b>, log-RMSE "
                 f"<b>{m['log_rmse']:.4f}</b>"
             )
+        gone = result.meta.get("missing_bins", 0)
+        missing = (
+            f"{gone:,} of {result.meta['plan_bins']:,} plan bins were not measured; the solve "
+            "estimated them from the measured bins. "
+            if gone
+            else ""
+        )
         self.set_header(
             f"Reconstructed with <b>{result.meta.get('method')}</b> in {out['seconds']:.2f} s. "
-            "Try another method, or go on to <b>Export</b>.",
+            f"{missing}Try another method, or go on to <b>Export</b>.",
             "done",
         )
 
