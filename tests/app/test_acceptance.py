@@ -34,7 +34,7 @@ def test_each_method_is_within_its_factor_of_ideal_sampling(scanned):
     assert len(list((session.folder / "raw").glob("a*.dng"))) >= len(session.angles_deg)
     assert len(list((session.folder / "hdr").glob("a*.exr"))) == len(session.angles_deg)
     measured = measured_table(session)
-    # Every planned bin was measured (the CWB solve would refuse otherwise).
+    # Every planned bin was measured: the methods are compared on what they were planned for.
     union = setup.plans["pullpush"]
     assert np.all(np.isfinite(measured.values.reshape(3, -1)[:, union.bins]))
     got = acc.measured_errors(setup, measured)
