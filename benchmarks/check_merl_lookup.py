@@ -34,9 +34,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from core import merl, nbrdf
+from core import merl
 from core.brdf import TabulatedBrdf
 from core.coords import half_diff
+from core.materials import nbrdf
 from core.materials.models import registry
 from core.tabulate import tabulate
 from tests.core.lookup_sets import angle_sets, numpy_vectors, reader_indices
