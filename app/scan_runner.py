@@ -32,7 +32,7 @@ from typing import Any, Self
 import numpy as np
 
 from core import plans as plans_mod
-from core.acquisition.arm_angles import ScanSchedule, Timing, plan_scan
+from core.acquisition.arm_angles import ScanSchedule
 from core.acquisition.calibration.fits import RigCalibration
 from core.acquisition.calibration.procedure import (
     DEFAULT_ARM_ANGLES,
@@ -55,6 +55,7 @@ from devices.config import RigConfig, load_rig
 from devices.protocols import Clock
 
 from .rig_link import RigLink, stop_axes, stop_note
+from .scan_estimate import MIN_GAIN, MIN_SAMPLES, schedule_scan
 
 #: Arm angle (degrees) for the white reference: the sphere fully lit, the light clear of
 #: the lens (arm angle 0 puts the light in front of the camera).
@@ -64,8 +65,6 @@ AUTO_EXPOSURES = AUTO
 #: ``exposures`` value that asks for the rig's exposure ladder by name (the default of a new
 #: session; on resume it must be the session's bracket, as any other explicit bracket).
 LADDER = "ladder"
-#: The built-in plan that needs no file: every valid bin of the grid.
-DENSE = "dense"
 
 
 class SessionStateError(BrdflabError):
@@ -74,53 +73,6 @@ class SessionStateError(BrdflabError):
 
 class PlanMismatchError(ConfigError):
     """The plan asked for is not the plan the session measures."""
-
-
-# ---------------------------------------------------------------------------------------------
-# Plans
-
-
-def resolve_plan(
-    spec: str | Path | Plan,
-    *,
-    folder: str | Path | None = None,
-    grid: Grid | None = None,
-    dense_grid: Grid | None = None,
-) -> Plan:
-    """A ``--plan`` argument as a :class:`Plan`.
-
-    Parameters
-    ----------
-    spec : str, Path or Plan
-        A plan, a path to a ``.npz``, a name in the plan folder, or ``"dense"`` (built now
-        when the plan folder has no plan of that name).
-    folder : path, keyword-only
-        Plan folder override.
-    grid : Grid, keyword-only
-        Grid of the built-in dense plan (default MERL's); an error with any other plan,
-        whose file fixes its grid.
-    dense_grid : Grid, keyword-only
-        Grid of the built-in dense plan when no ``grid`` is given (the data's, for commands
-        that have data); ignored for plan files.
-    """
-    if isinstance(spec, Plan):
-        return spec
-    try:
-        path = plans_mod.resolve(spec, folder=folder)
-    except ConfigError:
-        if str(spec) != DENSE:
-            raise
-        return plans_mod.dense(grid or dense_grid or Grid())
-    if grid is not None:
-        raise ConfigError(f"--grid goes only with the built-in dense plan, not with {path}")
-    return plans_mod.load(path)
-
-
-def same_plan(a: Plan, b: Plan) -> bool:
-    """Whether two plans measure the same (bin, channel) pairs on the same grid."""
-    if a.grid != b.grid:
-        return False
-    return bool(np.array_equal(a.channel_mask(), b.channel_mask()))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -238,8 +190,8 @@ def open_scan(
     plans_folder: str | Path | None = None,
     grid: Grid | None = None,
     exposures: Sequence[float] | str | None = None,
-    min_samples: int = 4,
-    min_gain: int = 1,
+    min_samples: int = MIN_SAMPLES,
+    min_gain: int = MIN_GAIN,
     calibration: RigCalibration | str | Path | None = None,
     clock: Clock | None = None,
     log: Callable[[str], None] | None = None,
@@ -253,55 +205,117 @@ def open_scan(
         ``"sim"`` (simulators in-process), a rig ``.toml`` file, or an already connected
         :class:`RigLink` (the GUI's), which the run stops but does not close.
     plan : str, Path, Plan or None
-        The plan (see :func:`resolve_plan`). When resuming it may be None (the session's);
-        given, it must match the session's.
+        See :func:`core.plans.resolve_plan`; resuming, None (the session's) or the session's.
     session_dir : path
         A new (absent or empty) folder, or an existing session with ``resume=True``.
     material : str, keyword-only
         The simulated camera's sample: a MERL ``.binary`` path or an analytic spec such as
-        ``"ggx(roughness=0.2,fresnel=gold)"``. Default: the rig's (or, resuming, the
-        session's).
+        ``"ggx(roughness=0.2,fresnel=gold)"``. Default: the rig's (resuming, the session's).
     resume : bool, keyword-only
         Go on with an unfinished session. Required for any existing session.
     plans_folder : path, keyword-only
     grid : Grid, keyword-only
         Grid of the built-in dense plan.
     exposures : sequence of float, "auto" or "ladder", keyword-only
-        The bracket; default (None, or :data:`LADDER` by name) the rig's exposure ladder; resuming,
-        the session's, and a bracket asked for must be it. ``"auto"`` meters every arm angle
-        (:func:`core.acquisition.scan.scan`); the session then records ``exposure_mode: "auto"`` (a
-        resume meters too), and the calibration and the planner's time estimate use the rig's
-        ladder.
-    min_samples : int, keyword-only
-        Samples per bin the planner aims for.
-    min_gain : int, keyword-only
-        The planner stops adding arm angles once the best next one adds fewer bin-samples
-        (:func:`core.acquisition.arm_angles.plan_scan`; 1, the default: the whole cover).
+        The bracket; default (None, or :data:`LADDER`) the rig's ladder; resuming, the
+        session's (a bracket asked for must be it). ``"auto"`` meters every arm angle
+        (:func:`core.acquisition.scan.scan`) and is recorded in the session (a resume meters
+        too); the calibration and the time estimate then use the ladder.
+    min_samples, min_gain : int, keyword-only
+        See :func:`app.scan_estimate.schedule_scan`.
     calibration : RigCalibration or path, keyword-only
         Reuse this rig calibration (a ``calibration.json`` of ``brdflab calibrate``, or
-        another session folder of the same rig): it is stored in the new session and
-        nothing is re-measured. Default: calibrate the rig first (sphere, arm, white
-        reference) and store the result. A calibration of another rig is refused; resuming
-        keeps the session's own.
+        another session of the same rig; another rig's is refused): nothing is re-measured.
+        Default: calibrate the rig first. Resuming keeps the session's own.
     clock : Clock, keyword-only
         For the drivers and simulators (a FakeClock: simulated motion takes no time).
     log : callable, keyword-only
-        Receives a line for each setup step ("planning arm angles…"). It may raise to abort
-        the setup (the GUI's worker does): devices are closed and nothing is left behind.
+        Receives a line for each setup step. It may raise to abort the setup (the GUI's
+        worker does): devices are closed and nothing is left behind.
     progress : callable(what, done, total), keyword-only
-        Progress of the long setup steps (``what`` = "planning arm angles"); raising from it
-        aborts as from ``log``.
-
-    Returns
-    -------
-    ScanRun
+        Progress of the long setup steps; raising from it aborts as from ``log``.
 
     Raises
     ------
     SessionStateError, PlanMismatchError, ConfigError, FormatError, DeviceError
     """
     say = log or (lambda _line: None)
-    folder = Path(session_dir)
+    req = _check_request(
+        plan,
+        Path(session_dir),
+        material=material,
+        resume=resume,
+        plans_folder=plans_folder,
+        grid=grid,
+        exposures=exposures,
+        min_samples=min_samples,
+        min_gain=min_gain,
+        calibration=calibration,
+    )
+    link, owns, config = _link(rig, req.material, clock)
+    try:
+        if config is not None:
+            _check_against_rig(req, config)
+        config, devices = _connect(link, owns, req.material, req.given, req.given_where, say)
+        session, schedule = _prepared_session(req, link, config, devices, say, progress)
+        done_before = len(session.finished())
+        auto = session.info.get("exposure_mode") == AUTO_EXPOSURES
+        events = scan(
+            devices,
+            session.bench,
+            session.plan,
+            session,
+            calibration=session.calibration,
+            exposures=AUTO_EXPOSURES if auto else session.exposures_s,
+        )
+    except BaseException:
+        _say_stopped(say, _release(link, owns))  # the calibration moves the axes
+        raise
+    return ScanRun(
+        session=session,
+        events=events,
+        link=link,
+        schedule=schedule,
+        resumed=req.existing is not None,
+        done_before=done_before,
+        _owns_link=owns,
+    )
+
+
+@dataclass(frozen=True)
+class _Request:
+    """A scan request checked against its folder, before any device is touched."""
+
+    folder: Path
+    plan: Plan
+    #: The session to resume (None: a new one in ``folder``).
+    existing: Session | None
+    material: str | None
+    #: The bracket asked for (None: the rig's ladder), metering (``auto``), the ladder by name.
+    exposures: Sequence[float] | None
+    auto: bool
+    ladder: bool
+    #: A calibration to reuse, and where it came from (for messages).
+    given: RigCalibration | None
+    given_where: str
+    min_samples: int
+    min_gain: int
+
+
+def _check_request(
+    plan: str | Path | Plan | None,
+    folder: Path,
+    *,
+    material: str | None,
+    resume: bool,
+    plans_folder: str | Path | None,
+    grid: Grid | None,
+    exposures: Sequence[float] | str | None,
+    min_samples: int,
+    min_gain: int,
+    calibration: RigCalibration | str | Path | None,
+) -> _Request:
+    """Everything :func:`open_scan` can refuse without the rig (one-line errors)."""
     ladder = isinstance(exposures, str) and exposures == LADDER
     if ladder:
         exposures = None
@@ -314,8 +328,8 @@ def open_scan(
     if existing is not None:
         material = _resume_material(existing, material)
         if plan is not None:
-            wanted = resolve_plan(plan, folder=plans_folder, grid=grid)
-            if not same_plan(wanted, existing.plan):
+            wanted = plans_mod.resolve_plan(plan, folder=plans_folder, grid=grid)
+            if not plans_mod.same_plan(wanted, existing.plan):
                 raise PlanMismatchError(
                     f"{folder}: plan {wanted.name} is not this session's plan "
                     f"{existing.plan.name}; resume without --plan or with the session's"
@@ -332,69 +346,53 @@ def open_scan(
     else:
         if plan is None:
             raise ConfigError("a new session needs a plan (--plan NAME or a .npz file)")
-        the_plan = resolve_plan(plan, folder=plans_folder, grid=grid)
+        the_plan = plans_mod.resolve_plan(plan, folder=plans_folder, grid=grid)
         if folder.exists() and (not folder.is_dir() or any(folder.iterdir())):
             raise SessionStateError(
                 f"{folder}: exists and is not an empty folder or a session; pick a new one"
             )
-
-    link, owns, config = _link(rig, material, clock)
-    try:
-        if config is not None:
-            if existing is not None:
-                _check_rig(existing, config)
-                if ladder:
-                    _check_bracket(existing, config.geometry.exposure_ladder_s, False)
-            if given is not None:
-                check_rig(given, config.name, where=_where(calibration))
-        config, devices = _connect(link, owns, material, given, _where(calibration), say)
-        schedule = None
-        session = existing
-        if session is None:
-            session, schedule = _new_session(
-                folder,
-                link,
-                devices,
-                the_plan,
-                material,
-                None if auto else exposures,
-                min_samples,
-                min_gain,
-                given,
-                say,
-                progress,
-            )
-            if auto:
-                session.update(exposure_mode=AUTO_EXPOSURES)
-        if session.calibration is None:
-            # A session created before its calibration finished (killed during it).
-            cal = given or _measure(config, devices, session.folder, session.exposures_s, say)
-            session.set_calibration(cal)
-        done_before = len(session.finished())
-        events = scan(
-            devices,
-            session.bench,
-            session.plan,
-            session,
-            calibration=session.calibration,
-            exposures=(
-                AUTO_EXPOSURES
-                if session.info.get("exposure_mode") == AUTO_EXPOSURES
-                else session.exposures_s
-            ),
-        )
-    except BaseException:
-        _say_stopped(say, _release(link, owns))  # the calibration moves the axes
-        raise
-    return ScanRun(
-        session=session,
-        events=events,
-        link=link,
-        schedule=schedule,
-        resumed=existing is not None,
-        done_before=done_before,
-        _owns_link=owns,
+    return _Request(
+        folder=folder,
+        plan=the_plan,
+        existing=existing,
+        material=material,
+        exposures=None if auto else exposures,  # type: ignore[arg-type]
+        auto=auto,
+        ladder=ladder,
+        given=given,
+        given_where=_where(calibration),
+        min_samples=min_samples,
+        min_gain=min_gain,
     )
+
+
+def _prepared_session(
+    req: _Request,
+    link: RigLink,
+    config: RigConfig,
+    devices: ScanDevices,
+    say: Callable[[str], None],
+    progress: Callable[[str, int, int], None] | None,
+) -> tuple[Session, ScanSchedule | None]:
+    """The session to scan into, calibrated: the one resumed, or a new one (with its schedule)."""
+    session, schedule = req.existing, None
+    if session is None:
+        session, schedule = _new_session(req, link, devices, say, progress)
+    if session.calibration is None:
+        # A session created before its calibration finished (killed during it).
+        cal = req.given or _measure(config, devices, session.folder, session.exposures_s, say)
+        session.set_calibration(cal)
+    return session, schedule
+
+
+def _check_against_rig(req: _Request, config: RigConfig) -> None:
+    """What the rig's config can refuse: another rig's session or calibration, its ladder."""
+    if req.existing is not None:
+        _check_rig(req.existing, config)
+        if req.ladder:
+            _check_bracket(req.existing, config.geometry.exposure_ladder_s, False)
+    if req.given is not None:
+        check_rig(req.given, config.name, where=req.given_where)
 
 
 def _release(link: RigLink, owns: bool) -> dict[str, str | None]:
@@ -560,22 +558,18 @@ def _check_rig(session: Session, config: RigConfig | None) -> None:
 
 
 def _new_session(
-    folder: Path,
+    req: _Request,
     link: RigLink,
     devices: ScanDevices,
-    plan: Plan,
-    material: str | None,
-    exposures: Sequence[float] | None,
-    min_samples: int,
-    min_gain: int,
-    given: RigCalibration | None,
     say: Callable[[str], None],
     progress: Callable[[str, int, int], None] | None,
 ) -> tuple[Session, ScanSchedule]:
+    """Calibrate (unless a calibration is given), plan the arm angles, create the session."""
+    folder, plan, material, given = req.folder, req.plan, req.material, req.given
     config = link.config
     geometry = config.geometry
     nominal = geometry.bench()
-    bracket = tuple(float(t) for t in (exposures or geometry.exposure_ladder_s))
+    bracket = tuple(float(t) for t in (req.exposures or geometry.exposure_ladder_s))
     # Calibrate before planning, so that the arm angles are planned on the bench as it is.
     # The folder must stay empty until the session is created: the calibration's files go
     # to a hidden sibling first and move in afterwards (same filesystem: renames).
@@ -591,24 +585,21 @@ def _new_session(
         else:
             staging = staging_folder(parent, _staging_prefix(folder))
             cal = _measure(config, devices, staging, bracket, say)
-        bench = cal.bench(nominal)
-        limits = geometry.limits["turntable"]
-        speed = float(config.roles["turntable"].settings.get("speed_deg_s", Timing.speed_deg_s))
         say(f"planning arm angles for plan {plan.name} ({np.unique(plan.bins).size:,} bins)…")
-        schedule = plan_scan(
-            bench,
+        schedule = schedule_scan(
+            config,
             plan,
-            limits_deg=(limits.low, limits.high),
-            min_samples=min_samples,
-            min_gain=min_gain,
+            bench=cal.bench(nominal),
             start_deg=float(devices.turntable.position()),
-            timing=Timing(speed_deg_s=speed, exposures_s=bracket),
+            exposures_s=bracket,
+            min_samples=req.min_samples,
+            min_gain=req.min_gain,
             progress=None if progress is None else partial(progress, "planning arm angles"),
         )
         if schedule.angles_deg.size == 0:
-            if min_gain > 1:
+            if req.min_gain > 1:
                 raise ConfigError(
-                    f"min_gain {min_gain}: no arm angle of rig {config.name} adds that many "
+                    f"min_gain {req.min_gain}: no arm angle of rig {config.name} adds that many "
                     f"bin-samples to plan {plan.name}; lower it"
                 )
             raise ConfigError(f"no arm angle of rig {config.name} sees a bin of plan {plan.name}")
@@ -633,6 +624,8 @@ def _new_session(
     finally:
         if staging is not None:
             shutil.rmtree(staging, ignore_errors=True)
+    if req.auto:
+        session.update(exposure_mode=AUTO_EXPOSURES)
     return session, schedule
 
 

@@ -30,6 +30,8 @@ from core.grid import Grid
 
 SCHEMA = 1
 ALL_CHANNELS = -1
+#: The built-in plan that needs no file: every valid bin of the grid.
+DENSE = "dense"
 
 
 @dataclass
@@ -197,6 +199,49 @@ def resolve(spec: str | os.PathLike, *, folder: str | os.PathLike | None = None)
         return candidate
     known = ", ".join(sorted(q.stem for q in plan_folder(folder).glob("*.npz"))) or "none"
     raise ConfigError(f"no plan named {spec!r} in {plan_folder(folder)} (plans there: {known})")
+
+
+def resolve_plan(
+    spec: str | Path | Plan,
+    *,
+    folder: str | Path | None = None,
+    grid: Grid | None = None,
+    dense_grid: Grid | None = None,
+) -> Plan:
+    """A ``--plan`` argument as a :class:`Plan`.
+
+    Parameters
+    ----------
+    spec : str, Path or Plan
+        A plan, a path to a ``.npz``, a name in the plan folder, or ``"dense"`` (built now
+        when the plan folder has no plan of that name).
+    folder : path, keyword-only
+        Plan folder override.
+    grid : Grid, keyword-only
+        Grid of the built-in dense plan (default MERL's); an error with any other plan,
+        whose file fixes its grid.
+    dense_grid : Grid, keyword-only
+        Grid of the built-in dense plan when no ``grid`` is given (the data's, for commands
+        that have data); ignored for plan files.
+    """
+    if isinstance(spec, Plan):
+        return spec
+    try:
+        path = resolve(spec, folder=folder)
+    except ConfigError:
+        if str(spec) != DENSE:
+            raise
+        return dense(grid or dense_grid or Grid())
+    if grid is not None:
+        raise ConfigError(f"--grid goes only with the built-in dense plan, not with {path}")
+    return load(path)
+
+
+def same_plan(a: Plan, b: Plan) -> bool:
+    """Whether two plans measure the same (bin, channel) pairs on the same grid."""
+    if a.grid != b.grid:
+        return False
+    return bool(np.array_equal(a.channel_mask(), b.channel_mask()))
 
 
 def list_plans(folder: str | os.PathLike | None = None) -> list[Path]:

@@ -6,11 +6,11 @@ import time
 
 import numpy as np
 
-from core import merl, metrics
+from core import merl, metrics, plans
 from core.reconstruction.reconstruct import METHODS, load_methods, reconstruct, sample
 
-from ..scan_runner import resolve_plan
-from . import corpus_arg, missing_bins
+from .. import missing_bins
+from . import corpus_arg
 
 
 def register(sub):
@@ -35,7 +35,7 @@ def register(sub):
 
 def run(args, out) -> dict:
     truth = merl.load(args.truth)
-    plan = resolve_plan(args.plan, folder=args.plans, dense_grid=truth.grid)
+    plan = plans.resolve_plan(args.plan, folder=args.plans, dense_grid=truth.grid)
     c = corpus_arg.load_for(args.method, args.corpus, plan)
     measured = sample(truth, plan, noise=args.noise, rng=np.random.default_rng(args.seed))
     started = time.perf_counter()
@@ -52,7 +52,7 @@ def run(args, out) -> dict:
     out.say(f"  cos-weighted RMS    {100 * scores['cosine_weighted_rms']:.3f} %")
     out.say(f"  log RMSE            {scores['log_rmse']:.5f}")
     if note := missing_bins.note(estimate, "have no value in the truth"):
-        out.say(note)
+        out.say(f"  note: {note}")
     return {
         "truth": args.truth,
         "plan": plan.name,

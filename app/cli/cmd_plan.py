@@ -9,9 +9,6 @@ import numpy as np
 
 from core import plans
 from core.errors import ConfigError, FormatError
-from core.grid import Grid
-
-from ..scan_runner import DENSE
 
 
 def register(sub):
@@ -60,13 +57,11 @@ def run_list(args, out) -> dict:
 
 
 def run_show(args, out) -> dict:
+    p = plans.resolve_plan(args.plan, folder=args.plans)
     try:
         path: Path | str = plans.resolve(args.plan, folder=args.plans)
-        p = plans.load(path)
-    except ConfigError:
-        if args.plan != DENSE:
-            raise
-        path, p = "(built in: every valid bin of the MERL grid)", plans.dense(Grid())
+    except ConfigError:  # resolve_plan built the dense plan
+        path = "(built in: every valid bin of the MERL grid)"
     i_th, _, _ = p.grid.unravel(p.bins)
     th_edges = np.degrees(p.grid.theta_h_edges())
     per_th = np.bincount(i_th, minlength=p.grid.n_th)

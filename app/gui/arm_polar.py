@@ -1,8 +1,8 @@
 """The arm angles of a scan: planned for the Plan page, and drawn on a polar plot.
 
-:func:`schedule_for` asks :func:`core.acquisition.arm_angles.plan_scan` what the scan runner will
-ask (the rig's bench, its turntable limits, arm speed and exposure ladder; the calibrated bench when
-a calibration was accepted), in a worker. :class:`ArmPolar` draws the answer seen from above: the
+:func:`schedule_for` asks :func:`app.scan_estimate.schedule_scan` what the scan runner will ask
+(the rig's bench, its turntable limits, arm speed and exposure ladder; the calibrated bench when a
+calibration was accepted), in a worker. :class:`ArmPolar` draws the answer seen from above: the
 sphere at the centre, the camera below it, each chosen arm angle as a spoke to the light, numbered
 in sweep order, and the arc the soft limits forbid.
 """
@@ -15,12 +15,10 @@ import numpy as np
 import pyqtgraph as pg
 from PySide6.QtWidgets import QLabel, QVBoxLayout, QWidget
 
-from core.acquisition.arm_angles import Timing, plan_scan
 from core.plans import Plan
 from devices.config import RigConfig, load_rig
 
-#: Samples per bin the planner aims for (the scan runner's default).
-MIN_SAMPLES = 4
+from ..scan_estimate import schedule_scan
 
 
 def format_duration(seconds: float) -> str:
@@ -57,28 +55,15 @@ def schedule_for(
         ``limits`` (low, high) degrees, ``calibrated`` (bool).
     """
     config = rig if isinstance(rig, RigConfig) else load_rig(rig)
-    geometry = config.geometry
-    bench = geometry.bench()
-    calibrated = False
-    if calibration is not None:
-        bench = calibration.bench(bench)
-        calibrated = True
-    limits = geometry.limits["turntable"]
-    speed = float(config.roles["turntable"].settings.get("speed_deg_s", Timing.speed_deg_s))
-    schedule = plan_scan(
-        bench,
-        plan,
-        limits_deg=(limits.low, limits.high),
-        min_samples=MIN_SAMPLES,
-        start_deg=start_deg,
-        timing=Timing(speed_deg_s=speed, exposures_s=tuple(geometry.exposure_ladder_s)),
-    )
+    bench = None if calibration is None else calibration.bench(config.geometry.bench())
+    schedule = schedule_scan(config, plan, bench=bench, start_deg=start_deg)
+    limits = config.geometry.limits["turntable"]
     return {
         "schedule": schedule,
         "plan": plan,
         "rig": config.name,
         "limits": (float(limits.low), float(limits.high)),
-        "calibrated": calibrated,
+        "calibrated": calibration is not None,
     }
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
+import json
 import threading
 import time
 from pathlib import Path
@@ -330,6 +332,13 @@ def test_reopening_a_session_and_reconstructing_it(window, qtbot, tmp_path, plan
     qtbot.waitUntil(lambda: page.result is not None, timeout=WAIT_MS)
     assert page.header_state == "done", page.header.text()
     assert np.all(np.isfinite(window.state.reconstruction.values[:, SMALL.valid]))
+    # Kept in the session with what made it, as `brdflab reconstruct` keeps it.
+    kept = folder / "reconstructions" / "pullpush.binary"
+    made = json.loads(kept.with_suffix(".json").read_text())
+    assert "Kept in the session as pullpush.binary" in page.header.text()
+    assert made["method"] == "pullpush" and made["measured_bins"] == 151
+    assert made["sha256"] == hashlib.sha256(kept.read_bytes()).hexdigest()
+    assert kept.read_bytes() == merl.encode(window.state.reconstruction)
 
 
 def test_reopening_a_paused_session_offers_resume_and_finishes_it(

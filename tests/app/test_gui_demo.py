@@ -42,8 +42,13 @@ def test_the_demo_drives_every_page_and_exports_into_the_session(qapp, qtbot, tm
     for page in PAGES:
         image_is_a_screenshot(shots / f"gui-{page}.png")
     out_dir = session / "reconstructions"
-    binaries = list(out_dir.glob("*.binary"))
+    # The reconstruction kept with its provenance (as `brdflab reconstruct` keeps it), and the
+    # export's MERL file beside its EXRs, previews and report.
+    kept = out_dir / "pullpush.binary"
+    assert kept.is_file() and kept.with_suffix(".json").is_file()
+    binaries = [p for p in out_dir.glob("*.binary") if p != kept]
     assert len(binaries) == 1 and str(binaries[0]) in out
+    assert binaries[0].read_bytes() == kept.read_bytes()
     table = merl.load(binaries[0])
     assert np.all(np.isfinite(table.values[:, table.grid.valid]))
     # EXR slices and the report, through the Export page's widgets.

@@ -24,6 +24,7 @@ from PySide6.QtWidgets import (
 )
 
 from core import merl, metrics
+from core.acquisition.session import Session
 from core.brdf import TabulatedBrdf
 from core.grid import MERL_GRID, Grid
 from core.materials import corpus as corpora
@@ -37,6 +38,8 @@ from core.reconstruction.reconstruct import (
     sample,
 )
 
+from ... import missing_bins
+from ...session_reconstruction import reconstruct_session
 from ..images import ImagePane, IncidencePane, SlicePane, incidence_curves, sphere_rgb8
 from ..state import AppState
 from ..user_folders import user_data
@@ -102,8 +105,13 @@ def reconstruct_job(
     corpus_dir: str | None,
     reference: TabulatedBrdf | None,
     worker: Any,
+    session: Path | None = None,
 ) -> dict[str, Any]:
-    """Load, reconstruct, render and score (worker thread); progress via ``worker.report``."""
+    """Load, reconstruct, render and score (worker thread); progress via ``worker.report``.
+
+    ``session``: the folder ``measured`` comes from; the result is kept there with its
+    provenance (:func:`app.session_reconstruction.reconstruct_session`, as the CLI does).
+    """
     if file:
         worker.report(f"reading {file}…")
         measured = merl.load(file)
@@ -119,14 +127,22 @@ def reconstruct_job(
         c = corpora.load(corpus_dir)
     worker.check()
     worker.report(f"reconstructing with {method}…")
-    started = time.perf_counter()
-    result = reconstruct(method, measured, plan=plan, corpus=c)
-    seconds = time.perf_counter() - started
+    kept = None
+    if session is not None and not file:
+        made = reconstruct_session(
+            Session.open(session), method, plan=plan, corpus=c, measured=measured
+        )
+        result, seconds, kept = made.result, made.seconds, made.kept
+    else:
+        started = time.perf_counter()
+        result = reconstruct(method, measured, plan=plan, corpus=c)
+        seconds = time.perf_counter() - started
     worker.check()
     worker.report("rendering previews…")
     out: dict[str, Any] = {
         "result": result,
         "seconds": seconds,
+        "kept": kept,
         "sphere": sphere_rgb8(result, size=256),
         "slice": preview.slice_rgb8(result.values),
         "polar": incidence_curves(result),
@@ -410,6 +426,7 @@ class ReconstructPage(Page):
             plan=self.state.plan,
             corpus_dir=corpus_dir or None,
             reference=self.reference,
+            session=None if from_file else self._session_folder(),
             on_yielded=lambda text: self.progress_text.setText(str(text)),
             on_returned=self._done,
             on_errored=self._failed,
@@ -438,18 +455,21 @@ class ReconstructPage(Page):
                 f"<b>{100 * m['cosine_weighted_rms']:.2f} %</b>, log-RMSE "
                 f"<b>{m['log_rmse']:.4f}</b>"
             )
-        gone = result.meta.get("missing_bins", 0)
-        missing = (
-            f"{gone:,} of {result.meta['plan_bins']:,} plan bins were not measured; the solve "
-            "estimated them from the measured bins. "
-            if gone
-            else ""
-        )
+        note = missing_bins.note(result)
+        missing = f"{note[0].upper()}{note[1:]}. " if note else ""
+        kept = f"Kept in the session as {out['kept'].name}. " if out["kept"] else ""
         self.set_header(
             f"Reconstructed with <b>{result.meta.get('method')}</b> in {out['seconds']:.2f} s. "
-            f"{missing}Try another method, or go on to <b>Export</b>.",
+            f"{missing}{kept}Try another method, or go on to <b>Export</b>.",
             "done",
         )
+
+    def _session_folder(self) -> Path | None:
+        """The session the measured table is from (where the result is kept), if any."""
+        folder = self.state.session
+        if folder is None or not (Path(folder) / "session.json").is_file():
+            return None
+        return Path(folder)
 
     def _failed(self, err: BaseException) -> None:
         self.set_header(f"Reconstruction failed: {err}", "error")

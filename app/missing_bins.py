@@ -1,4 +1,4 @@
-"""What the commands that reconstruct report on plan bins the solve had no value for."""
+"""What a reconstruction reports on the plan bins its solve had no value for (CLI and GUI)."""
 
 from __future__ import annotations
 
@@ -16,13 +16,13 @@ def counts(estimate: TabulatedBrdf) -> dict:
 
 
 def note(estimate: TabulatedBrdf, why: str = "were not measured") -> str | None:
-    """A line on the missing plan bins, or None when the solve had them all."""
+    """A sentence on the missing plan bins, or None when the solve had them all."""
     gone = estimate.meta.get("missing_bins", 0)
     if not gone:
         return None
     total = estimate.meta["plan_bins"]
     how = estimate.meta.get("missing_fill", "interpolated")
     return (
-        f"  note: {gone:,} of {total:,} plan bins ({100 * gone / total:.2g} %) {why}; "
+        f"{gone:,} of {total:,} plan bins ({100 * gone / total:.2g} %) {why}; "
         f"the solve estimated them from the measured bins ({how})"
     )
