@@ -531,12 +531,7 @@ def cwb_method(
     """
     if plan is None:
         raise ConfigError("the cwb method needs its plan (--plan)")
-    if low_levels not in ("solve", "collapse"):
-        raise ConfigError(f"low_levels must be solve or collapse, got {low_levels!r}")
-    if outside not in ("prior", "zero"):
-        raise ConfigError(f"outside must be prior or zero, got {outside!r}")
-    if not 0.0 <= prior_weight <= 1.0:
-        raise ConfigError(f"prior_weight must be in [0, 1], got {prior_weight}")
+    _check_options(low_levels, outside, prior_weight)
     rows, indices, n, domain = _plan_parts(plan)
     if low_levels == "collapse" and n < 16:
         raise ConfigError(f"low_levels collapse reads a 16³ collapse; this grid's cube is {n}³")
@@ -593,12 +588,29 @@ def cwb_method(
     if prior is not None:
         meta["prior_weight"] = prior_weight
     if "reach_bins" in plan.data:
-        # The analysis saw 0 beyond the rig's reach, so the solve says nothing there; the table
-        # must still be whole: pull-push extrapolates the solved bins into the rest.
-        inside = np.zeros(grid.size, dtype=bool)
-        inside[np.asarray(plan.data["reach_bins"], dtype=np.int64)] = True
-        inside = inside.reshape(grid.shape)
-        solved = TabulatedBrdf(np.where(inside, values, np.nan), name=measured.name)
-        values = np.where(inside, values, pullpush_method(solved).values)
-        meta.update(reach_bins=int(inside.sum()), beyond_reach="pull-push of the solved bins")
+        values = _beyond_reach(values, plan, meta)
     return TabulatedBrdf(values, name=measured.name, meta=meta)
+
+
+def _check_options(low_levels: str, outside: str, prior_weight: float) -> None:
+    if low_levels not in ("solve", "collapse"):
+        raise ConfigError(f"low_levels must be solve or collapse, got {low_levels!r}")
+    if outside not in ("prior", "zero"):
+        raise ConfigError(f"outside must be prior or zero, got {outside!r}")
+    if not 0.0 <= prior_weight <= 1.0:
+        raise ConfigError(f"prior_weight must be in [0, 1], got {prior_weight}")
+
+
+def _beyond_reach(values: np.ndarray, plan: Plan, meta: dict[str, Any]) -> np.ndarray:
+    """The solved table made whole beyond the rig's reach (noted in ``meta``).
+
+    The analysis saw 0 beyond the reach, so the solve says nothing there: pull-push extrapolates
+    the solved bins into the rest.
+    """
+    grid = plan.grid
+    inside = np.zeros(grid.size, dtype=bool)
+    inside[np.asarray(plan.data["reach_bins"], dtype=np.int64)] = True
+    inside = inside.reshape(grid.shape)
+    solved = TabulatedBrdf(np.where(inside, values, np.nan))
+    meta.update(reach_bins=int(inside.sum()), beyond_reach="pull-push of the solved bins")
+    return np.where(inside, values, pullpush_method(solved).values)
