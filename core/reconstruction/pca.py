@@ -36,9 +36,9 @@ from core.brdf import TabulatedBrdf
 from core.errors import ConfigError, check_choice
 from core.metrics import cosine_weights
 from core.plans import ALL_CHANNELS, Plan
-from core.reconstruction.lincomb import (
+from core.reconstruction.lincomb import check_corpus
+from core.reconstruction.lincomb_rows import (
     SwapProgress,
-    check_corpus,
     condition,
     plan_rows,
     row_probabilities,
@@ -210,12 +210,11 @@ def build_plan(
     mapping, eps : keyword-only
         See :func:`basis`.
     swaps, candidates, screen : int, keyword-only
-        Passed to :func:`core.reconstruction.lincomb.select_rows`. The default 0 keeps the random
-        draw: swaps lowered the condition number but not the held-out error (the study).
+        Passed to :func:`core.reconstruction.lincomb_rows.select_rows`. The default 0 keeps
+        the random draw (swaps did not lower the held-out error: ``docs/study-lincomb-pca.md``).
     pool : int, keyword-only
         Candidate bins, drawn without replacement by
-        ``core.reconstruction.lincomb.row_probabilities``
-        (summed over channels).
+        ``core.reconstruction.lincomb_rows.row_probabilities`` (summed over channels).
     mix : float, keyword-only
         Energy share of that draw (0 uniform): the relative RMS error is decided at the
         specular peak, which a uniform draw rarely visits.

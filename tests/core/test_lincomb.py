@@ -14,7 +14,8 @@ from core.errors import ConfigError
 from core.grid import Grid
 from core.materials import corpus
 from core.reconstruction import lincomb, tables_prior
-from core.reconstruction.lincomb import _unit_rows, condition, fit, select_rows
+from core.reconstruction.lincomb_fit import fit
+from core.reconstruction.lincomb_rows import _unit_rows, condition, select_rows
 from core.reconstruction.reconstruct import reconstruct, sample
 from core.reconstruction.sampling import inclusion_probabilities
 
