@@ -46,9 +46,9 @@ def cosine_weights(grid: Grid) -> np.ndarray:
     return w
 
 
-#: Metrics a fit can be made to minimise (``core.reconstruction.lincomb.build_plan``'s
-# ``objective``): the
-#: relative RMS of f (:func:`relative_rms`) or of f·cos θi·cos θo (:func:`cosine_weighted_rms`).
+#: Metrics a fit can be made to minimise (the ``objective`` of
+#: ``core.reconstruction.lincomb_plan.build_plan``): the relative RMS of f (:func:`relative_rms`)
+#: or of f·cos θi·cos θo (:func:`cosine_weighted_rms`).
 OBJECTIVES = ("relative", "cosine")
 
 

@@ -1,7 +1,7 @@
 """Compiled combination of corpus tables and their squares (numba), one pass over the corpus.
 
 f_o[j] = Σₜ W1[o, t]·A[t, j] + W2[o, t]·A[t, j]², for
-:func:`core.reconstruction.lincomb.combine_tables`
+:func:`core.reconstruction.lincomb_fit.combine_tables`
 with the ``tables-squared`` atoms. The numpy path squares each chunk into a temporary and
 makes two matrix products (~0.9 s at MERL size); this reads each value once, in blocks of
 columns spread over the cores. Sums are float64, so it agrees with the numpy path (float32

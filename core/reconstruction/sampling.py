@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-#: Ways of drawing rows with given probabilities (``core.reconstruction.lincomb.build_plan``'s
-# ``draw``).
+#: Ways of drawing rows with given probabilities (the ``draw`` of
+#: ``core.reconstruction.lincomb_plan.build_plan``).
 DRAWS = ("systematic", "random")
 
 
