@@ -23,6 +23,9 @@ variances. Here:
 
 The inverse mapping is f = (eˣ·(r·w + ε) − ε)/w, clipped at 0. ``W_MIN`` keeps grazing bins
 (w → 0) from dividing by zero; it changes the mapping only where cosθi·cosθo < W_MIN.
+
+:func:`build_plan` makes a plan of bins, :func:`pca_method` (registered as ``"pca"``) fits a
+scan of it; measurements: ``docs/study-lincomb-pca.md``.
 """
 
 from __future__ import annotations

@@ -1,25 +1,16 @@
-"""The tables model's prior and ridge: learned from the corpus, chosen on the measured rows.
+"""The tables models' prior and ridge: learned from the corpus, chosen on the measured rows.
 
-The tables model (``core.reconstruction.lincomb``) writes each output channel as a combination u of
-the 3·M
-unit-norm corpus tables. With few rows the fit leans on a Gaussian prior on u. The first
-version took the coefficients i.i.d.; :func:`prior_factor` learns their covariance instead,
-from how the corpus's own tables are combined: each material's three tables are fitted, by
-least squares over every valid bin, from the *other* materials' tables, and the covariance of
-those 3·M leave-one-material-out coefficient vectors (shrunk towards the isotropic prior by
-``1 − mix``) is the prior of a new material's coefficients.
-
-The relative ridge (noise to prior) that suits 100 samples is 100× the one that suits 800.
-:func:`select_ridge` chooses it per fit from :data:`RIDGE_GRID` by exact leave-one-out
-residuals of the measured rows, in closed form from one eigendecomposition of the kernel.
-
-Together (and the systematic draw of ``core.reconstruction.sampling``) they took the median held-out
-error from 2.58 to 2.28 % at 800 samples and from 8.1 to 6.4 % at 100
-(``docs/study-lincomb-pca.md``).
-
-With few rows the prior does better centred on a corpus material than on 0:
-:func:`nearest_material` picks the one that, scaled, best explains the rows (6.5 → 5.8 % at
-100 samples; over the whole corpus left out one material at a time, 7.6 → 6.5 %).
+The tables models (``core.reconstruction.lincomb_fit``) write each output channel as a
+combination u of the unit-norm corpus atoms (:func:`atoms`: the 3·M tables, and with
+``tables-squared`` their squares), and with few rows the fit leans on a Gaussian prior on u.
+:func:`prior_factor` learns its covariance from how the corpus's own tables are combined: each
+material's tables fitted by least squares over every valid bin from the *other* materials' atoms
+(:func:`loo_coefficients`), the covariance of those coefficient vectors shrunk towards the
+isotropic prior by ``1 − mix``. :func:`select_ridge` chooses the relative ridge per fit from
+:data:`RIDGE_GRID` by exact leave-one-out residuals of the measured rows, in closed form from one
+eigendecomposition of the kernel (:func:`kernel_eig`); :func:`nearest_material` picks the corpus
+material that, scaled, best explains the rows, to centre the prior on. Measurements:
+``docs/study-lincomb-pca.md``.
 """
 
 from __future__ import annotations
@@ -31,11 +22,11 @@ import numpy as np
 from core.errors import ConfigError
 from core.metrics import objective_weights
 
-#: Weight of the learned covariance against the isotropic prior (measured: 0.9 / 0.99 gave
-#: 2.30 / 2.28 % at 800 samples and 6.8 / 6.4 % at 100; 0 is the i.i.d. prior).
+#: Weight of the learned covariance against the isotropic prior (0 is the i.i.d. prior; chosen in
+#: ``docs/study-lincomb-pca.md``).
 PRIOR_MIX = 0.99
 #: Relative ridges :func:`select_ridge` chooses from (see
-# ``core.reconstruction.lincomb.fit_tables``).
+#: ``core.reconstruction.lincomb_fit.fit_tables``).
 RIDGE_GRID = (1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 3e-2)
 #: Relative ridge of each leave-one-material-out fit of :func:`prior_factor`.
 LOO_FIT_RIDGE = 1e-7
@@ -193,7 +184,7 @@ def loo_residuals(
 ) -> np.ndarray:
     """Leave-one-out residuals of the MAP fit, in closed form.
 
-    For the kernel fit α = (K + λI)⁻¹ b (``core.reconstruction.lincomb.fit_tables``'s dual), the
+    For the kernel fit α = (K + λI)⁻¹ b (``core.reconstruction.lincomb_fit.fit_tables``'s dual), the
     residual of row i predicted from the other rows is αᵢ / [(K + λI)⁻¹]ᵢᵢ.
 
     Parameters
@@ -225,9 +216,9 @@ def select_ridge(
 ) -> float:
     """The relative ridge of ``grid`` with the least leave-one-out squared error.
 
-    λ = ridge · Σ‖X‖²_F / (3q), as in ``core.reconstruction.lincomb.fit_tables``. One
-    eigendecomposition of the
-    n × n kernel serves every candidate (:func:`loo_residuals`' formula).
+    λ = ridge · Σ‖X‖²_F / (3q), as in ``core.reconstruction.lincomb_fit.fit_tables``. One
+    eigendecomposition of the n × n kernel serves every candidate (:func:`loo_residuals`'
+    formula).
 
     Parameters
     ----------
