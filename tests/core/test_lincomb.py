@@ -581,3 +581,51 @@ def test_a_plan_for_a_rigs_reach_draws_there_and_fills_the_whole_table(small_cor
         )
     with pytest.raises(ConfigError, match="reach mask must be of shape"):
         lincomb.build_plan(small_corpus, 20, reach=np.ones(5, bool), rng=rng)
+
+
+# Plans and fits as the code before the split into lincomb_rows / _fit / _plan made them (issue
+# 13): the rows exactly, sums of the arrays and of the fitted coefficients to round-off.
+PINNED = {
+    "tables": (
+        {},
+        24,
+        (
+            "378 497 1003 1514 1525 2025 2527 3567 5637 7732 9156 9679 10224 11248 12953 14871 "
+            "16865 16902 17406 17971 18444 18960 20464 23695"
+        ),
+        {"weights": 15.657241631398419, "table_norms": 1049985.04146082},
+        (3.0232949749294997, 0.66194486464003),
+    ),
+    "tables-squared": (
+        {"model": "tables-squared", "draw": "random", "pool": 400, "objective": "cosine"},
+        30,
+        (
+            "338 485 514 625 1004 1475 1963 5277 8831 9101 9238 9699 9779 10157 10225 10226 "
+            "10364 13323 13422 16523 16893 16921 16992 17352 17372 17384 17826 19187 19254 20227"
+        ),
+        {"weights": 12.704123399528859, "table_norms": 140631015.43227643},
+        (64.56711808434918, 0.5209775080830483),
+    ),
+    "materials": (
+        {"model": "materials", "swaps": 30, "scaling": "log", "pool": 300, "sampling": "energy"},
+        16,
+        "492 2431 2784 3058 4185 7437 9720 9907 10705 17310 17975 20486 20527 22165 23582 23623",
+        {"weights": 20.68223666779269},
+        (0.9407863331812729, None),
+    ),
+}
+
+
+@pytest.mark.parametrize("case", PINNED)
+def test_plans_and_fits_are_those_of_the_code_before_the_split(small_corpus, case):
+    options, n, rows, sums, (coefficients, trend_scale) = PINNED[case]
+    plan = lincomb.build_plan(small_corpus, n, rng=np.random.default_rng(7), **options)
+    assert lincomb.plan_rows(plan).tolist() == [int(r) for r in rows.split()]
+    for key, total in sums.items():
+        np.testing.assert_allclose(np.sum(plan.data[key]), total, rtol=1e-9)
+    truth = TabulatedBrdf(small_corpus.brdf(3).values ** 1.2, name="not in the corpus")
+    est = lincomb.lincomb_method(sample(truth, plan), plan=plan, corpus=small_corpus)
+    np.testing.assert_allclose(np.sum(np.abs(est.meta["coefficients"])), coefficients, rtol=1e-7)
+    if trend_scale is not None:
+        assert est.meta["trend"] == small_corpus.names[3]
+        np.testing.assert_allclose(est.meta["trend_scale"], trend_scale, rtol=1e-7)
