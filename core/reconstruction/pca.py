@@ -23,6 +23,9 @@ variances. Here:
 
 The inverse mapping is f = (eˣ·(r·w + ε) − ε)/w, clipped at 0. ``W_MIN`` keeps grazing bins
 (w → 0) from dividing by zero; it changes the mapping only where cosθi·cosθo < W_MIN.
+
+:func:`build_plan` makes a plan of bins, :func:`pca_method` (registered as ``"pca"``) fits a
+scan of it; measurements: ``docs/study-lincomb-pca.md``.
 """
 
 from __future__ import annotations
@@ -36,9 +39,9 @@ from core.brdf import TabulatedBrdf
 from core.errors import ConfigError, check_choice
 from core.metrics import cosine_weights
 from core.plans import ALL_CHANNELS, Plan
-from core.reconstruction.lincomb import (
+from core.reconstruction.lincomb import check_corpus
+from core.reconstruction.lincomb_rows import (
     SwapProgress,
-    check_corpus,
     condition,
     plan_rows,
     row_probabilities,
@@ -210,12 +213,11 @@ def build_plan(
     mapping, eps : keyword-only
         See :func:`basis`.
     swaps, candidates, screen : int, keyword-only
-        Passed to :func:`core.reconstruction.lincomb.select_rows`. The default 0 keeps the random
-        draw: swaps lowered the condition number but not the held-out error (the study).
+        Passed to :func:`core.reconstruction.lincomb_rows.select_rows`. The default 0 keeps
+        the random draw (swaps did not lower the held-out error: ``docs/study-lincomb-pca.md``).
     pool : int, keyword-only
         Candidate bins, drawn without replacement by
-        ``core.reconstruction.lincomb.row_probabilities``
-        (summed over channels).
+        ``core.reconstruction.lincomb_rows.row_probabilities`` (summed over channels).
     mix : float, keyword-only
         Energy share of that draw (0 uniform): the relative RMS error is decided at the
         specular peak, which a uniform draw rarely visits.
