@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from core.errors import ConfigError
-from devices.config import AXIS_ROLES, RigConfig, load_rig
+from devices.config import AXIS_ROLES, RigConfig, is_simulated, load_rig
 from devices.errors import DeviceAlarmError
 from devices.protocols import AxisStatus, Clock
 from devices.sim.rig import start_simulators, stop_simulators
@@ -124,7 +124,7 @@ class RigLink:
 
     @property
     def simulated(self) -> bool:
-        return self.source == "sim"
+        return is_simulated(self.source)
 
     @property
     def connected(self) -> bool:

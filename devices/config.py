@@ -167,6 +167,16 @@ def _plain(obj: Any) -> Any:
     return obj
 
 
+#: The shipped rigs whose devices are simulators that brdflab starts itself (``--rig sim``):
+#: ``sim`` the lab rig, ``sim-small`` the same bench with a small camera, for fast tests.
+SIMULATED_RIGS = ("sim", "sim-small")
+
+
+def is_simulated(source: str | Path) -> bool:
+    """Whether a rig choice names a shipped simulated rig (its simulators run in-process)."""
+    return str(source) in SIMULATED_RIGS
+
+
 def builtin_rig(name: str) -> Path:
     """Path of a rig shipped in ``resources/rigs`` (``"sim"`` -> ``sim.toml``)."""
     path = Path(str(resources.files("resources").joinpath("rigs", f"{name}.toml")))

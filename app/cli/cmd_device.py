@@ -38,11 +38,11 @@ def register(sub):
 
 @contextlib.contextmanager
 def open_rig(rig_arg: str) -> Iterator:
-    """The rig config; for ``sim`` the simulators run in-process on free ports meanwhile."""
-    from devices.config import load_rig
+    """The rig config; for a simulated rig the simulators run in-process on free ports meanwhile."""
+    from devices.config import is_simulated, load_rig
 
     rig = load_rig(rig_arg)
-    if rig_arg != "sim":
+    if not is_simulated(rig_arg):
         yield rig
         return
     from devices.sim.rig import simulated

@@ -20,6 +20,7 @@ from core.acquisition.scan import Binned, Moved
 from core.errors import ConfigError
 from core.grid import parse_grid
 from core.progress import Progress
+from devices.config import is_simulated
 from devices.errors import DeviceError
 
 from ..rig_link import stop_note
@@ -92,16 +93,17 @@ def add_instant_argument(p) -> None:
 def instant_clock(args):
     """A :class:`devices.clock.FakeClock` with ``--instant``, else None (the real clock).
 
-    Only ``--rig sim`` may have it: its simulators run in-process on the same fake clock.
+    Only a simulated rig (``--rig sim``, ``sim-small``) may have it: its simulators run
+    in-process on the same fake clock.
     Real drives (or ``brdflab sim`` servers) move in wall time, so drivers on a fake clock
     would time out a move after a second; that is refused here.
     """
     if not args.instant:
         return None
-    if str(args.rig) != "sim":
+    if not is_simulated(args.rig):
         raise ConfigError(
-            f"--instant is for the simulated rig (--rig sim) only: rig {args.rig} moves in "
-            "real time, and its drivers would time out; leave --instant out"
+            f"--instant is for the simulated rigs (--rig sim, sim-small) only: rig {args.rig} "
+            "moves in real time, and its drivers would time out; leave --instant out"
         )
     from devices.clock import FakeClock
 

@@ -29,6 +29,7 @@ from PySide6.QtWidgets import QApplication, QPushButton
 
 from core import merl, plans
 from core.errors import BrdflabError
+from devices.config import is_simulated
 
 from .quick_plan import QUICK_GRID, quick_plan
 
@@ -362,8 +363,8 @@ def run_demo(
 
     from .main_window import MainWindow
 
-    if rig != "sim":
-        raise DemoError("the demo runs on the simulated rig only (--rig sim)")
+    if not is_simulated(rig):
+        raise DemoError("the demo runs on a simulated rig only (--rig sim or sim-small)")
     session = Path(session).resolve()
     check_session_folder(session)
     if QApplication.instance() is None:

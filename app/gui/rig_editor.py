@@ -15,7 +15,7 @@ from pathlib import Path
 
 from core.atomic import atomic_write
 from core.errors import ConfigError
-from devices.config import RigConfig, builtin_rig, load_rig
+from devices.config import RigConfig, builtin_rig, is_simulated, load_rig
 
 from .user_folders import safe_name, user_config
 
@@ -35,8 +35,9 @@ def is_shipped(path: str | Path) -> bool:
 
 
 def rig_file(source: str) -> Path:
-    """The file behind a rig choice: ``"sim"`` is the shipped ``sim.toml``."""
-    return builtin_rig(source) if source == "sim" else Path(source)
+    """The file behind a rig choice: ``"sim"`` is the shipped ``sim.toml`` (likewise
+    ``sim-small``)."""
+    return builtin_rig(source) if is_simulated(source) else Path(source)
 
 
 def read_text(source: str) -> str:

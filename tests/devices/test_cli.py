@@ -33,6 +33,14 @@ def test_device_status_and_move_on_sim_rig():
     json.dumps(r)
 
 
+@pytest.mark.parametrize("rig", ["sim", "sim-small"])
+def test_every_shipped_simulated_rig_runs_its_simulators_in_process(rig):
+    out = Output(json_mode=True, stream=io.StringIO())
+    args = parse(cmd_device, ["device", "turntable", "move", "--to", "3", "--rig", rig])
+    r = cmd_device.run(args, out)
+    assert r["position"] == pytest.approx(3.0) and r["in_position"]
+
+
 def test_device_move_refuses_beyond_limits_and_needs_to():
     out = Output(stream=io.StringIO())
     with pytest.raises(SoftLimitError):
