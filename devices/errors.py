@@ -1,17 +1,18 @@
-"""Errors a rig can raise: one-line messages an operator can act on."""
+"""Errors a rig can raise: one-line messages an operator can act on.
+
+:class:`DeviceError` (the base) and :class:`SoftLimitError` are part of the device protocols
+(:mod:`core.acquisition.protocols`) and re-exported here with the drivers' own errors.
+"""
 
 from __future__ import annotations
 
-from core.errors import BrdflabError
+from core.acquisition.protocols import DeviceError as DeviceError
+from core.acquisition.protocols import SoftLimitError as SoftLimitError
 
 try:  # pyserial lets termios.error out of tcflush/tcsetattr; it is not an OSError
     from termios import error as TermiosError
 except ImportError:  # no termios (Windows): nothing extra to catch
     TermiosError = OSError  # type: ignore[misc, assignment]
-
-
-class DeviceError(BrdflabError):
-    """A device refused, failed or could not be reached; ``str(err)`` says which and why."""
 
 
 class DeviceTimeoutError(DeviceError, TimeoutError):
@@ -20,10 +21,6 @@ class DeviceTimeoutError(DeviceError, TimeoutError):
 
 class DeviceConnectionError(DeviceError, ConnectionError):
     """The link to a device is down and bounded reconnects did not bring it back."""
-
-
-class SoftLimitError(DeviceError):
-    """A target lies outside the axis's soft limits; nothing was sent to the device."""
 
 
 class DeviceAlarmError(DeviceError):
