@@ -25,8 +25,9 @@ from app.rig_link import RigLink
 from app.scan_runner import open_calibration
 from core import plans
 from core.acquisition.calibration.fits import RigCalibration
+from core.acquisition.protocols import ScanDevices
 from core.acquisition.rebin import rebin
-from core.acquisition.scan import ScanDevices, scan
+from core.acquisition.scan import scan
 from core.acquisition.session import Session, measured_table
 from core.grid import Grid
 from core.materials.models.registry import parse_spec

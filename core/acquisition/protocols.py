@@ -214,3 +214,21 @@ class Camera(Protocol):
     def metadata(self) -> Mapping[str, object]:
         """Model, serial, sensor size, black and white levels, CFA pattern."""
         ...
+
+
+@dataclass
+class ScanDevices:
+    """The rig's devices, connected: what the scan and the calibration take.
+
+    Attributes
+    ----------
+    turntable : RotaryAxis
+        The light arm (degrees).
+    camera : Camera
+    stage : LinearAxis or None
+        The sample changer; needed only to photograph the white reference.
+    """
+
+    turntable: RotaryAxis
+    camera: Camera
+    stage: LinearAxis | None = None

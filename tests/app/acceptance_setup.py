@@ -40,7 +40,7 @@ from core.acquisition.arm_angles import reach
 from core.acquisition.bench import Bench
 from core.acquisition.binning import BinningOptions, SphereGeometry, brdf_samples, trimmed_mean
 from core.acquisition.hdr import binned_camera, read_exr
-from core.acquisition.scan import ScanDevices
+from core.acquisition.protocols import ScanDevices
 from core.acquisition.scan import scan as core_scan
 from core.acquisition.session import Session, measured_table
 from core.brdf import TabulatedBrdf

@@ -5,7 +5,7 @@ from __future__ import annotations
 import contextlib
 from collections.abc import Iterator
 
-from core.acquisition.scan import ScanDevices
+from core.acquisition.protocols import ScanDevices
 from devices.cameras.sensor import SensorModel
 from devices.cameras.sim_camera import stage_view
 from devices.clock import FakeClock

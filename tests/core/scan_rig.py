@@ -7,7 +7,7 @@ from collections.abc import Iterator
 
 from core.acquisition.bench import Bench
 from core.acquisition.hdr import binned_camera
-from core.acquisition.scan import ScanDevices
+from core.acquisition.protocols import ScanDevices
 from devices.cameras.sensor import SensorModel
 from devices.clock import FakeClock
 from devices.config import load_rig

@@ -17,7 +17,7 @@ from core.acquisition.calibration.procedure import (
     run_calibration,
     write_calibration,
 )
-from core.acquisition.scan import ScanDevices
+from core.acquisition.protocols import ScanDevices
 from core.errors import ConfigError, FormatError
 from core.progress import Progress
 from devices.cameras.sim_camera import true_bench

@@ -12,9 +12,11 @@ import pytest
 from core import plans
 from core.acquisition.bench import sphere_pixels
 from core.acquisition.binning import SphereGeometry, map_pixels, trimmed_mean
+from core.acquisition.calibration.procedure import white_reference
 from core.acquisition.hdr import SATURATION, NoiseModel, bin_rgb, read_exr, read_raw
+from core.acquisition.photo import AUTO
 from core.acquisition.radiometry import RadiometricScale
-from core.acquisition.scan import AUTO, Binned, measure_reference, scan
+from core.acquisition.scan import Binned, scan
 from core.acquisition.session import Session
 from core.errors import ConfigError
 from core.grid import Grid
@@ -139,7 +141,10 @@ def test_auto_white_reference_gives_the_true_scale(tmp_path):
     s = new_session(tmp_path / "s")
     with sim_devices(quiet=False) as dev:
         dev.camera.link(view=lambda: "reference")
-        cal = measure_reference(dev, s.bench, s, albedo=0.99, angle_deg=20.0, exposures=AUTO)
+        ref = white_reference(
+            dev, s.bench, directory=s.folder, albedo=0.99, angle_deg=20.0, exposures=AUTO
+        )
+    cal = ref.scale
     np.testing.assert_allclose(cal.scale, dev.camera.responsivity, rtol=0.01)
     assert sorted(p.name for p in (s.folder / "raw").glob("reference_m*.dng"))
 

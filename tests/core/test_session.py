@@ -9,15 +9,9 @@ import pytest
 
 from core import plans
 from core.acquisition import session as session_mod
+from core.acquisition.calibration.procedure import white_reference
 from core.acquisition.radiometry import RadiometricScale
-from core.acquisition.scan import (
-    Binned,
-    Captured,
-    Moved,
-    Skipped,
-    measure_reference,
-    scan,
-)
+from core.acquisition.scan import Binned, Captured, Moved, Skipped, scan
 from core.acquisition.session import Session, bench_from_dict, bench_to_dict, measured_table
 from core.errors import BrdflabError, FormatError
 from core.grid import Grid
@@ -211,7 +205,17 @@ def test_reference_calibration_on_the_simulated_rig(tmp_path):
         view = {"now": "sample"}
         dev.camera.link(view=lambda: view["now"])
         view["now"] = "reference"
-        cal = measure_reference(dev, s.bench, s, albedo=0.99, angle_deg=20.0, exposures=EXPOSURES)
+        ref = white_reference(
+            dev,
+            s.bench,
+            directory=s.folder,
+            albedo=0.99,
+            angle_deg=20.0,
+            exposures=EXPOSURES,
+            options=s.options,
+        )
+        cal = ref.scale
+        s.set_calibration(cal)
     assert Session.open(s.folder).calibration.scale.tolist() == cal.scale.tolist()
     # The simulated camera's responsivity is the truth: k = responsivity·intensity.
     np.testing.assert_allclose(cal.scale, dev.camera.responsivity, rtol=0.01)

@@ -4,8 +4,8 @@ Like :func:`core.acquisition.scan.scan`, :func:`calibrate` does one step at a ti
 happened; the caller drives it (``brdflab calibrate``, the GUI's Calibrate page from a
 worker, a test with a ``for`` loop). Closing the generator stops it between views.
 
-Steps (each view is a bracket merged to HDR with :mod:`core.acquisition.hdr`, on the 2×2-binned
-grid):
+Steps (each view is a bracket merged to HDR, :func:`core.acquisition.photo.photograph`, on the
+2×2-binned grid):
 
 1. **Sphere.** The sample sphere lit from ``±sphere_angle_deg``: the outline of the two views'
    pixelwise maximum, a fully lit disk
@@ -19,7 +19,7 @@ grid):
    fit then reports a large residual (see :func:`residual_lines`).
 3. **Reference** (when a stage and its reference position exist): the white reference of
    known albedo, binned with the calibrated geometry, gives the per-channel radiometric
-   scale (:func:`core.acquisition.binning.reference_calibration`).
+   scale (:func:`white_reference`, :func:`core.acquisition.binning.reference_calibration`).
 
 Intrinsics are the nominal bench's (or a given calibration's, e.g. from ChArUco views with
 :func:`core.acquisition.calibration.fits.intrinsics_from_charuco`): at the rig's long focal length
@@ -32,17 +32,18 @@ session folder can be the directory.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import os
-from collections.abc import Iterator, Sequence
+from collections.abc import Generator, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from core.acquisition.bench import Bench, LightArm, PinholeCamera
+from core.acquisition.bench import Bench, LightArm, PinholeCamera, Sphere
 from core.acquisition.binning import BinningOptions, SphereGeometry, reference_calibration
 from core.acquisition.calibration.fits import (
     OutlineFit,
@@ -53,10 +54,20 @@ from core.acquisition.calibration.fits import (
     intrinsics_from_charuco,
     sphere_from_outline,
 )
-from core.acquisition.hdr import HdrImage, NoiseModel, binned_camera, hdr_from_raws, write_exr
+from core.acquisition.hdr import HdrImage, NoiseModel, binned_camera, hdr_from_raws
+from core.acquisition.photo import (
+    AutoExposure,
+    Metered,
+    Photo,
+    auto_bracket,
+    check_exposures,
+    dark_mask,
+    photograph,
+    sphere_mask,
+)
+from core.acquisition.protocols import ScanDevices
 from core.acquisition.radiometry import RadiometricScale
-from core.acquisition.scan import ScanDevices
-from core.atomic import atomic_write, fsync_file
+from core.atomic import atomic_write
 from core.errors import BrdflabError, ConfigError, FormatError
 from core.jsonfile import read_json_object
 from core.progress import Progress
@@ -179,6 +190,54 @@ def calibrate(
     ConfigError
         Bad arguments (too few arm angles, a reference without a stage or an albedo).
     """
+    angles, exposures = _checked(devices, arm_angles_deg, exposures_s, albedo, reference_mm)
+    views = _Views.open(
+        devices,
+        Path(directory),
+        exposures=exposures,
+        noise=noise,
+        move_timeout_s=move_timeout_s,
+        total=2 + len(angles) + int(reference_mm is not None),
+    )
+    # Full-resolution camera with the chosen intrinsics; the fits work on its binned grid.
+    full, distortion = _camera(nominal, intrinsics)
+    binned = binned_camera(full)
+    if devices.stage is not None and sample_mm is not None:
+        devices.stage.move_to(sample_mm, timeout=move_timeout_s)
+    outline, sphere = yield from _sphere_step(views, binned, nominal, sphere_angle_deg)
+    highlights, actuals = yield from _highlight_step(views, angles, outline)
+    geometry_only = _fit_geometry(
+        full, distortion, binned, nominal.arm, outline, sphere, highlights, actuals, intrinsics
+    )
+    radiometry, noted = yield from _radiometry_step(
+        views,
+        geometry_only.bench(nominal),
+        albedo=albedo,
+        angle_deg=sphere_angle_deg,
+        reference_mm=reference_mm,
+        sample_mm=sample_mm,
+        options=options,
+    )
+    residuals = {**geometry_only.residuals, **noted}
+    yield views.progress("calibrated")
+    yield Calibrated(
+        dataclasses.replace(
+            geometry_only,
+            radiometry=radiometry,
+            residuals=residuals,
+            rig=intrinsics.rig if intrinsics is not None else None,
+        )
+    )
+
+
+def _checked(
+    devices: ScanDevices,
+    arm_angles_deg: Sequence[float],
+    exposures_s: Sequence[float],
+    albedo: float | None,
+    reference_mm: float | None,
+) -> tuple[list[float], list[float]]:
+    """The arm angles and the bracket as floats; a ConfigError for bad arguments."""
     angles = [float(a) for a in arm_angles_deg]
     if len(angles) < 2:
         raise ConfigError("calibration needs at least two arm angles for the highlights")
@@ -190,13 +249,61 @@ def calibrate(
         raise ConfigError("the white reference needs the stage, and this rig has none")
     if with_reference and not (albedo is not None and 0 < albedo <= 1):
         raise ConfigError(f"the white reference needs an albedo in (0, 1], got {albedo!r}")
-    directory = Path(directory)
-    raw_dir, hdr_dir = directory / "raw", directory / "hdr"
-    raw_dir.mkdir(parents=True, exist_ok=True)
-    hdr_dir.mkdir(parents=True, exist_ok=True)
-    noise = noise or NoiseModel.from_metadata(devices.camera.metadata())
+    return angles, exposures
 
-    # Full-resolution camera with the chosen intrinsics; the fits work on its binned grid.
+
+@dataclass
+class _Views:
+    """How the calibration photographs its views, and how many it has taken."""
+
+    devices: ScanDevices
+    directory: Path  # raw/ and hdr/ inside
+    exposures: list[float]
+    noise: NoiseModel
+    move_timeout_s: float | None
+    total: int  # views in all
+    done: int = 0
+
+    @classmethod
+    def open(
+        cls,
+        devices: ScanDevices,
+        directory: Path,
+        *,
+        exposures: list[float],
+        noise: NoiseModel | None,
+        move_timeout_s: float | None,
+        total: int,
+    ) -> _Views:
+        """Create ``directory/raw`` and ``directory/hdr``; the noise defaults to the camera's."""
+        (directory / "raw").mkdir(parents=True, exist_ok=True)
+        (directory / "hdr").mkdir(parents=True, exist_ok=True)
+        noise = noise or NoiseModel.from_metadata(devices.camera.metadata())
+        return cls(devices, directory, exposures, noise, move_timeout_s, total)
+
+    def progress(self, message: str) -> Progress:
+        return Progress(self.done, self.total, message)
+
+    def shoot(self, stem: str, angle: float) -> Photo:
+        """One view at arm ``angle``: ``raw/{stem}_*`` and ``hdr/{stem}.exr``."""
+        return photograph(
+            self.devices,
+            angle,
+            exposures=self.exposures,
+            raw_dir=self.directory / "raw",
+            stem=stem,
+            exr_path=self.directory / "hdr" / f"{stem}.exr",
+            noise=self.noise,
+            meta={"calibration_step": stem},
+            move_timeout_s=self.move_timeout_s,
+        )
+
+
+def _camera(
+    nominal: Bench, intrinsics: RigCalibration | None
+) -> tuple[PinholeCamera, tuple[float, ...]]:
+    """The full-resolution camera with the given intrinsics (else the nominal's), and its
+    distortion."""
     cam = nominal.camera
     if intrinsics is not None:
         fx, fy, cx, cy = intrinsics.intrinsics
@@ -205,37 +312,24 @@ def calibrate(
         fx, fy, cx, cy = cam.fx, cam.fy, cam.cx, cam.cy
         distortion = ()
     full = PinholeCamera(fx, fy, cx, cy, cam.width, cam.height, cam.rotation, cam.translation)
-    binned = binned_camera(full)
+    return full, distortion
 
-    total = 2 + len(angles) + int(with_reference)
-    done = 0
 
-    def shoot(stem: str, angle: float) -> tuple[float, HdrImage]:
-        devices.turntable.move_to(angle, timeout=move_timeout_s)
-        actual = float(devices.turntable.position())
-        frames = devices.camera.capture_bracket(exposures, raw_dir, stem)
-        paths = [Path(f.path) for f in frames]
-        for p in paths:
-            fsync_file(p)
-        hdr = hdr_from_raws(paths, exposures_s=[f.exposure_s for f in frames], noise=noise)
-        write_exr(
-            hdr_dir / f"{stem}.exr",
-            hdr.radiance,
-            meta={**hdr.meta, "calibration_step": stem, "actual_deg": actual},
-        )
-        return actual, hdr
+def _sphere_step(
+    views: _Views, binned: PinholeCamera, nominal: Bench, sphere_angle_deg: float
+) -> Generator[CalibrationEvent, None, tuple[OutlineFit, Sphere]]:
+    """Step 1: the sphere's outline from two views lit from either side; returns
+    ``(outline, sphere)``.
 
-    # 1. The sphere's outline, from two views lit from either side: their pixelwise maximum
-    # is the whole disk, with no terminator to bias the fit (a part-lit disk's dim crescent
-    # pulled the centre by ~1 px at ±20°).
-    if devices.stage is not None and sample_mm is not None:
-        devices.stage.move_to(sample_mm, timeout=move_timeout_s)
-    views = []
+    Their pixelwise maximum is the whole disk, with no terminator to bias the fit
+    (docs/calibration.md has what a part-lit disk did).
+    """
+    photos = []
     for stem, target in (("cal_sphere_a", sphere_angle_deg), ("cal_sphere_b", -sphere_angle_deg)):
-        yield Progress(done, total, f"photographing the sphere at {target:g}°")
-        views.append(shoot(stem, target))
-        done += 1
-    lit = np.fmax(views[0][1].radiance, views[1][1].radiance)  # NaN (saturated) only if both
+        yield views.progress(f"photographing the sphere at {target:g}°")
+        photos.append(views.shoot(stem, target))
+        views.done += 1
+    lit = np.fmax(photos[0].hdr.radiance, photos[1].hdr.radiance)  # NaN (saturated) only if both
     try:
         outline = fit_sphere_outline(lit, binned)
         sphere = sphere_from_outline(
@@ -243,33 +337,55 @@ def calibrate(
         )
     except ValueError as err:
         raise CalibrationError(f"sphere outline: {err}") from None
-    for actual, hdr in views:
-        yield CalibrationImage("sphere", actual, hdr.radiance, outline=outline)
+    for photo in photos:
+        yield CalibrationImage("sphere", photo.actual_deg, photo.hdr.radiance, outline=outline)
+    return outline, sphere
 
-    # 2. Highlights at several arm angles → arm zero and tilt, about the fitted centre.
-    arm = LightArm(nominal.arm.radius, nominal.arm.axis, nominal.arm.zero, sphere.centre)
-    highlights, actuals = [], []
+
+def _highlight_step(
+    views: _Views, angles: Sequence[float], outline: OutlineFit
+) -> Generator[CalibrationEvent, None, tuple[list[np.ndarray], list[float]]]:
+    """Step 2: the highlight at each arm angle; returns ``(highlights_px, actual angles)``."""
+    highlights: list[np.ndarray] = []
+    actuals: list[float] = []
     for i, target in enumerate(angles):
-        yield Progress(done, total, f"photographing the highlight at {target:g}°")
-        actual, hdr = shoot(f"cal_highlight_{i:02d}", target)
+        yield views.progress(f"photographing the highlight at {target:g}°")
+        photo = views.shoot(f"cal_highlight_{i:02d}", target)
+        actual = photo.actual_deg
         try:
             # Green only: a binned pixel's red and blue sit ¼ px off its centre in opposite
-            # directions, so a coloured highlight (gold) pulls a summed centroid ~0.1 px,
-            # which is ~0.2° on the arm.
-            uv = find_highlight(hdr.radiance[..., 1], outline)
+            # directions, so a coloured highlight's summed centroid is pulled towards one of
+            # them (docs/calibration.md).
+            uv = find_highlight(photo.hdr.radiance[..., 1], outline)
         except ValueError as err:
             raise CalibrationError(f"highlight at arm {actual:g}°: {err}") from None
         highlights.append(uv)
         actuals.append(actual)
-        done += 1
+        views.done += 1
         yield CalibrationImage(
-            "highlight", actual, hdr.radiance, highlight_px=(float(uv[0]), float(uv[1]))
+            "highlight", actual, photo.hdr.radiance, highlight_px=(float(uv[0]), float(uv[1]))
         )
+    return highlights, actuals
+
+
+def _fit_geometry(
+    full: PinholeCamera,
+    distortion: tuple[float, ...],
+    binned: PinholeCamera,
+    nominal_arm: LightArm,
+    outline: OutlineFit,
+    sphere: Sphere,
+    highlights: list[np.ndarray],
+    actuals: list[float],
+    intrinsics: RigCalibration | None,
+) -> RigCalibration:
+    """The arm's zero and tilt from the highlights (the arm pivoting about the fitted centre),
+    and the geometry with its residuals (and the ChArUco ones of given intrinsics)."""
+    arm = LightArm(nominal_arm.radius, nominal_arm.axis, nominal_arm.zero, sphere.centre)
     try:
         arm_fit = fit_arm_zero(np.array(highlights), actuals, binned, sphere, arm)
     except ValueError as err:
         raise CalibrationError(f"arm zero: {err}") from None
-
     residuals: dict[str, object] = {
         "outline_px": outline.residual_px,
         "sphere_distance_mm": float(np.linalg.norm(sphere.centre - full.centre)),
@@ -282,8 +398,8 @@ def calibrate(
         for key in ("charuco_rms_px", "charuco_views"):
             if key in intrinsics.residuals:
                 residuals[key] = intrinsics.residuals[key]
-    geometry_only = RigCalibration(
-        intrinsics=(fx, fy, cx, cy),
+    return RigCalibration(
+        intrinsics=(full.fx, full.fy, full.cx, full.cy),
         distortion=distortion,
         sphere_centre_mm=sphere.centre,
         sphere_radius_mm=sphere.radius,
@@ -292,47 +408,155 @@ def calibrate(
         residuals=residuals,
     )
 
-    # 3. The white reference, binned with the calibrated geometry.
-    if with_reference:
-        assert devices.stage is not None and albedo is not None and reference_mm is not None
-        yield Progress(done, total, "photographing the white reference")
-        devices.stage.move_to(reference_mm, timeout=move_timeout_s)
-        try:
-            actual, hdr = shoot("reference", sphere_angle_deg)
-        finally:
-            if sample_mm is not None:
-                devices.stage.move_to(sample_mm, timeout=move_timeout_s)
-        bench = geometry_only.bench(nominal)
-        geometry = SphereGeometry(
-            Bench(binned_camera(bench.camera), bench.sphere, bench.arm), options=options
-        )
-        try:
-            radiometry = reference_calibration(
-                hdr.radiance, geometry, bench.arm.light_position(actual), albedo=albedo
-            )
-        except BrdflabError as err:
-            raise CalibrationError(str(err)) from None
-        radiometry = RadiometricScale(
-            radiometry.scale,
-            radiometry.reference_albedo,
-            {**radiometry.residuals, "arm_angle_deg": actual},
-        )
-        residuals["radiometry_relative_mad"] = list(radiometry.residuals["relative_mad"])
-        done += 1
-        yield CalibrationImage("reference", actual, hdr.radiance)
-    else:
+
+def _radiometry_step(
+    views: _Views,
+    bench: Bench,
+    *,
+    albedo: float | None,
+    angle_deg: float,
+    reference_mm: float | None,
+    sample_mm: float | None,
+    options: BinningOptions | None,
+) -> Generator[CalibrationEvent, None, tuple[RadiometricScale, dict[str, object]]]:
+    """Step 3: the white reference, binned with the calibrated ``bench``; returns the scale
+    and the residuals it adds. Without ``reference_mm``: a scale of 1, marked uncalibrated."""
+    if reference_mm is None:
         # Without a white reference in view the values stay relative, and the file says so.
-        radiometry = RadiometricScale(np.ones(3), residuals={"uncalibrated": True})
-        residuals["uncalibrated"] = True
-    yield Progress(done, total, "calibrated")
-    yield Calibrated(
-        dataclasses.replace(
-            geometry_only,
-            radiometry=radiometry,
-            residuals=residuals,
-            rig=intrinsics.rig if intrinsics is not None else None,
-        )
+        return RadiometricScale(np.ones(3), residuals={"uncalibrated": True}), {
+            "uncalibrated": True
+        }
+    assert albedo is not None
+    yield views.progress("photographing the white reference")
+    reference = white_reference(
+        views.devices,
+        bench,
+        directory=views.directory,
+        albedo=albedo,
+        angle_deg=angle_deg,
+        exposures=views.exposures,
+        reference_mm=reference_mm,
+        sample_mm=sample_mm,
+        noise=views.noise,
+        options=options,
+        move_timeout_s=views.move_timeout_s,
     )
+    views.done += 1
+    yield CalibrationImage("reference", reference.actual_deg, reference.hdr.radiance)
+    mad = list(reference.scale.residuals["relative_mad"])
+    return reference.scale, {"radiometry_relative_mad": mad}
+
+
+@dataclass(frozen=True)
+class WhiteReference:
+    """The white reference's view and the radiometric scale it gives.
+
+    Attributes
+    ----------
+    actual_deg : float
+        The arm angle the turntable reported.
+    hdr : HdrImage
+        The merged view (``hdr/reference.exr``).
+    scale : RadiometricScale
+        Its residuals include ``arm_angle_deg``.
+    """
+
+    actual_deg: float
+    hdr: HdrImage
+    scale: RadiometricScale
+
+
+def white_reference(
+    devices: ScanDevices,
+    bench: Bench,
+    *,
+    directory: Path,
+    albedo: float,
+    angle_deg: float,
+    exposures: Sequence[float] | str,
+    reference_mm: float | None = None,
+    sample_mm: float | None = None,
+    auto: AutoExposure | None = None,
+    noise: NoiseModel | None = None,
+    options: BinningOptions | None = None,
+    move_timeout_s: float | None = None,
+) -> WhiteReference:
+    """Step 3: photograph the white reference and measure the radiometric scale.
+
+    The reference must sit where the sample sits; it is binned with ``bench`` (the calibrated
+    one, :func:`core.acquisition.binning.reference_calibration`).
+
+    Parameters
+    ----------
+    devices : ScanDevices
+    bench : Bench
+        Full resolution, calibrated.
+    directory : Path, keyword-only
+        The bracket lands in ``raw/reference_*``, the merged view in ``hdr/reference.exr``.
+    albedo : float, keyword-only
+    angle_deg : float, keyword-only
+        The arm angle of the view.
+    exposures : sequence of float or "auto", keyword-only
+        The bracket, or ``"auto"`` to meter the white sphere first
+        (:func:`core.acquisition.photo.auto_bracket`, ``raw/reference_mK.dng``).
+    reference_mm, sample_mm : float, keyword-only
+        With ``reference_mm`` the stage moves there first, and back to ``sample_mm`` after.
+    auto : AutoExposure, keyword-only
+    noise : NoiseModel, keyword-only
+        Default: from the camera's metadata.
+    options : BinningOptions, keyword-only
+        For the reference's pixels.
+    move_timeout_s : float, keyword-only
+
+    Raises
+    ------
+    CalibrationError
+        No usable pixel of the reference.
+    ConfigError
+        Bad exposures, or ``reference_mm`` without a stage.
+    """
+    metering = check_exposures(exposures)
+    noise = noise or NoiseModel.from_metadata(devices.camera.metadata())
+    geometry = SphereGeometry(
+        Bench(binned_camera(bench.camera), bench.sphere, bench.arm), options=options
+    )
+    directory = Path(directory)
+    raw_dir, hdr_dir = directory / "raw", directory / "hdr"
+    raw_dir.mkdir(parents=True, exist_ok=True)
+    hdr_dir.mkdir(parents=True, exist_ok=True)
+
+    def metered(actual: float) -> Metered:
+        return auto_bracket(
+            devices.camera,
+            raw_dir,
+            "reference",
+            sphere=sphere_mask(geometry),
+            dark=dark_mask(geometry, bench.arm.light_position(actual)),
+            noise=noise,
+            auto=auto,
+        )
+
+    with _reference_in_view(devices, reference_mm, sample_mm, move_timeout_s):
+        photo = photograph(
+            devices,
+            angle_deg,
+            exposures=metered if metering else [float(t) for t in exposures],
+            raw_dir=raw_dir,
+            stem="reference",
+            exr_path=hdr_dir / "reference.exr",
+            noise=noise,
+            meta={"calibration_step": "reference"},
+            move_timeout_s=move_timeout_s,
+        )
+    light = bench.arm.light_position(photo.actual_deg)
+    try:
+        scale = reference_calibration(photo.hdr.radiance, geometry, light, albedo=albedo)
+    except BrdflabError as err:
+        raise CalibrationError(str(err)) from None
+    scale = RadiometricScale(
+        scale.scale, scale.reference_albedo, {**scale.residuals, "arm_angle_deg": photo.actual_deg}
+    )
+    return WhiteReference(photo.actual_deg, photo.hdr, scale)
 
 
 def run_calibration(events: Iterator[CalibrationEvent]) -> RigCalibration:
@@ -517,3 +741,24 @@ def residual_lines(cal: RigCalibration) -> list[str]:
                 line += f" (WARNING: above {100 * RADIOMETRY_WARN:.0f} %)"
         lines.append(line)
     return lines
+
+
+@contextlib.contextmanager
+def _reference_in_view(
+    devices: ScanDevices,
+    reference_mm: float | None,
+    sample_mm: float | None,
+    move_timeout_s: float | None,
+) -> Iterator[None]:
+    """With ``reference_mm``: the stage there, and back to ``sample_mm`` (if given) after."""
+    if reference_mm is None:
+        yield
+        return
+    if devices.stage is None:
+        raise ConfigError("the white reference needs the stage, and this rig has none")
+    devices.stage.move_to(reference_mm, timeout=move_timeout_s)
+    try:
+        yield
+    finally:
+        if sample_mm is not None:
+            devices.stage.move_to(sample_mm, timeout=move_timeout_s)
