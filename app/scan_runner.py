@@ -33,14 +33,12 @@ import numpy as np
 
 from core import plans as plans_mod
 from core.acquisition.arm_angles import ScanSchedule, Timing, plan_scan
-from core.acquisition.calibration.fits import RigCalibration
+from core.acquisition.calibration.files import RigCalibration, check_rig, read_calibration
 from core.acquisition.calibration.procedure import (
     DEFAULT_ARM_ANGLES,
     Calibrated,
     CalibrationEvent,
     calibrate,
-    check_rig,
-    read_calibration,
     residual_lines,
 )
 from core.acquisition.scan import AUTO, Event, ScanDevices, check_exposures, scan

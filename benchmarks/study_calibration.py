@@ -24,7 +24,7 @@ import numpy as np
 from app.rig_link import RigLink
 from app.scan_runner import open_calibration
 from core import plans
-from core.acquisition.calibration.fits import RigCalibration
+from core.acquisition.calibration.files import RigCalibration
 from core.acquisition.protocols import ScanDevices
 from core.acquisition.rebin import rebin
 from core.acquisition.scan import scan

@@ -11,11 +11,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from core.acquisition.calibration.procedure import (
-    charuco_intrinsics,
-    residual_lines,
-    write_calibration,
-)
+from core.acquisition.calibration.files import write_calibration
+from core.acquisition.calibration.procedure import charuco_intrinsics, residual_lines
 from core.errors import ConfigError
 from core.progress import Progress
 from devices.cameras.charuco import CharucoSpec

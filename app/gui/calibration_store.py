@@ -1,6 +1,6 @@
 """Rig calibrations on disk, for the Calibrate page (plain Python, run in workers).
 
-A calibration file is :func:`core.acquisition.calibration.procedure.write_calibration`'s JSON (what
+A calibration file is :func:`core.acquisition.calibration.files.write_calibration`'s JSON (what
 ``brdflab scan --calibration CAL.json`` reads). An accepted calibration is written into its
 calibration folder and the window's settings remember its path per rig name
 (:func:`remembered_key`), so the next session on the same rig starts with it.
@@ -10,8 +10,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from core.acquisition.calibration.fits import RigCalibration
-from core.acquisition.calibration.procedure import read_calibration, write_calibration
+from core.acquisition.calibration.files import RigCalibration, read_calibration, write_calibration
 
 #: The accepted calibration's file name inside its calibration folder.
 ACCEPTED = "calibration.json"

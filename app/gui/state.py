@@ -45,7 +45,7 @@ class AppState(QObject):
         self.reference: TabulatedBrdf | None = None
         self.session: Path | None = None
         self.session_info: dict[str, Any] = {}
-        #: The accepted rig calibration (a ``core.acquisition.calibration.fits.RigCalibration``):
+        #: The accepted rig calibration (a ``core.acquisition.calibration.files.RigCalibration``):
         #: the Plan page plans with its bench, the Scan page hands it to ``open_scan``.
         self.calibration: Any = None
         #: The window's QSettings (pages remember things per rig there); None in bare tests.

@@ -23,8 +23,7 @@ from pathlib import Path
 
 from core.acquisition.bench import Bench
 from core.acquisition.binning import SphereGeometry, brdf_samples
-from core.acquisition.calibration.fits import RigCalibration
-from core.acquisition.calibration.procedure import check_rig, read_calibration
+from core.acquisition.calibration.files import RigCalibration, check_rig, read_calibration
 from core.acquisition.hdr import binned_camera, read_exr
 from core.acquisition.session import Session
 from core.atomic import fsync_dir, fsync_file, staging_folder
@@ -58,7 +57,7 @@ def rebin(
     calibration : RigCalibration or path-like
         The calibration to bin with (same rig: another rig's is refused), or the
         ``calibration.json`` or session folder holding it
-        (:func:`core.acquisition.calibration.procedure.read_calibration`).
+        (:func:`core.acquisition.calibration.files.read_calibration`).
         Its radiometric scale is used when it has one; otherwise the source session's.
     out : path-like, keyword-only
         The new session folder: must not exist (or be an empty folder).

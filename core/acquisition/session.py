@@ -18,7 +18,7 @@ are on disk, so after a kill at any point the journal names complete files only.
 journal line (killed mid-append) is ignored on reading and cut off before the next append.
 
 Calibration: ``session.json``'s ``"calibration"`` is a
-:class:`core.acquisition.calibration.fits.RigCalibration` dict (geometry, radiometry, residuals; it
+:class:`core.acquisition.calibration.files.RigCalibration` dict (geometry, radiometry, residuals; it
 has a ``"schema"`` key), and ``"bench"`` stays the rig file's nominal bench; :attr:`Session.bench`
 is the calibrated one. Sessions written before the rig calibration hold a radiometry-only dict
 (:class:`core.acquisition.radiometry.Calibration`, no ``"schema"``): they still open, and bin with
@@ -45,7 +45,7 @@ import numpy as np
 from core import plans as plans_mod
 from core.acquisition.bench import Bench, LightArm, PinholeCamera, Sphere
 from core.acquisition.binning import BinningOptions, Samples, trimmed_mean
-from core.acquisition.calibration.fits import RigCalibration
+from core.acquisition.calibration.files import RigCalibration
 from core.acquisition.radiometry import RadiometricScale
 from core.atomic import atomic_write, fsync_dir
 from core.brdf import TabulatedBrdf

@@ -17,7 +17,7 @@ import pytest
 
 from app.cli.main import main
 from core import plans
-from core.acquisition.calibration.procedure import read_calibration, write_calibration
+from core.acquisition.calibration.files import read_calibration, write_calibration
 from core.acquisition.session import Session
 from core.grid import Grid
 from core.output import export as export_mod

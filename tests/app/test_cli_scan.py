@@ -22,8 +22,7 @@ import pytest
 from app.cli import output
 from app.cli.main import main
 from core import merl, plans
-from core.acquisition.calibration.fits import RigCalibration
-from core.acquisition.calibration.procedure import write_calibration
+from core.acquisition.calibration.files import RigCalibration, write_calibration
 from core.acquisition.radiometry import RadiometricScale
 from core.acquisition.session import Session, measured_table
 from core.materials.models.registry import parse_spec

@@ -16,7 +16,7 @@ from app.gui.pages.plan import DENSE, QUICK, method_label
 from app.gui.scan_source import DemoScan
 from app.scan_runner import open_scan
 from core import merl, plans
-from core.acquisition.calibration.fits import RigCalibration
+from core.acquisition.calibration.files import RigCalibration
 from core.acquisition.radiometry import RadiometricScale
 from core.acquisition.scan import Binned
 from core.acquisition.session import Session

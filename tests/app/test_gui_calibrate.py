@@ -11,7 +11,7 @@ import pytest
 
 from app.gui.calibration_store import ACCEPTED, remembered_key
 from app.gui.main_window import MainWindow
-from core.acquisition.calibration.procedure import read_calibration
+from core.acquisition.calibration.files import read_calibration
 from devices.clock import FakeClock
 
 from .gui_window import make_window

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from core.acquisition.bench import Bench, PinholeCamera
+from core.acquisition.calibration.files import RigCalibration
 from core.acquisition.calibration.fits import (
-    RigCalibration,
     adjusted_arm,
     detect_charuco,
     find_highlight,

@@ -7,15 +7,13 @@ import json
 import numpy as np
 import pytest
 
-from core.acquisition.calibration.fits import RigCalibration
+from core.acquisition.calibration.files import RigCalibration, read_calibration, write_calibration
 from core.acquisition.calibration.procedure import (
     Calibrated,
     CalibrationImage,
     calibrate,
-    read_calibration,
     residual_lines,
     run_calibration,
-    write_calibration,
 )
 from core.acquisition.protocols import ScanDevices
 from core.errors import ConfigError, FormatError

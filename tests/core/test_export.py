@@ -10,7 +10,7 @@ import pytest
 
 from core import merl, metrics
 from core.acquisition.binning import Samples
-from core.acquisition.calibration.fits import RigCalibration
+from core.acquisition.calibration.files import RigCalibration
 from core.acquisition.hdr import read_exr
 from core.acquisition.radiometry import RadiometricScale
 from core.acquisition.session import Session

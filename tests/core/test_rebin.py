@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from core import plans
-from core.acquisition.calibration.fits import RigCalibration
+from core.acquisition.calibration.files import RigCalibration
 from core.acquisition.calibration.procedure import calibrate, run_calibration
 from core.acquisition.rebin import rebin
 from core.acquisition.scan import scan

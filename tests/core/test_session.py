@@ -227,7 +227,7 @@ def test_reference_calibration_on_the_simulated_rig(tmp_path):
 
 
 def rig_calibration(**changes):
-    from core.acquisition.calibration.fits import RigCalibration
+    from core.acquisition.calibration.files import RigCalibration
 
     bench = sim_bench()
     fields = {

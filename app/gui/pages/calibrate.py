@@ -36,12 +36,8 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from core.acquisition.calibration.procedure import (
-    Calibrated,
-    CalibrationImage,
-    check_rig,
-    residual_lines,
-)
+from core.acquisition.calibration.files import check_rig
+from core.acquisition.calibration.procedure import Calibrated, CalibrationImage, residual_lines
 from core.progress import Progress
 
 from ...scan_runner import open_calibration

@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import json
 import os
 from collections.abc import Generator, Iterator, Sequence
 from dataclasses import dataclass
@@ -45,9 +44,9 @@ import numpy as np
 
 from core.acquisition.bench import Bench, LightArm, PinholeCamera, Sphere
 from core.acquisition.binning import BinningOptions, SphereGeometry, reference_calibration
+from core.acquisition.calibration.files import RigCalibration
 from core.acquisition.calibration.fits import (
     OutlineFit,
-    RigCalibration,
     find_highlight,
     fit_arm_zero,
     fit_sphere_outline,
@@ -67,9 +66,7 @@ from core.acquisition.photo import (
 )
 from core.acquisition.protocols import ScanDevices
 from core.acquisition.radiometry import RadiometricScale
-from core.atomic import atomic_write
-from core.errors import BrdflabError, ConfigError, FormatError
-from core.jsonfile import read_json_object
+from core.errors import BrdflabError, ConfigError
 from core.progress import Progress
 
 #: Arm angles (degrees) of the highlight views: both sides of the camera, unevenly spaced
@@ -622,64 +619,6 @@ def charuco_intrinsics(
         rig=rig,
         residuals={"charuco_rms_px": 2 * fit.rms_px, "charuco_views": len(images)},
     )
-
-
-def write_calibration(path: str | os.PathLike, cal: RigCalibration) -> Path:
-    """Write ``cal`` as JSON (:meth:`RigCalibration.to_dict`), atomically; returns the path."""
-    text = json.dumps(cal.to_dict(), indent=2, allow_nan=False) + "\n"
-    return atomic_write(Path(path), text.encode("utf-8"))
-
-
-def read_calibration(source: str | os.PathLike | RigCalibration) -> RigCalibration:
-    """A rig calibration from a ``calibration.json`` file or a session folder.
-
-    Parameters
-    ----------
-    source : path-like or RigCalibration
-        A file written by :func:`write_calibration` (``brdflab calibrate --out``), or a
-        session folder whose ``session.json`` holds a rig calibration.
-
-    Raises
-    ------
-    FormatError
-        Missing file, not JSON, not a calibration, unknown schema, or a session without a
-        rig calibration; the message names the file.
-    """
-    if isinstance(source, RigCalibration):
-        return source
-    path = Path(source)
-    if path.is_dir():
-        from core.acquisition.session import (
-            Session,  # the session module needs this one's sibling only
-        )
-
-        session = Session.open(path)
-        cal = session.rig_calibration
-        if cal is None:
-            raise FormatError(
-                f"{path}: this session has no rig calibration (it was measured without one)"
-            )
-        return cal
-    if not path.is_file():
-        raise FormatError(f"{path}: no such calibration file or session folder")
-    data = read_json_object(path, what="a rig calibration")
-    if data.get("kind") == "brdflab-session":
-        raise FormatError(f"{path}: a session file; give its folder instead")
-    return RigCalibration.from_dict(data, where=str(path))
-
-
-def check_rig(cal: RigCalibration, rig_name: str, *, where: str = "calibration") -> None:
-    """Refuse a calibration measured on another rig (a calibration without a name passes).
-
-    Raises
-    ------
-    ConfigError
-    """
-    if cal.rig is not None and cal.rig != rig_name:
-        raise ConfigError(
-            f"{where}: this calibration is of rig {cal.rig!r}, not {rig_name!r}; "
-            f"calibrate rig {rig_name!r} (brdflab calibrate) or use one of its sessions"
-        )
 
 
 # ---------------------------------------------------------------------------------------------
