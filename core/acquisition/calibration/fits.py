@@ -225,7 +225,19 @@ def fit_sphere_outline(
         raise ValueError(
             f"image is {img.shape[1]}×{img.shape[0]}, camera {camera.width}×{camera.height}"
         )
-    mask = disk_mask(img, nsigma=nsigma, level=level)
+    x = _camera_rays(camera, _edge_points(disk_mask(img, nsigma=nsigma, level=level), camera))
+    f = float(np.sqrt(camera.fx * camera.fy))
+    axis, cos_a = _ransac_cone(x, inlier_px / f, ransac_iterations, seed)
+    axis, alpha, inl = _refine_outline(x, axis, cos_a, f, inlier_px=inlier_px, inner_px=inner_px)
+    res = _cone_residuals(x[inl], axis, np.cos(alpha)) * f
+    centre = np.array(
+        [camera.fx * axis[0] / axis[2] + camera.cx, camera.fy * axis[1] / axis[2] + camera.cy]
+    )
+    return OutlineFit(centre, f * float(np.tan(alpha)), float(np.sqrt(np.mean(res**2))))
+
+
+def _edge_points(mask: np.ndarray, camera: PinholeCamera) -> np.ndarray:
+    """The disk's outline points ``(u, v)``, without those against the frame's border."""
     uv = outline_points(mask)
     # Edges against the frame's border are not the sphere's.
     keep = (uv[:, 0] > 0.5) & (uv[:, 0] < camera.width - 1.5)
@@ -233,12 +245,15 @@ def fit_sphere_outline(
     uv = uv[keep]
     if len(uv) < 12:
         raise ValueError(f"only {len(uv)} outline points: the sphere is too small or cut off")
-    x = _camera_rays(camera, uv)
-    f = float(np.sqrt(camera.fx * camera.fy))
-    tol = inlier_px / f
+    return uv
+
+
+def _ransac_cone(x: np.ndarray, tol: float, iterations: int, seed: int) -> tuple[np.ndarray, float]:
+    """The cone (axis, cos α) through three of the rays ``x`` that most rays lie within
+    ``tol`` (radians) of."""
     rng = np.random.default_rng(seed)
     best, best_count = None, -1
-    for _ in range(int(ransac_iterations)):
+    for _ in range(int(iterations)):
         cone = _cone_from_three(x[rng.choice(len(x), 3, replace=False)])
         if cone is None:
             continue
@@ -247,8 +262,16 @@ def fit_sphere_outline(
             best, best_count = cone, count
     if best is None:
         raise ValueError("outline points are degenerate (collinear)")
-    axis, cos_a = best
+    return best
+
+
+def _refine_outline(
+    x: np.ndarray, axis: np.ndarray, cos_a: float, f: float, *, inlier_px: float, inner_px: float
+) -> tuple[np.ndarray, float, np.ndarray]:
+    """Refine the RANSAC cone on its inliers, dropping inner arcs, until the inliers settle;
+    returns ``(axis, α, inliers)``."""
     alpha = float(np.arccos(cos_a))
+    tol = inlier_px / f
     inl = np.abs(_cone_residuals(x, axis, cos_a)) < 3 * tol
     for _ in range(4):
         axis, alpha = _refine_cone(x[inl], axis, alpha, f)
@@ -257,11 +280,7 @@ def fit_sphere_outline(
         if np.array_equal(new, inl):
             break
         inl = new
-    res = _cone_residuals(x[inl], axis, np.cos(alpha)) * f
-    centre = np.array(
-        [camera.fx * axis[0] / axis[2] + camera.cx, camera.fy * axis[1] / axis[2] + camera.cy]
-    )
-    return OutlineFit(centre, f * float(np.tan(alpha)), float(np.sqrt(np.mean(res**2))))
+    return axis, alpha, inl
 
 
 def _tangent_basis(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
