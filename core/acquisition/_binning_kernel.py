@@ -4,7 +4,7 @@ Imported lazily by :mod:`core.acquisition.binning` at the first image (importing
 and the functions compile at their first call, ~2 s in all, so CLI start-up pays for neither).
 ``cache=False``: the desktop bundle is read-only, so nothing is written next to the package.
 
-The per-pixel math is :func:`core.acquisition.binning._mapped_chunks`' operation for operation, in
+The per-pixel math is :func:`core.acquisition._binning_numpy.mapped_chunks`' operation for operation, in
 float32 on the same precomputed geometry (same clamps, same φd fold, same ``min_cos``,
 hidden-by-light and saturation rules), a chunk of pixels at a time:
 
@@ -121,7 +121,7 @@ def finish(
     flat,  # (N,) int64: index into the flattened image
     rows,  # (H·W, 3) float32 radiance
     keep,  # (grid.size,) bool, or (0,) to keep every bin
-    scales,  # (3,) float32: k_th, k_td, k_pd (see core.acquisition.binning._safe_scale)
+    scales,  # (3,) float32: k_th, k_td, k_pd (see core.acquisition._binning_numpy.safe_scale)
     inv_k,  # (3,) float32: 1/k per channel
     dims,  # (3,) int64: n_th, n_td, n_pd
     clamp,  # bool: clamp each index into its axis

@@ -23,8 +23,8 @@ of a bin edge, and where θh or θd is 0, where φd is undefined and the referen
 choice depends on the tangent frame (tests/core/test_binning.py checks exactly this on
 random benches and on pixels placed on edges). BRDF value: ``f = L / (E·k)`` with the
 near-field irradiance ``E = cos θi/d²`` (unit intensity) and the scale ``k`` from
-:mod:`core.acquisition.radiometry`. The work goes a cache-sized chunk of pixels at a time, every
-temporary in a preallocated buffer.
+:mod:`core.acquisition.radiometry`. The numpy path works a cache-sized chunk of pixels at a time,
+every temporary in a preallocated buffer (:mod:`core.acquisition._binning_numpy`).
 
 Compiled path: with numba importable and ``BRDFLAB_NUMBA`` not ``0``, :func:`brdf_samples`,
 :meth:`Accumulator.add` and :meth:`Accumulator.add_image` run the fused loops of
@@ -45,20 +45,17 @@ Sessions keep every sample (bin, RGB) per arm angle so this is exact, and the ru
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from dataclasses import dataclass
 from types import ModuleType
 from typing import NamedTuple
 
 import numpy as np
 
+from core.acquisition._binning_numpy import CHUNK, grid_scales, mapped_chunks
 from core.acquisition.bench import Bench, sphere_pixels
 from core.acquisition.radiometry import RadiometricScale, scale_from_reference
 from core.compiled import kernel
-from core.grid import HALF_PI, Grid
-
-#: Pixels processed at a time: keeps the float32 temporaries in the CPU's cache.
-CHUNK = 32768
+from core.grid import Grid
 
 #: Samples added to the accumulators at a time (their float64 copies stay in cache).
 ACC_CHUNK = 32768
@@ -192,182 +189,6 @@ class PixelBins(NamedTuple):
     irradiance: np.ndarray
 
 
-class _Chunk(NamedTuple):
-    """One chunk of mapped pixels (views into scratch buffers, valid until the next chunk).
-
-    ``bins``, ``cos_i`` (float32) and ``d2`` (float32, squared distance to the light, mm²)
-    hold either every pixel of the chunk (``picked`` False; garbage where unlit) or only
-    the lit ones (``picked`` True).
-    """
-
-    start: int  # first geometry pixel of the chunk
-    size: int  # pixels in the chunk
-    lit: np.ndarray | None  # lit pixels, indices within the chunk; None: all of them
-    picked: bool
-    bins: np.ndarray
-    cos_i: np.ndarray
-    d2: np.ndarray
-
-    def pick(self, a: np.ndarray) -> np.ndarray:
-        """``a`` (one of the chunk's arrays) at the lit pixels only."""
-        return a if self.picked or self.lit is None else a[self.lit]
-
-    def pick_full(self, a: np.ndarray) -> np.ndarray:
-        """``a`` (one value per pixel of the chunk) at the lit pixels only."""
-        return a if self.lit is None else a[self.lit]
-
-    def pixels(self) -> np.ndarray:
-        """Indices into the geometry of the lit pixels, int64."""
-        if self.lit is None:
-            return np.arange(self.start, self.start + self.bins.size, dtype=np.int64)
-        return self.lit + self.start
-
-
-def _mapped_chunks(
-    geometry: SphereGeometry, light_position: np.ndarray, grid: Grid, *, chunk: int = CHUNK
-) -> Iterator[_Chunk]:
-    """The mapping kernel: bins, cos θi and d² of every pixel, a cache-sized chunk at a time.
-
-    All per-light work is two small matrix products (the dot products of ``L`` with n, n × ·,
-    wo and m) and ~45 elementwise float32 passes, each into a preallocated buffer.
-    """
-    sphere = geometry.bench.sphere
-    L = np.asarray(light_position, dtype=np.float64) - sphere.centre
-    hidden = geometry.hidden_by_light(light_position)
-    f32 = np.float32
-    radius = float(sphere.radius)
-    # Rows: L·n and the three components of n × L (linear in n).
-    lx, ly, lz = L
-    a4 = np.array([[lx, ly, lz], [0.0, lz, -ly], [-lz, 0.0, lx], [ly, -lx, 0.0]], dtype=f32)
-    # Rows: (L·wo)/2 and L·m.
-    a2 = np.zeros((2, 6), dtype=f32)
-    a2[0, :3] = 0.5 * L
-    a2[1, 3:] = L
-    # d² = |L − R n|² = |L|² + R² − 2R (L·n).
-    c0 = f32(L @ L + radius * radius)
-    m2r, rad = f32(-2.0 * radius), f32(radius)
-    min_cos = f32(geometry.options.min_cos)
-    # Scales a hair below the exact ones (see _safe_scale) keep θd ≤ π/2 and φd ≤ π inside
-    # their ranges without a clamp, and θh ≤ π/2 too: min_cos > 0 keeps both directions
-    # above the horizon. Otherwise every index is clamped, as core.grid does.
-    clamp = not geometry.options.min_cos > 0.0
-    k_th = _safe_scale(grid.n_th * grid.n_th / HALF_PI, HALF_PI, grid.n_th, root=True)
-    k_td = _safe_scale(grid.n_td / HALF_PI, HALF_PI, grid.n_td)
-    k_pd = _safe_scale(grid.n_pd / np.pi, np.pi, grid.n_pd)
-    one, half = f32(1.0), f32(0.5)
-    sign_bit = np.int32(-(2**31))
-    itype = np.int32 if grid.size < 2**31 else np.int64  # int32 arithmetic is faster
-    n_th1, n_td1, n_pd1 = itype(grid.n_th - 1), itype(grid.n_td - 1), itype(grid.n_pd - 1)
-    n_td, n_pd = itype(grid.n_td), itype(grid.n_pd)
-    n_all = len(geometry)
-    width = min(chunk, max(n_all, 1))
-    q4 = np.empty((4, width), dtype=f32)
-    q2 = np.empty((2, width), dtype=f32)
-    buf = np.empty((6, width), dtype=f32)
-    ibuf = np.empty((3, width), dtype=itype)
-    bbuf = np.empty(width, dtype=bool)
-    sbuf = np.empty(width, dtype=np.int32)
-    for lo in range(0, n_all, chunk):
-        sl = slice(lo, lo + chunk)
-        m = min(chunk, n_all - lo)
-        a, kx, ky, kz = q4c = q4[:, :m]
-        np.matmul(a4, geometry._n[:, sl], out=q4c)
-        d2, inv_d, cos_i, t0, t1, t2 = (b[:m] for b in buf)
-        np.multiply(a, m2r, out=d2)
-        d2 += c0
-        np.sqrt(d2, out=inv_d)
-        np.reciprocal(inv_d, out=inv_d)
-        np.subtract(a, rad, out=cos_i)
-        cos_i *= inv_d
-        use = np.greater(cos_i, min_cos, out=bbuf[:m])
-        if hidden is not None:
-            use &= ~hidden[sl]
-        lit = np.flatnonzero(use)
-        k = lit.size
-        if k == 0:
-            continue
-        q2c = q2[:, :m]
-        np.matmul(a2, geometry._wm[:, sl], out=q2c)
-        bh, g = q2c
-        mx, my, mz = geometry._wm[3:, sl]
-        cos_o, rco_half = geometry._cos_o[sl], geometry._rco_half[sl]
-        ii, it, ip = ibuf[:, :m]
-        if 2 * k < m:  # mostly unlit: compacting first is cheaper
-            kx, ky, kz, bh, g = kx[lit], ky[lit], kz[lit], bh[lit], g[lit]
-            mx, my, mz, cos_o, rco_half = mx[lit], my[lit], mz[lit], cos_o[lit], rco_half[lit]
-            inv_d, cos_i, d2 = inv_d[lit], cos_i[lit], d2[lit]
-            t0, t1, t2, ii, it, ip = t0[:k], t1[:k], t2[:k], ii[:k], it[:k], ip[:k]
-            picked = True
-        else:
-            picked = False
-        # cos²θd = (1 + wi·wo)/2, wi·wo = (L·wo − R cos θo)/d.
-        cd = t0
-        np.subtract(bh, rco_half, out=cd)
-        cd *= inv_d
-        cd += half
-        with np.errstate(invalid="ignore"):  # < 0 only by rounding, at unlit pixels
-            np.sqrt(cd, out=cd)
-        np.fmin(cd, one, out=cd)  # cos θd (NaN → 1)
-        theta_d = np.arccos(cd, out=t1)
-        theta_d *= k_td
-        np.copyto(it, theta_d, casting="unsafe")
-        # |n × (wi + wo)| = |(n × L)/d + n × wo|: no cancellation near the peak.
-        kx *= inv_d
-        kx += mx
-        ky *= inv_d
-        ky += my
-        kz *= inv_d
-        kz += mz
-        kx *= kx
-        ky *= ky
-        kx += ky
-        kz *= kz
-        kx += kz
-        np.sqrt(kx, out=kx)
-        np.add(cos_i, cos_o, out=t1)
-        theta_h = np.arctan2(kx, t1, out=t1)
-        theta_h *= k_th
-        np.sqrt(theta_h, out=theta_h)
-        np.copyto(ii, theta_h, casting="unsafe")
-        # φd = atan2(wi·m, cos θd (cos θo − cos θi)), wi·m = (L·m)/d (P·m = R n·m = 0).
-        # Reciprocity folds φd + π onto φd: atan2(|y|, sgn(y)·x) is φd mod π, in [0, π].
-        g *= inv_d
-        np.subtract(cos_o, cos_i, out=t2)
-        sign = np.bitwise_and(g.view(np.int32), sign_bit, out=sbuf[: g.size])
-        np.bitwise_xor(t2.view(np.int32), sign, out=t2.view(np.int32))
-        t2 *= cd
-        np.abs(g, out=g)
-        phi_d = np.arctan2(g, t2, out=t2)
-        phi_d *= k_pd
-        np.copyto(ip, phi_d, casting="unsafe")
-        if clamp:  # each axis into its range, as core.grid does
-            np.minimum(ii, n_th1, out=ii)
-            np.minimum(it, n_td1, out=it)
-            np.minimum(ip, n_pd1, out=ip)
-        # The flat index as core.grid computes it.
-        ii *= n_td
-        ii += it
-        ii *= n_pd
-        ii += ip
-        yield _Chunk(lo, m, None if k == m else lit, picked, ii, cos_i, d2)
-
-
-def _safe_scale(scale: float, top: float, n: int, *, root: bool = False) -> np.float32:
-    """``scale`` in float32, lowered by a few ulps until the largest angle maps below ``n``.
-
-    ``floor(top·scale)`` (``floor(sqrt(top·scale))`` with ``root``) in float32 must stay
-    below ``n`` for ``top`` itself in float32 (arccos and arctan2 may round π/2 and π up):
-    then no index needs clamping. The change, ~1e-7 relative, only moves values within
-    float32 rounding of a bin edge.
-    """
-    k, t = np.float32(scale), np.float32(top)
-    while True:
-        v = t * k
-        if (np.sqrt(v) if root else v) < n:
-            return k
-        k = np.nextafter(k, np.float32(0.0))
-
-
 def map_pixels(
     geometry: SphereGeometry, light_position: np.ndarray, grid: Grid, *, chunk: int = CHUNK
 ) -> PixelBins:
@@ -391,7 +212,7 @@ def map_pixels(
     res_bin = np.empty(n_all, dtype=np.int64)
     res_e = np.empty(n_all, dtype=np.float32)
     filled = 0
-    for c in _mapped_chunks(geometry, light_position, grid, chunk=chunk):
+    for c in mapped_chunks(geometry, light_position, grid, chunk=chunk):
         bins = c.pick(c.bins)
         dst = slice(filled, filled + bins.size)
         res_bin[dst] = bins
@@ -462,7 +283,7 @@ def brdf_samples(
     scale = np.empty(min(CHUNK, max(n_all, 1)), dtype=np.float32)
     filled = 0
     # One pass per chunk, mapping to values, while the chunk's arrays are still in cache.
-    for c in _mapped_chunks(geometry, light_position, grid):
+    for c in mapped_chunks(geometry, light_position, grid):
         inv_e = np.divide(c.d2, c.cos_i, out=c.d2)  # 1/E = d²/cos θi
         bins, inv_e = c.pick(c.bins), c.pick(inv_e)
         flat = c.pick_full(geometry.flat[c.start : c.start + c.size])
@@ -510,14 +331,7 @@ def _run_fill(
     consts = np.array(
         [L @ L + radius * radius, -2.0 * radius, radius, geometry.options.min_cos], dtype=f32
     )
-    scales = np.array(
-        [
-            _safe_scale(grid.n_th * grid.n_th / HALF_PI, HALF_PI, grid.n_th, root=True),
-            _safe_scale(grid.n_td / HALF_PI, HALF_PI, grid.n_td),
-            _safe_scale(grid.n_pd / np.pi, np.pi, grid.n_pd),
-        ],
-        dtype=f32,
-    )
+    scales = np.array(grid_scales(grid), dtype=f32)
     dims = np.array(grid.shape, dtype=np.int64)
     clamp = not geometry.options.min_cos > 0.0
     lf = L.astype(f32)
