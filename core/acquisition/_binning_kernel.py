@@ -1,17 +1,17 @@
 """Fused compiled loops for bin filling (numba): a few passes per chunk instead of ~50.
 
-Imported lazily by :mod:`core.acquisition.binning` at the first image (importing numba costs ~0.5 s
-and the functions compile at their first call, ~2 s in all, so CLI start-up pays for neither).
+Imported lazily by :mod:`core.acquisition.binning` at the first image, and compiled at the
+first call, so CLI start-up pays for neither (docs/benchmarks.md has the costs).
 ``cache=False``: the desktop bundle is read-only, so nothing is written next to the package.
 
-The per-pixel math is :func:`core.acquisition._binning_numpy.mapped_chunks`' operation for operation, in
-float32 on the same precomputed geometry (same clamps, same φd fold, same ``min_cos``,
-hidden-by-light and saturation rules), a chunk of pixels at a time:
+The per-pixel math is :func:`core.acquisition._binning_numpy.mapped_chunks`' operation for
+operation, in float32 on the same precomputed geometry (same clamps, same φd fold, same
+``min_cos``, hidden-by-light and saturation rules), a chunk of pixels at a time:
 
 1. :func:`prepare` (SIMD: one array a component, no branch): the dot products, d², cos θi,
    the lit test, and the arguments of the three inverse trigonometric functions;
-2. numpy's own float32 ``arccos``/``arctan2`` on those (SIMD, ~1 ns a value, where libm's
-   scalar ``atan2f`` costs ~35 ns; and the very functions the numpy path calls);
+2. numpy's own float32 ``arccos``/``arctan2`` on those (SIMD, much faster than libm's scalar
+   ``atan2f``, and the very functions the numpy path calls);
 3. :func:`finish`: bin indices, clamps, the plan's bin mask, ``f = L/(E·k)``, and either
    the sample arrays or the accumulators (count, Σ, Σ² per channel) directly.
 

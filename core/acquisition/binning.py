@@ -82,8 +82,8 @@ class BinningOptions:
     min_cos : float
         Minimum cos θi and cos θo (0.2: 78°). Near the outline and the terminator the
         radiance changes within a pixel, and a 2×2-binned pixel takes its colours from
-        photosites one raw pixel apart: on the simulated rig's 200-pixel sphere 0.05 left
-        4 % of the bins more than 3 % off for a Lambertian sample, 0.2 leaves 0.2 %.
+        photosites one raw pixel apart (docs/acceptance.md, "The binning's grazing limit",
+        has what 0.05 and 0.2 leave).
     light_radius_mm : float
         Radius of the light's housing: pixels whose line of sight passes within this
         distance of the light are hidden (the light stands in front of the camera at

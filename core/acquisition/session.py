@@ -18,11 +18,11 @@ are on disk, so after a kill at any point the journal names complete files only.
 journal line (killed mid-append) is ignored on reading and cut off before the next append.
 
 Calibration: ``session.json``'s ``"calibration"`` is a
-:class:`core.acquisition.calibration.files.RigCalibration` dict (geometry, radiometry, residuals; it
-has a ``"schema"`` key), and ``"bench"`` stays the rig file's nominal bench; :attr:`Session.bench`
-is the calibrated one. Sessions written before the rig calibration hold a radiometry-only dict
-(:class:`core.acquisition.radiometry.Calibration`, no ``"schema"``): they still open, and bin with
-the nominal bench.
+:class:`core.acquisition.calibration.files.RigCalibration` dict (geometry, radiometry,
+residuals; it has a ``"schema"`` key), and ``"bench"`` stays the rig file's nominal bench;
+:attr:`Session.bench` is the calibrated one. Sessions written before the rig calibration hold a
+radiometry-only dict (:class:`core.acquisition.radiometry.RadiometricScale`, no ``"schema"``):
+they still open, and bin with the nominal bench.
 
 Loading reads JSON and ``np.load(allow_pickle=False)`` only, resolves every path the journal
 names inside the folder (no ``..``, no absolute paths) and writes nothing.
