@@ -33,17 +33,17 @@ import numpy as np
 
 from core import plans as plans_mod
 from core.acquisition.arm_angles import ScanSchedule
-from core.acquisition.calibration.fits import RigCalibration
+from core.acquisition.calibration.files import RigCalibration, check_rig, read_calibration
 from core.acquisition.calibration.procedure import (
     DEFAULT_ARM_ANGLES,
     Calibrated,
     CalibrationEvent,
     calibrate,
-    check_rig,
-    read_calibration,
     residual_lines,
 )
-from core.acquisition.scan import AUTO, Event, ScanDevices, check_exposures, scan
+from core.acquisition.photo import AUTO, check_exposures
+from core.acquisition.protocols import ScanDevices
+from core.acquisition.scan import Event, scan
 from core.acquisition.session import Session
 from core.atomic import staging_folder
 from core.errors import BrdflabError, ConfigError
