@@ -28,13 +28,23 @@ def register(sub):
         "MERL .binary file and into the session's reconstructions/ folder.",
     )
     p.add_argument("session", metavar="SESSION", help="session folder")
-    p.add_argument("--method", required=True, choices=sorted(METHODS), help="reconstruction")
+    p.add_argument(
+        "--method",
+        choices=sorted(METHODS),
+        help="reconstruction (default: the plan's method; pullpush for a plan made for none)",
+    )
     p.add_argument("--corpus", metavar="DIR", help="corpus folder (lincomb, pca)")
     p.add_argument("--plan", help="another plan on the session's grid (default the session's)")
     p.add_argument("--plans", metavar="DIR", help="plan folder for --plan")
     p.add_argument("--out", required=True, metavar="F", help="MERL .binary file to write")
     p.set_defaults(func=run)
     return p
+
+
+def default_method(plan: plans.Plan) -> str:
+    """The method a plan was made for (``cwb``, ``lincomb``, ...), else pull-push, which
+    reconstructs from any bins (a dense or quick plan)."""
+    return plan.method if plan.method in METHODS else "pullpush"
 
 
 def run(args, out) -> dict:
@@ -44,13 +54,14 @@ def run(args, out) -> dict:
         if args.plan is None
         else plans.resolve_plan(args.plan, folder=args.plans, dense_grid=session.grid)
     )
-    c = corpus_arg.load_for(args.method, args.corpus, plan)
-    made = reconstruct_session(session, args.method, plan=plan, corpus=c)
+    method = args.method or default_method(plan)
+    c = corpus_arg.load_for(method, args.corpus, plan)
+    made = reconstruct_session(session, method, plan=plan, corpus=c)
     written = atomic_write(args.out, made.data)
     if session.state != "finished":
         out.say(f"note: the session is {session.state}; this uses the bins measured so far")
     out.say(
-        f"{made.result.name}: {args.method} from {made.measured_bins:,} measured bins "
+        f"{made.result.name}: {method} from {made.measured_bins:,} measured bins "
         f"(plan {plan.name}) in {made.seconds:.2f} s -> {written}"
     )
     if note := missing_bins.note(made.result):
@@ -59,7 +70,7 @@ def run(args, out) -> dict:
     return {
         "session": str(session.folder),
         "state": session.state,
-        "method": args.method,
+        "method": method,
         "plan": plan.name,
         "measured_bins": made.measured_bins,
         "seconds": round(made.seconds, 3),

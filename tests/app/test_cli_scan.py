@@ -19,7 +19,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from app.cli import output
+from app.cli import cmd_reconstruct, output
 from app.cli.main import main
 from core import merl, plans
 from core.acquisition.calibration.files import RigCalibration, write_calibration
@@ -99,6 +99,20 @@ def test_scan_writes_the_session_and_reconstruct_reads_it(
     )
     assert code == 0, err
     np.testing.assert_array_equal(merl.load(out).values, rec.values)
+    # Without --method: the plan's method, and pull-push for a plan made for none (this one).
+    code, res, err = run_json(capsys, ["reconstruct", str(scanned), "--out", str(out)])
+    assert code == 0 and res["method"] == "pullpush", err
+    np.testing.assert_array_equal(merl.load(out).values, rec.values)
+
+
+def test_reconstruct_defaults_to_the_method_the_plan_was_made_for():
+    made_for = {m: plans.Plan("p", m, GRID, [0]) for m in ("cwb", "lincomb", "pca", "test")}
+    assert {m: cmd_reconstruct.default_method(p) for m, p in made_for.items()} == {
+        "cwb": "cwb",
+        "lincomb": "lincomb",
+        "pca": "pca",
+        "test": "pullpush",
+    }
 
 
 def test_json_summary_of_a_scan(tiny_plan, tmp_path, capsys):
