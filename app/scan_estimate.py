@@ -10,11 +10,16 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 
-from core.acquisition.arm_angles import ScanSchedule, Timing, plan_scan
+import numpy as np
+
+from core.acquisition.arm_angles import ScanSchedule, Timing, plan_scan, schedule_angles
 from core.acquisition.bench import Bench
+from core.errors import ConfigError
 from core.plans import Plan
 from devices.config import RigConfig
 
+#: The key of a photo plan's arm angles in ``Plan.data`` (degrees): the scan photographs those.
+ARM_ANGLES = "arm_angles_deg"
 #: Samples per bin the planner aims for (``brdflab scan --min-samples``).
 MIN_SAMPLES = 4
 #: The planner adds arm angles while the best next one adds at least this many bin-samples
@@ -35,6 +40,9 @@ def schedule_scan(
 ) -> ScanSchedule:
     """The arm angles that cover ``plan`` on the rig of ``config``, in sweep order, and their time.
 
+    A photo plan (``plan.data["arm_angles_deg"]``) names its arm angles: they are the scan,
+    in one sweep; any other plan's are chosen by the planner's set cover.
+
     Parameters
     ----------
     config : RigConfig
@@ -54,13 +62,32 @@ def schedule_scan(
     limits = geometry.limits["turntable"]
     speed = float(config.roles["turntable"].settings.get("speed_deg_s", Timing.speed_deg_s))
     bracket = tuple(float(t) for t in (exposures_s or geometry.exposure_ladder_s))
+    timing = Timing(speed_deg_s=speed, exposures_s=bracket)
+    bench = bench if bench is not None else geometry.bench()
+    if ARM_ANGLES in plan.data:  # a photo plan: its arm angles are the scan
+        angles = np.asarray(plan.data[ARM_ANGLES], dtype=np.float64).ravel()
+        outside = angles[(angles < limits.low) | (angles > limits.high)]
+        if outside.size:
+            raise ConfigError(
+                f"plan {plan.name} asks for arm angle {outside[0]:g}°, outside rig "
+                f"{config.name}'s turntable limits [{limits.low:g}, {limits.high:g}]°"
+            )
+        return schedule_angles(
+            bench,
+            plan,
+            angles,
+            min_samples=min_samples,
+            start_deg=start_deg,
+            timing=timing,
+            progress=progress,
+        )
     return plan_scan(
-        bench if bench is not None else geometry.bench(),
+        bench,
         plan,
         limits_deg=(limits.low, limits.high),
         min_samples=min_samples,
         min_gain=min_gain,
         start_deg=start_deg,
-        timing=Timing(speed_deg_s=speed, exposures_s=bracket),
+        timing=timing,
         progress=progress,
     )

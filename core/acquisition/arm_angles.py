@@ -270,26 +270,89 @@ def plan_scan(
     counts, bins = coverage(bench, plan, cands, options=options, progress=progress)
     total = np.asarray(counts.sum(axis=0)).ravel()
     need = np.minimum(total, min_samples)
-    chosen = greedy_cover(counts, need, min_gain=min_gain)
-    angles = np.sort(cands[chosen])
+    chosen = sorted(greedy_cover(counts, need, min_gain=min_gain))
+    return _schedule(
+        cands[chosen],
+        counts[chosen],
+        bins,
+        total,
+        min_samples=min_samples,
+        min_gain=min_gain,
+        start_deg=start_deg,
+        timing=timing,
+    )
+
+
+def schedule_angles(
+    bench: Bench,
+    plan: Plan,
+    angles_deg: Sequence[float],
+    *,
+    min_samples: int = 4,
+    start_deg: float = 0.0,
+    timing: Timing | None = None,
+    options: BinningOptions | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> ScanSchedule:
+    """The schedule of arm angles chosen beforehand (a photo plan's): the same sweep order,
+    expected samples and time as :func:`plan_scan` gives its own choice.
+
+    Parameters
+    ----------
+    bench : Bench
+    plan : Plan
+        The bins the angles are meant to see (their expected samples are reported).
+    angles_deg : sequence of float
+        The arm angles, any order; duplicates are measured once.
+    min_samples, start_deg, timing, options, progress : keyword-only
+        As :func:`plan_scan`.
+    """
+    angles = np.unique(np.asarray(angles_deg, dtype=np.float64))
+    if angles.size == 0:
+        raise ConfigError(f"plan {plan.name} names no arm angle")
+    counts, bins = coverage(bench, plan, angles, options=options, progress=progress)
+    total = np.asarray(counts.sum(axis=0)).ravel()
+    return _schedule(
+        angles,
+        counts,
+        bins,
+        total,
+        min_samples=min_samples,
+        min_gain=1,
+        start_deg=start_deg,
+        timing=timing or Timing(),
+    )
+
+
+def _schedule(
+    angles: np.ndarray,
+    counts: sparse.csr_matrix,
+    bins: np.ndarray,
+    total: np.ndarray,
+    *,
+    min_samples: int,
+    min_gain: int,
+    start_deg: float,
+    timing: Timing,
+) -> ScanSchedule:
+    """Chosen ``angles`` (ascending; ``counts`` their rows) as one sweep from ``start_deg``.
+
+    ``total`` is what every candidate together gives each bin (for the reach of the plan).
+    """
     if angles.size and abs(angles[-1] - start_deg) < abs(angles[0] - start_deg):
         angles = angles[::-1]
-    expected = (
-        np.asarray(counts[sorted(chosen)].sum(axis=0)).ravel()
-        if chosen
-        else np.zeros(bins.size, dtype=np.int64)
-    )
-    travel = float(np.abs(np.diff(np.r_[start_deg, angles])).sum())
+    expected = np.asarray(counts.sum(axis=0)).ravel().astype(np.int64)
+    need = np.minimum(total, min_samples)
     moves = np.abs(np.diff(np.r_[start_deg, angles]))
     estimated = float(np.sum(moves / timing.speed_deg_s) + angles.size * timing.per_angle_s())
     return ScanSchedule(
         angles_deg=angles,
-        expected=expected.astype(np.int64),
+        expected=expected,
         bins=bins,
         unreachable=bins[total == 0],
         undersampled=bins[(total > 0) & (total < min_samples)],
         min_samples=int(min_samples),
-        travel_deg=travel,
+        travel_deg=float(moves.sum()),
         estimated_s=estimated,
         short=bins[expected < need],
         min_gain=int(min_gain),

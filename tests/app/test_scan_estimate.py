@@ -2,11 +2,20 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
+import pytest
 
 from app.gui.arm_polar import schedule_for
+from app.scan_estimate import ARM_ANGLES, schedule_scan
 from app.scan_runner import open_scan
+from core import plans
+from core.acquisition.scan import Binned
+from core.acquisition.session import Session
+from core.errors import ConfigError
 from devices.clock import FakeClock
+from devices.config import load_rig
 
 from .sim_plan import tiny_plan
 from .test_gui import nominal_calibration
@@ -20,3 +29,22 @@ def test_the_plan_page_shows_the_arm_angles_and_time_the_scan_uses(tmp_path):
     assert shown.angles_deg.size == 5
     assert np.array_equal(shown.angles_deg, planned.angles_deg)
     assert shown.estimated_s == planned.estimated_s
+
+
+def test_a_photo_plan_is_scanned_at_its_own_arm_angles_in_one_sweep(tmp_path):
+    base = tiny_plan()
+    plan = plans.Plan("photos-2", "pullpush", base.grid, base.bins, data={ARM_ANGLES: [70.0, 20.0]})
+    cal = dataclasses.replace(nominal_calibration(), rig="sim-small")
+    with open_scan("sim-small", plan, tmp_path / "s", clock=FakeClock(), calibration=cal) as run:
+        assert run.schedule.angles_deg.tolist() == [20.0, 70.0]  # from the arm's 0°
+        binned = sum(isinstance(ev, Binned) for ev in run)
+    assert binned == 2 and Session.open(tmp_path / "s").angles_deg == [20.0, 70.0]
+
+
+def test_a_photo_plan_beyond_the_turntable_limits_is_refused(tmp_path):
+    base = tiny_plan()
+    plan = plans.Plan("photos-1", "pullpush", base.grid, base.bins, data={ARM_ANGLES: [175.0]})
+    with pytest.raises(
+        ConfigError, match=r"arm angle 175°, outside rig sim-small's turntable limits \[-170, 170\]"
+    ):
+        schedule_scan(load_rig("sim-small"), plan)
