@@ -23,6 +23,6 @@ def note(estimate: TabulatedBrdf, why: str = "were not measured") -> str | None:
     total = estimate.meta["plan_bins"]
     how = estimate.meta.get("missing_fill", "interpolated")
     return (
-        f"{gone:,} of {total:,} plan bins ({100 * gone / total:.2g} %) {why}; "
+        f"{gone:,} of {total:,} plan bins ({100 * gone / total:.3g} %) {why}; "
         f"the solve estimated them from the measured bins ({how})"
     )

@@ -210,8 +210,9 @@ class RigLink:
             return self._close_locked()
 
     def _close_locked(self) -> dict[str, str | None]:
-        stopped = stop_axes(self.axes)
-        report = {role: stopped[role] for role in self._live if role in stopped}
+        # Only the axes that connected: one whose connect() failed would be retried (seconds)
+        # for a stop it cannot take, and hold up the error that made the caller close.
+        report = stop_axes({r: a for r, a in self.axes.items() if r in self._live})
         self._live = []
         devices = [*self.axes.values(), self.camera]
         for dev in devices:

@@ -15,11 +15,9 @@ import numpy as np
 from core.acquisition.arm_angles import ScanSchedule, Timing, plan_scan, schedule_angles
 from core.acquisition.bench import Bench
 from core.errors import ConfigError
-from core.plans import Plan
+from core.plans import ARM_ANGLES, Plan
 from devices.config import RigConfig
 
-#: The key of a photo plan's arm angles in ``Plan.data`` (degrees): the scan photographs those.
-ARM_ANGLES = "arm_angles_deg"
 #: Samples per bin the planner aims for (``brdflab scan --min-samples``).
 MIN_SAMPLES = 4
 #: The planner adds arm angles while the best next one adds at least this many bin-samples
@@ -66,10 +64,10 @@ def schedule_scan(
     bench = bench if bench is not None else geometry.bench()
     if ARM_ANGLES in plan.data:  # a photo plan: its arm angles are the scan
         angles = np.asarray(plan.data[ARM_ANGLES], dtype=np.float64).ravel()
-        outside = angles[(angles < limits.low) | (angles > limits.high)]
+        outside = angles[~np.isfinite(angles) | (angles < limits.low) | (angles > limits.high)]
         if outside.size:
             raise ConfigError(
-                f"plan {plan.name} asks for arm angle {outside[0]:g}°, outside rig "
+                f"plan {plan.name} asks for arm angle {outside[0]!r}°, outside rig "
                 f"{config.name}'s turntable limits [{limits.low:g}, {limits.high:g}]°"
             )
         return schedule_angles(

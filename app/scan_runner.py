@@ -6,7 +6,7 @@ session, or one to resume with the same plan), connects the rig (for ``sim`` the
 in-process, :mod:`devices.sim.rig`), calibrates the rig
 (:func:`core.acquisition.calibration.procedure.calibrate`: sphere, arm zero and tilt, white
 reference) unless a calibration is given for reuse, plans the arm angles with the calibrated bench
-(:func:`core.acquisition.arm_angles.plan_scan`), creates the session with the calibration in it, and
+(:func:`app.scan_estimate.schedule_scan`), creates the session with the calibration in it, and
 hands back a :class:`ScanRun`: the generator to iterate plus a :meth:`ScanRun.close` that pauses the
 scan and stops every device.
 :func:`open_calibration` runs the calibration alone (``brdflab calibrate``, the GUI's

@@ -32,6 +32,8 @@ SCHEMA = 1
 ALL_CHANNELS = -1
 #: The built-in plan that needs no file: every valid bin of the grid.
 DENSE = "dense"
+#: The key of a photo plan's arm angles in ``Plan.data`` (degrees): a scan photographs those.
+ARM_ANGLES = "arm_angles_deg"
 
 
 @dataclass

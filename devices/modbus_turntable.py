@@ -160,10 +160,20 @@ class ModbusTurntable(PolledAxis):
         """Write the stop command."""
         self.transport.write(self.map.address("command"), [self.map.commands.stop])
 
+    #: How long a drive may take to clear its alarm after the reset command (a scan cycle or a
+    #: few; the simulator clears it at once).
+    RESET_SETTLE_S = 0.5
+
     def reset_alarm(self) -> AxisStatus:
-        """Send the reset command and return the status after it."""
+        """Send the reset command; the status once the alarm has cleared, or after
+        :attr:`RESET_SETTLE_S` with it still set."""
         self.transport.write(self.map.address("command"), [self.map.commands.reset])
-        return self.status()
+        deadline = self.clock.monotonic() + self.RESET_SETTLE_S
+        st = self.status()
+        while st.alarm and self.clock.monotonic() < deadline:
+            self.clock.sleep(self.poll_s)
+            st = self.status()
+        return st
 
     # -- helpers ------------------------------------------------------------------------------
     def _idle(self, st: AxisStatus) -> bool:

@@ -30,7 +30,11 @@ def register(sub):
         help="what to do: read the status, home, move --to X, or reset a drive alarm",
     )
     p.add_argument("--to", type=float, default=None, help="target of move (degrees or mm)")
-    p.add_argument("--rig", default="sim", help="rig file, or 'sim' (simulators in-process)")
+    p.add_argument(
+        "--rig",
+        default="sim",
+        help="rig file, or a shipped simulated rig: sim, sim-small (simulators in-process)",
+    )
     p.add_argument("--timeout", type=float, default=None, help="seconds a move or home may take")
     p.set_defaults(func=run)
     return p

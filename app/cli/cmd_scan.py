@@ -78,7 +78,11 @@ def register(sub):
 
 def add_rig_argument(p) -> None:
     """``--rig`` as ``scan`` and ``calibrate`` take it."""
-    p.add_argument("--rig", default="sim", help="rig file, or 'sim' (simulators in-process)")
+    p.add_argument(
+        "--rig",
+        default="sim",
+        help="rig file, or a shipped simulated rig: sim, sim-small (simulators in-process)",
+    )
 
 
 def add_instant_argument(p) -> None:

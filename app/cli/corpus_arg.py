@@ -17,5 +17,5 @@ def load_for(method: str, folder: str | None, plan: Any) -> Any:
     if method in CORPUS_METHODS:
         made = corpus_folder(plan)
         hint = f" (the plan was made from {made})" if made else ""
-        raise ConfigError(f"--method {method} needs --corpus DIR{hint}")
+        raise ConfigError(f"method {method} needs a corpus: --corpus DIR{hint}")
     return None

@@ -58,7 +58,8 @@ def _application(argv: list[str] | None):
 
     from .main_window import icon
 
-    install_qt_message_filter()
+    if os.environ.get("QT_QPA_PLATFORM") == "offscreen":  # the one platform that says it
+        install_qt_message_filter()
     app = QApplication.instance() or QApplication(argv or [sys.argv[0]])
     app.setOrganizationName("brdflab")
     app.setApplicationName("brdflab")

@@ -85,7 +85,7 @@ def hdr_frame(session: Session, index: int) -> dict[str, Any]:
 
 
 class CoreScan:
-    """A scan of ``plan`` into a session folder on a rig (see :func:`source`)."""
+    """A scan of ``plan`` into a session folder on a rig (see :func:`scan_source`)."""
 
     def __init__(
         self,

@@ -20,7 +20,9 @@ construction — one per CWB coefficient — and local, so the system is well
 conditioned. Measured points number |CWB| minus those free zero rows; children with
 valid bins are preferred, so free rows are used only where nothing can be measured.
 
-Solving ------- ``H`` has one row per point (a bin, or a box mean for the free rows) and one column
+Solving
+-------
+``H`` has one row per point (a bin, or a box mean for the free rows) and one column
 per CWB coefficient; entries are Haar basis values, ~|levels|·7 per row at most.
 ``scipy.sparse.linalg.splu`` factors it once for the three channels. The paper takes the
 coefficients outside the CWB to be zero, so the samples' part outside the CWB aliases into the

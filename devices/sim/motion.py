@@ -89,7 +89,10 @@ class MotionAxis:
         self.settle_s = float(settle_s)
         self.home_position = float(home_position)
         self._homed = homed
-        self.alarm_code = 0
+        self._alarm_code = 0
+        #: Fault hook: seconds a reset takes to clear the alarm (real drives take a scan cycle).
+        self.reset_delay_s = 0.0
+        self._clears_at: float | None = None
         self.stalled = False  # fault hook: motion freezes but the axis still says "moving"
         self.target = float(position)
         self._rest = float(position)
@@ -148,6 +151,13 @@ class MotionAxis:
             return self._homed
 
     @property
+    def alarm_code(self) -> int:
+        """The latched alarm's code (0: none); a reset clears it ``reset_delay_s`` later."""
+        if self._clears_at is not None and self.clock.monotonic() >= self._clears_at:
+            self._alarm_code, self._clears_at = 0, None
+        return self._alarm_code
+
+    @property
     def alarm(self) -> bool:
         """An alarm is latched (``alarm_code`` non-zero)."""
         return self.alarm_code != 0
@@ -187,12 +197,12 @@ class MotionAxis:
             x = self.position()
             self._phases, self._rest, self._homing = [], x, False
             self._end = self.clock.monotonic()
-            self.alarm_code = int(code)
+            self._alarm_code, self._clears_at = int(code), None
 
     def reset_alarm(self) -> None:
-        """Clear a latched alarm."""
+        """Clear a latched alarm (after ``reset_delay_s``)."""
         with self._lock:
-            self.alarm_code = 0
+            self._clears_at = self.clock.monotonic() + self.reset_delay_s
 
     def stall(self, stalled: bool = True) -> None:
         """Fault hook: freeze motion (still reporting moving) so waits must time out."""

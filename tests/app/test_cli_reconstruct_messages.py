@@ -140,7 +140,7 @@ def test_messages_name_what_was_typed(scanned, corpus_dir, tmp_path, capsys):
     code, _, err = run_json(
         capsys, ["evaluate", "--truth", str(truth), "--plan", "dense", "--method", "lincomb"]
     )
-    one_line(code, err, "--method lincomb needs --corpus DIR")
+    one_line(code, err, "method lincomb needs a corpus: --corpus DIR")
     code, _, err = run_json(capsys, ["plan", "list", "--plans", str(tmp_path / "nope")])
     one_line(code, err, "no such folder")
     code, _, err = run_json(capsys, ["plan", "list", "--plans", str(truth)])

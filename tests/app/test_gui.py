@@ -14,13 +14,14 @@ from PySide6.QtCore import QSettings, QTimer
 
 from app.gui.main_window import MainWindow
 from app.gui.pages.plan import DENSE, QUICK, method_label
-from app.gui.scan_source import scan_source
+from app.gui.scan_source import DEFAULT_MATERIAL, scan_source
 from app.scan_runner import open_scan
 from core import merl, plans
 from core.acquisition.calibration.files import RigCalibration
 from core.acquisition.radiometry import RadiometricScale
 from core.acquisition.scan import Binned
 from core.acquisition.session import Session
+from core.brdf import TabulatedBrdf
 from core.grid import Grid
 from core.materials.models.registry import parse_spec
 from core.reconstruction.reconstruct import sample
@@ -339,6 +340,15 @@ def test_reopening_a_session_and_reconstructing_it(window, qtbot, tmp_path, plan
     assert made["method"] == "pullpush" and made["measured_bins"] == 151
     assert made["sha256"] == hashlib.sha256(kept.read_bytes()).hexdigest()
     assert kept.read_bytes() == merl.encode(window.state.reconstruction)
+    # A table that is not the session's (running means after an abort, another file) is
+    # reconstructed but not kept there under the session's name.
+    kept.unlink()
+    window.state.set_measured(TabulatedBrdf(window.state.measured.values.copy(), name="other"))
+    before = page.result
+    page.run_button.click()
+    qtbot.waitUntil(lambda: page.result is not before, timeout=WAIT_MS)
+    assert page.header_state == "done" and "Kept in the session" not in page.header.text()
+    assert not kept.exists()
 
 
 def test_reopening_a_paused_session_offers_resume_and_finishes_it(
@@ -384,3 +394,13 @@ def test_abort_while_the_scan_plans_its_arm_angles_ends_it_there(
     done, total = map(int, planned[-1].split(": ")[1].split("/"))
     assert done < total  # it stopped part-way, not after planning
     assert list(tmp_path.iterdir()) == []  # no session, no staging
+
+
+def test_the_scan_page_names_a_material_for_a_simulated_camera_only(window, tmp_path):
+    page = window.pages["scan"]
+    assert window.state.rig is None and window.state.rig_source == "sim"
+    page.material.setText("")
+    assert page._material() == DEFAULT_MATERIAL  # the sim rig's default sample
+    window.state.rig_source = str(tmp_path / "lab.toml")  # a rig with a real camera
+    page.material.setText("ggx(roughness=0.1)")
+    assert page._material() is None  # the runner would refuse a material for it

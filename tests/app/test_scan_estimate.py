@@ -8,12 +8,13 @@ import numpy as np
 import pytest
 
 from app.gui.arm_polar import schedule_for
-from app.scan_estimate import ARM_ANGLES, schedule_scan
+from app.scan_estimate import schedule_scan
 from app.scan_runner import open_scan
 from core import plans
 from core.acquisition.scan import Binned
 from core.acquisition.session import Session
 from core.errors import ConfigError
+from core.plans import ARM_ANGLES
 from devices.clock import FakeClock
 from devices.config import load_rig
 

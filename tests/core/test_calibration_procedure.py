@@ -10,12 +10,13 @@ import pytest
 from core.acquisition.calibration.files import RigCalibration, read_calibration, write_calibration
 from core.acquisition.calibration.procedure import (
     Calibrated,
+    CalibrationError,
     CalibrationImage,
     calibrate,
     residual_lines,
     run_calibration,
 )
-from core.acquisition.protocols import ScanDevices
+from core.acquisition.protocols import DeviceError, ScanDevices
 from core.errors import ConfigError, FormatError
 from core.progress import Progress
 from devices.cameras.sim_camera import true_bench
@@ -161,3 +162,36 @@ def test_true_bench_moves_sphere_and_pivot(nominal):
     np.testing.assert_allclose(tb.sphere.centre, nominal.sphere.centre + np.array([1.0, 0.0, 0.0]))
     np.testing.assert_allclose(tb.arm.pivot, tb.sphere.centre)
     assert true_bench(nominal).sphere.centre.tolist() == nominal.sphere.centre.tolist()
+
+
+@pytest.mark.parametrize(
+    ("failure", "moved_back"),
+    [(KeyboardInterrupt, False), (DeviceError, False), (CalibrationError, True)],
+)
+def test_the_reference_goes_back_out_of_view_unless_the_axes_must_stop(
+    nominal, tmp_path, failure, moved_back
+):
+    """After a device error or Ctrl-C the caller stops the axes: no stage move holds that up.
+    After an error of the procedure itself the sample goes back in view for the next scan."""
+    with perturbed_devices() as dev:
+        shoot = dev.camera.capture_bracket
+
+        def failing(*args, **kwargs):
+            if dev.stage.position() == REFERENCE_MM:
+                raise failure("at the reference")
+            return shoot(*args, **kwargs)
+
+        dev.camera.capture_bracket = failing
+        with pytest.raises(failure):
+            for _ in calibrate(
+                dev,
+                nominal,
+                directory=tmp_path,
+                exposures_s=LADDER,
+                albedo=0.99,
+                reference_mm=REFERENCE_MM,
+                sample_mm=SAMPLE_MM,
+            ):
+                pass
+        want = [SAMPLE_MM, REFERENCE_MM, *([SAMPLE_MM] if moved_back else [])]
+        assert dev.stage.moves == want

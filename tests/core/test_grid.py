@@ -74,8 +74,8 @@ def test_reachable_bins_merl_counts():
     th, td, pd = g.mesh()
     ci, co = cosines(th, td, pd)
     at_edge = (ci > 0) & (co > 0)
-    # REFERENCE.md: 1,096,216 bins valid at centres, 1,111,432 at lower edges; a renderer reaches
-    # both and 2,612 more (φd bins below 90° whose upper edge is valid).
+    # docs/reference-facts.md: 1,096,216 bins valid at centres, 1,111,432 at lower edges; a renderer
+    # reaches both and 2,612 more (φd bins below 90° whose upper edge is valid).
     assert (g.valid.sum(), at_edge.sum(), reach.sum()) == (1_096_216, 1_111_432, 1_114_044)
     assert not (g.valid & ~reach).any() and not (at_edge & ~reach).any()
     with pytest.raises(ValueError):

@@ -141,6 +141,16 @@ def test_alarm_bit_raises_with_code(turntable, turntable_sim, clock):
     assert turntable.move_to(10.0).position == pytest.approx(10.0)
 
 
+def test_alarm_reset_waits_for_a_drive_that_clears_it_a_cycle_later(turntable, turntable_sim):
+    turntable_sim.raise_alarm(17)
+    turntable_sim.axis.reset_delay_s = 0.2  # a real drive clears the latch a scan cycle later
+    assert not turntable.reset_alarm().alarm
+    turntable_sim.raise_alarm(5)
+    turntable_sim.axis.reset_delay_s = 10.0  # a cause that persists: the latch stays
+    st = turntable.reset_alarm()
+    assert st.alarm and st.alarm_code == 5
+
+
 def test_stop_during_move(turntable, turntable_sim, clock):
     turntable.start_move(150.0)
     clock.advance(2.0)

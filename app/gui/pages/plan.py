@@ -249,8 +249,7 @@ class PlanPage(Page):
         )
         self.plan_schedule()
 
-    # -- arm angles and scan time (core.acquisition.arm_angles, in a worker)
-    # -------------------------
+    # -- arm angles and scan time (app.scan_estimate, in a worker) ----------------------------
     def plan_schedule(self) -> None:
         """Plan the arm angles of the current plan on the rig (a worker; one at a time)."""
         plan = self.state.plan

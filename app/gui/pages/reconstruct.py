@@ -465,9 +465,14 @@ class ReconstructPage(Page):
         )
 
     def _session_folder(self) -> Path | None:
-        """The session the measured table is from (where the result is kept), if any."""
-        folder = self.state.session
-        if folder is None or not (Path(folder) / "session.json").is_file():
+        """The session the measured table is (its trimmed means, as ``measured_table`` gives
+        them), where the result is kept; None for any other table (a scan's running means after
+        an abort, a file, an earlier session's)."""
+        folder, measured = self.state.session, self.state.measured
+        if folder is None or measured is None or not (Path(folder) / "session.json").is_file():
+            return None
+        of = measured.meta.get("session")
+        if of is None or Path(of).resolve() != Path(folder).resolve():
             return None
         return Path(folder)
 

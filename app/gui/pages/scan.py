@@ -24,7 +24,9 @@ from PySide6.QtWidgets import (
 
 from core.brdf import TabulatedBrdf
 from core.output import preview
+from devices.config import is_simulated
 
+from ...rig_link import RigLink
 from ..images import ImagePane, SlicePane, sphere_rgb8
 from ..scan_source import DEFAULT_MATERIAL, ScanEvent, ScanSource, scan_source
 from ..state import AppState
@@ -154,7 +156,8 @@ class ScanPage(Page):
             self.set_header("Choose a plan on the <b>Plan</b> page first.")
             self.start_button.setEnabled(False)
             return
-        src = scan_source(plan, rig=self._rig(), material=self.material.text())
+        self.form.setRowVisible(self.material, self._simulated())
+        src = scan_source(plan, rig=self._rig(), material=self._material())
         folder = self.session_dir.text().strip()
         if not folder or _finished_session(Path(folder)):
             # A finished session would only skip every angle: offer a fresh folder.
@@ -189,7 +192,7 @@ class ScanPage(Page):
         src = scan_source(
             plan,
             rig=self._rig(),
-            material=self.material.text().strip() or DEFAULT_MATERIAL,
+            material=self._material(),
             session=Path(folder) if folder else None,
             plans_folder=self.state.plan_folder,
             clock=self.state.clock,
@@ -206,6 +209,17 @@ class ScanPage(Page):
         self.session_dir.setText(str(folder))
         src = scan_source(plan, rig=self._rig(), material=None, session=folder, resume=True, **kw)
         return self.start_source(src)
+
+    def _simulated(self) -> bool:
+        """Whether the rig to scan on is a simulated one (its camera renders a material)."""
+        rig = self._rig()
+        return rig.simulated if isinstance(rig, RigLink) else is_simulated(rig)
+
+    def _material(self) -> str | None:
+        """The simulated camera's sample; None for a real camera (it photographs what is there)."""
+        if not self._simulated():
+            return None
+        return self.material.text().strip() or DEFAULT_MATERIAL
 
     def _rig(self) -> Any:
         """The connected rig, else what to connect for the scan (``sim`` or a rig file)."""

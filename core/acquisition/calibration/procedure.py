@@ -64,7 +64,7 @@ from core.acquisition.photo import (
     photograph,
     sphere_mask,
 )
-from core.acquisition.protocols import ScanDevices
+from core.acquisition.protocols import DeviceError, ScanDevices
 from core.acquisition.radiometry import RadiometricScale
 from core.errors import BrdflabError, ConfigError
 from core.progress import Progress
@@ -568,7 +568,7 @@ def run_calibration(events: Iterator[CalibrationEvent]) -> RigCalibration:
 
 
 # ---------------------------------------------------------------------------------------------
-# Calibration files
+# Intrinsics from ChArUco views
 
 
 def charuco_intrinsics(
@@ -689,7 +689,12 @@ def _reference_in_view(
     sample_mm: float | None,
     move_timeout_s: float | None,
 ) -> Iterator[None]:
-    """With ``reference_mm``: the stage there, and back to ``sample_mm`` (if given) after."""
+    """With ``reference_mm``: the stage there, and back to ``sample_mm`` (if given) after.
+
+    Back after success, and after an error of the procedure (a fit), so that no later scan
+    photographs the reference; not after a device error, Ctrl-C or an abort (the generator
+    closed): then the caller stops the axes, and moving the stage would hold that up.
+    """
     if reference_mm is None:
         yield
         return
@@ -698,6 +703,11 @@ def _reference_in_view(
     devices.stage.move_to(reference_mm, timeout=move_timeout_s)
     try:
         yield
-    finally:
+    except (DeviceError, KeyboardInterrupt, GeneratorExit):
+        raise
+    except BaseException:
         if sample_mm is not None:
             devices.stage.move_to(sample_mm, timeout=move_timeout_s)
+        raise
+    if sample_mm is not None:
+        devices.stage.move_to(sample_mm, timeout=move_timeout_s)
