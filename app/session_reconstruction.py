@@ -37,7 +37,7 @@ class SessionReconstruction:
     Attributes
     ----------
     result : TabulatedBrdf
-        The whole table (NaN only at invalid bins).
+        The whole table (NaN only at bins no valid direction pair reaches).
     data : bytes
         ``result`` as a MERL ``.binary`` file (written to ``kept``; write it elsewhere as is).
     kept : Path

@@ -57,3 +57,48 @@ def tabulate(
     flat[:, ~reach] = invalid
     meta = {"tabulation": TABULATION, **(meta or {})}
     return TabulatedBrdf(flat.reshape(3, *grid.shape), name=name, meta=meta)
+
+
+def fill_up_theta_d(values: np.ndarray, known: np.ndarray) -> np.ndarray:
+    """Each bin's value, or where it is not ``known`` the value of the nearest known bin below it
+    in θd (same θh and φd); NaN where there is none.
+
+    Parameters
+    ----------
+    values : ndarray, shape (3, n_th, n_td, n_pd)
+    known : ndarray of bool, shape (n_th, n_td, n_pd) or (3, n_th, n_td, n_pd)
+
+    Returns
+    -------
+    ndarray, shape of ``values``, float64.
+    """
+    values = np.asarray(values, dtype=np.float64)
+    known = np.broadcast_to(known, values.shape)
+    n_td = values.shape[2]
+    # The index of the last known θd at or below each bin, per (channel, θh, φd): a forward fill.
+    idx = np.where(known, np.arange(n_td)[None, None, :, None], -1)
+    idx = np.maximum.accumulate(idx, axis=2)
+    out = np.take_along_axis(values, np.maximum(idx, 0), axis=2)
+    return np.where(idx >= 0, out, np.nan)
+
+
+def extend_to_reachable(values: np.ndarray, grid: Grid) -> np.ndarray:
+    """A table of values on ``grid.valid`` bins, extended to every ``grid.reachable`` bin.
+
+    A bin whose centre is below the horizon but that holds a valid point (2,612 near-grazing
+    bins of MERL's grid) is where a renderer's lookup of some valid direction pairs lands; it
+    takes the value of the nearest valid bin below it in θd, so that no such lookup reads
+    "unmeasured". Other bins are NaN.
+
+    Parameters
+    ----------
+    values : ndarray, shape (3, n_th, n_td, n_pd)
+        Finite on valid bins.
+    grid : Grid
+
+    Returns
+    -------
+    ndarray, shape of ``values``, float64.
+    """
+    known = grid.valid & np.all(np.isfinite(values), axis=0)
+    return np.where(grid.reachable, fill_up_theta_d(values, known), np.nan)

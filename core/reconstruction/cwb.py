@@ -18,6 +18,7 @@ from core.coords import cosines
 from core.errors import ConfigError
 from core.grid import Grid
 from core.reconstruction.wavelets import coefficient_level, haar3, ihaar3
+from core.tabulate import fill_up_theta_d
 
 DOMAINS = ("linear", "cosine", "log")
 
@@ -66,10 +67,7 @@ def from_domain(mapped: np.ndarray, grid: Grid, domain: str) -> np.ndarray:
     with np.errstate(divide="ignore", invalid="ignore"):
         out = np.where(known, num / w, np.nan)
     if (grid.valid & ~known).any():
-        # Index of the last known θd at or below each bin, per (θh, φd): a forward fill.
-        idx = np.where(known, np.arange(grid.n_td)[None, :, None], 0)
-        idx = np.maximum.accumulate(idx, axis=1)
-        out = np.take_along_axis(out, np.broadcast_to(idx, out.shape), axis=2)
+        out = fill_up_theta_d(out, known)
     return np.where(grid.valid, out, np.nan)
 
 

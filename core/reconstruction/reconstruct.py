@@ -2,8 +2,9 @@
 
 Every method has the same signature, ``fn(measured, *, plan, corpus, **options)``:
 ``measured`` is a :class:`TabulatedBrdf` holding values where they were measured and
-NaN elsewhere (per channel), and the result is a full table on the same grid, NaN
-only at physically invalid bins. Methods register themselves in :data:`METHODS`.
+NaN elsewhere (per channel), and the result is a full table on the same grid's valid bins;
+:func:`reconstruct` extends it to every bin a valid direction pair reaches (NaN only at the
+others). Methods register themselves in :data:`METHODS`.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from core.errors import ConfigError, check_choice
 from core.plans import Plan
 from core.reconstruction.cwb import from_domain, to_domain
 from core.reconstruction.pullpush import pull_push
+from core.tabulate import extend_to_reachable
 
 Method = Callable[..., TabulatedBrdf]
 METHODS: dict[str, Method] = {}
@@ -46,8 +48,9 @@ def reconstruct(
     """Run the reconstruction method ``name`` (see :data:`METHODS`).
 
     The result is clipped at 0 (``meta["negatives_clipped"]`` counts the valid bins a
-    combination or an interpolation had taken below it) and keeps the measured table's meta
-    (its plan, session) beside the method's.
+    combination or an interpolation had taken below it), holds a value at every bin a valid
+    direction pair reaches (:func:`core.tabulate.extend_to_reachable`; NaN elsewhere), and keeps
+    the measured table's meta (its plan, session) beside the method's.
 
     Raises
     ------
@@ -57,10 +60,12 @@ def reconstruct(
     load_methods()
     check_choice("method", name, sorted(METHODS))
     out = METHODS[name](measured, plan=plan, corpus=corpus, **options)
-    valid = measured.grid.valid
+    grid = measured.grid
     # A BRDF is not negative, and a MERL file would store a negative value as "unmeasured".
-    negative = int(np.count_nonzero(valid & (out.values < 0)))
-    values = np.where(valid, np.maximum(out.values, 0.0), np.nan)
+    negative = int(np.count_nonzero(grid.valid & (out.values < 0)))
+    values = np.where(grid.valid, np.maximum(out.values, 0.0), np.nan)
+    # Every bin a valid direction pair reaches holds a value, as a tabulated material does.
+    values = extend_to_reachable(values, grid)
     meta = {**measured.meta, **out.meta, "method": name, "negatives_clipped": negative}
     return TabulatedBrdf(values, name=measured.name, meta=meta)
 

@@ -77,7 +77,7 @@ def test_reconstruction_from_the_plan_approaches_the_analysis_precision(analysis
     v = small_grid.valid
     err = np.linalg.norm(out.values[:, v] - truth.values[:, v]) / np.linalg.norm(truth.values[:, v])
     assert err < 0.06
-    assert np.isnan(out.values[:, ~v]).all()
+    assert np.isnan(out.values[:, ~out.grid.reachable]).all()
     # Fewer measurements than bins, and fewer than coefficients (free zero rows).
     assert plan.bins.size < small_grid.valid.sum()
     assert plan.bins.size + plan.meta["free_rows"] == plan.meta["cwb_size"]

@@ -88,7 +88,7 @@ def test_exact_combination_is_recovered_from_its_plan(small_corpus, rng):
     est = reconstruct("lincomb", sample(truth, plan), plan=plan, corpus=small_corpus)
     np.testing.assert_allclose(est.meta["coefficients"], c_true, rtol=1e-8, atol=1e-10)
     assert metrics.relative_rms(est, truth) < 1e-6  # the float32 corpus product
-    assert np.isnan(est.values[:, ~SMALL.valid]).all()
+    assert np.isnan(est.values[:, ~SMALL.reachable]).all()
 
 
 def test_swaps_lower_the_plan_condition(small_corpus):
@@ -206,7 +206,7 @@ def test_tables_model_reproduces_a_combination_of_corpus_tables(
     est = reconstruct("lincomb", sample(truth, plan), plan=plan, corpus=small_corpus)
     assert est.meta["model"] == "tables"
     assert metrics.relative_rms(est, truth) < 1e-5  # exact up to the float32 corpus product
-    assert np.isnan(est.values[:, ~SMALL.valid]).all()
+    assert np.isnan(est.values[:, ~SMALL.reachable]).all()
     # The paper's model, one coefficient per material shared by R, G, B, cannot: even fitted
     # to every row it misses the colour.
     dense = lincomb.lincomb_method(truth, corpus=small_corpus, model="materials")

@@ -11,10 +11,12 @@ from core.brdf import TabulatedBrdf
 from core.errors import ConfigError
 from core.grid import Grid
 from core.materials import corpus
+from core.materials.models.registry import parse_spec
 from core.reconstruction import lincomb
 from core.reconstruction.cwb import _cos_weight as cos_weight
 from core.reconstruction.cwb import from_domain, to_domain
 from core.reconstruction.reconstruct import METHODS, reconstruct, sample
+from core.tabulate import tabulate
 
 SMALL = Grid(16, 16, 32)
 
@@ -98,3 +100,24 @@ def test_lincomb_fits_every_channel_a_scan_measured_at_the_plans_bins(corpora, m
         b = reconstruct("lincomb", scanned, plan=plan, corpus=rest)
         assert a.meta["rows"] == n and b.meta["rows"] == 3 * every_channel.bins.size
         assert metrics.relative_rms(b, truth) < factor * metrics.relative_rms(a, truth)
+
+
+def test_a_reconstruction_holds_a_value_wherever_a_valid_direction_pair_lands(rng):
+    """As a tabulated material does: no lookup of a valid pair reads 'unmeasured' (−1 in a
+    MERL file), although the near-horizon bins that only their edges reach are not 'valid'."""
+    grid = Grid(16, 16, 32)
+    truth = tabulate(parse_spec("ggx(roughness=0.3)").eval, grid)
+    measured = sample(truth, plans.dense(grid))
+    out = reconstruct("pullpush", measured)
+    edge_only = grid.reachable & ~grid.valid
+    assert edge_only.sum() > 0
+    assert np.all(np.isfinite(out.values[:, grid.reachable]))
+    assert np.all(np.isnan(out.values[:, ~grid.reachable]))
+    # Each takes the nearest valid bin below it in θd.
+    i, j, k = (a[0] for a in np.nonzero(edge_only))
+    below = max(jj for jj in range(j) if grid.valid[i, jj, k])
+    np.testing.assert_array_equal(out.values[:, i, j, k], out.values[:, i, below, k])
+    n = 20000
+    wi, wo = (d / np.linalg.norm(d, axis=1, keepdims=True) for d in rng.normal(size=(2, n, 3)))
+    wi[:, 2], wo[:, 2] = np.abs(wi[:, 2]), np.abs(wo[:, 2])
+    assert np.all(np.isfinite(out.eval(wi, wo)))
