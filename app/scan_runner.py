@@ -176,7 +176,12 @@ class ScanRun(_RigRun):
         bins = again.folder / "bins.npz"
         if bins.is_file():
             with np.load(bins, allow_pickle=False) as z:
-                out["measured_bins"] = int(z["bins"].size)
+                measured = z["bins"]
+            # Every bin the photos saw; the plan's coverage among them.
+            out["measured_bins"] = int(measured.size)
+            plan_mask = again.plan.bin_mask().ravel()
+            out["plan_bins"] = int(np.count_nonzero(plan_mask))
+            out["plan_bins_measured"] = int(np.count_nonzero(plan_mask[measured]))
         return out
 
 

@@ -191,7 +191,9 @@ def run(args, out) -> dict:
     summary["seconds"] = round(time.monotonic() - started, 2)
     out.say(
         f"scan {summary['state']}: {summary['done']} of {summary['angles']} arm angles, "
-        f"{summary.get('measured_bins', 0):,} bins measured in {summary['seconds']:.1f} s"
+        f"{summary.get('measured_bins', 0):,} bins measured "
+        f"({summary.get('plan_bins_measured', 0):,} of the plan's {summary.get('plan_bins', 0):,}) "
+        f"in {summary['seconds']:.1f} s"
     )
     out.say(
         f"  reconstruct: brdflab reconstruct {shlex.quote(str(s.folder))} --method pullpush "

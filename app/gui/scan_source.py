@@ -174,7 +174,8 @@ class CoreScan:
                         yield ScanEvent("log", f"no HDR preview: {err}", done, total)
                     yield ScanEvent(
                         "binned",
-                        f"{ev.samples:,} samples at arm {ev.angle_deg:.1f}°",
+                        f"{ev.samples:,} samples at arm {ev.angle_deg:.1f}°; "
+                        f"{ev.plan_measured:,} of the plan's {ev.plan_bins:,} bins measured",
                         done + 1,
                         total,
                         arm_angle=ev.angle_deg,

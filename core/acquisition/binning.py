@@ -39,8 +39,9 @@ Final value
 -----------
 The paper's robust estimate: per bin and channel, sort the samples, drop the lowest and
 the highest ``floor(0.25·n)`` and average the rest (``scipy.stats.trim_mean(x, 0.25)``).
-Sessions keep every sample (bin, RGB) per arm angle so this is exact, and the running
-:class:`Accumulator` (count, sum, sum of squares) serves the live preview.
+Sessions keep every sample (bin, RGB) per arm angle, of every bin a photo sees, so this
+is exact (to float16 rounding, :func:`core.acquisition.session.pack_samples`), and the
+running :class:`Accumulator` (count, sum, sum of squares) serves the live preview.
 """
 
 from __future__ import annotations
@@ -438,8 +439,8 @@ def brdf_samples(
     grid : Grid
     calibration : RadiometricScale
     keep_bins : ndarray of bool, shape (grid.size,), keyword-only
-        A restricted scan keeps only samples in these bins (a plan's
-        :meth:`~core.plans.Plan.bin_mask`, flattened).
+        Keep only samples in these bins (e.g. a plan's :meth:`~core.plans.Plan.bin_mask`,
+        flattened). A scan keeps every bin (None).
 
     Returns
     -------
@@ -634,6 +635,13 @@ class Accumulator:
         """Finite samples per bin and channel, shape (3, grid.size), int32 (a copy)."""
         n = np.broadcast_to(self._n, (3, self.grid.size))
         return (n if self._nan is None else n - self._nan).astype(np.int32)
+
+    def measured_bins(self, mask: np.ndarray | None = None) -> int:
+        """Bins with a finite sample in some channel (among ``mask``'s, bool (grid.size,))."""
+        n = self._n if self._nan is None else self._n - self._nan.min(axis=0)
+        if mask is not None:
+            n = n[np.asarray(mask, dtype=bool).reshape(self.grid.size)]
+        return int(np.count_nonzero(n > 0))
 
     def add(self, samples: Samples) -> None:
         """Add one image's samples (NaN values are skipped per channel)."""

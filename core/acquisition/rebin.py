@@ -3,7 +3,8 @@
 A session keeps every arm angle's merged HDR image (``hdr/aNNNN.exr``, named by its journal);
 binning them again with another rig calibration (a better one, or a later one of the same
 rig) needs no device. :func:`rebin` writes a **new** session folder: the same plan, arm
-angles, exposures, rig and material notes, the new calibration, its own ``samples/``,
+angles, exposures, rig and material notes, the new calibration, its own ``samples/`` (every
+bin each photo sees, whatever the plan, as a scan keeps them),
 ``bins.npz`` and journal, and the EXRs hard-linked (or copied, across filesystems). The
 original session is only read. The result is a session like any other: ``brdflab
 reconstruct`` takes it with any method.
@@ -126,8 +127,6 @@ def rebin(
         geometry = SphereGeometry(
             Bench(binned_camera(bench.camera), bench.sphere, bench.arm), options=src.options
         )
-        plan = src.plan
-        keep = None if plan.method == "dense" else plan.bin_mask().ravel()
         hdr_dir = new.folder_of("hdr")
         how = set()
         for done, entry in enumerate(entries, start=1):
@@ -135,7 +134,7 @@ def rebin(
             radiance, _meta = read_exr(exr)
             actual = float(entry["actual_deg"])
             light = bench.arm.light_position(actual)
-            samples = brdf_samples(radiance, geometry, light, new.grid, radiometry, keep_bins=keep)
+            samples = brdf_samples(radiance, geometry, light, new.grid, radiometry)
             how.add(_link_or_copy(exr, hdr_dir / exr.name))
             samples_rel = new.write_samples(int(entry["index"]), samples, angle_deg=actual)
             new.append_journal(

@@ -9,8 +9,9 @@ angles. Nothing here talks to hardware directly: the turntable and the camera ar
 (:mod:`devices.protocols` describes them), so core stays free of device I/O.
 
 One arm angle: move and wait → read the actual angle → capture the bracket into ``raw/`` →
-merge to HDR, write ``hdr/aNNNN.exr`` → bin with the light at the actual angle → write
-``samples/aNNNN.npz`` → append the journal line (files first, line last).
+merge to HDR, write ``hdr/aNNNN.exr`` → bin every usable pixel with the light at the actual
+angle (every bin the photo sees, whatever the plan) → write ``samples/aNNNN.npz`` → append
+the journal line (files first, line last).
 
 Exposures: a fixed bracket (the default, e.g. the rig's ladder), or ``exposures="auto"``: at every
 arm angle a metering shot (:func:`core.acquisition.hdr.meter`, ``raw/aNNNN_mK.dng``) estimates the
@@ -137,13 +138,17 @@ class Binned:
         Samples this angle added.
     accumulator : Accumulator
         Running count/sum/sum² over all finished angles (for the live preview; shared,
-        read it before resuming the iteration).
+        read it before resuming the iteration). It holds every bin the photos saw.
+    plan_measured, plan_bins : int
+        The plan's coverage so far: its bins with a sample, of all its bins.
     """
 
     index: int
     angle_deg: float
     samples: int
     accumulator: Accumulator
+    plan_measured: int = 0
+    plan_bins: int = 0
 
 
 Event = Skipped | Moved | Captured | Binned | Progress
@@ -334,7 +339,8 @@ def scan(
         Full-resolution geometry of the raw frames (calibrated); binning uses its 2×2-binned
         grid (:func:`core.acquisition.hdr.binned_camera`).
     plan : Plan
-        Restricted plans keep only their bins; a ``dense`` plan keeps every bin.
+        What the scan is for (its coverage is reported, :class:`Binned`); every photo keeps
+        the samples of every bin it sees, whatever the plan.
     session : Session
         Created with the same plan and angles (:meth:`Session.create`); its journal says
         which angles are done.
@@ -373,7 +379,8 @@ def scan(
         options=options or session.options,
     )
     noise = noise or NoiseModel.from_metadata(devices.camera.metadata())
-    keep = None if plan.method == "dense" else plan.bin_mask().ravel()
+    plan_mask = plan.bin_mask().ravel()
+    plan_bins = int(np.count_nonzero(plan_mask))
     metering = check_exposures(exposures)
     fixed = [] if metering else [float(t) for t in exposures]
     sphere = _sphere_mask(geometry) if metering else None
@@ -428,7 +435,7 @@ def scan(
                 hdr.radiance,
                 meta={**hdr.meta, "index": index, "target_deg": target, "actual_deg": actual},
             )
-            samples = brdf_samples(hdr.radiance, geometry, light, grid, calibration, keep_bins=keep)
+            samples = brdf_samples(hdr.radiance, geometry, light, grid, calibration)
             samples_rel = session.write_samples(index, samples, angle_deg=actual)
             raw_rel = [p.relative_to(session.folder).as_posix() for p in paths]
             shots = [] if metered is None else list(metered.shots)
@@ -463,7 +470,8 @@ def scan(
             done[index] = {}
             acc.add(samples)
             measured_here += 1
-            yield Binned(index, actual, len(samples.bins), acc)
+            covered = acc.measured_bins(plan_mask)
+            yield Binned(index, actual, len(samples.bins), acc, covered, plan_bins)
             elapsed = clock() - started
             left = total - len(done)
             eta = elapsed / measured_here * left if measured_here else None

@@ -8,7 +8,8 @@ Layout of a session folder (docs/architecture.md, "Data flow")::
     journal.jsonl     one JSON line per finished arm angle
     raw/              the raw brackets (aNNNN_i.dng)
     hdr/              merged HDR images (aNNNN.exr, float32)
-    samples/          per-angle BRDF samples (aNNNN.npz: bins, RGB values)
+    samples/          per-angle BRDF samples of every bin the photo sees (aNNNN.npz: bins,
+                      RGB values; compact, see pack_samples)
     bins.npz          per-bin trimmed means and counts (rebuildable from samples/)
     reconstructions/  full tables reconstructed from the bins (MERL .binary)
 
@@ -34,6 +35,7 @@ import dataclasses
 import datetime as _dt
 import io
 import json
+import math
 import os
 import zipfile
 from collections.abc import Mapping, Sequence
@@ -363,15 +365,14 @@ class Session:
         self.update(calibration=calibration.to_dict())
 
     def write_samples(self, index: int, samples: Samples, *, angle_deg: float) -> str:
-        """Store one arm angle's samples as ``samples/aNNNN.npz``; returns the relative path."""
+        """Store one arm angle's samples as ``samples/aNNNN.npz``; returns the relative path.
+
+        Compact (:func:`pack_samples`): sorted by bin, bins int32, values float16 times a
+        power-of-two ``values_scale`` (relative rounding ≤ 2⁻¹¹), compressed.
+        """
         rel = f"samples/a{index:04d}.npz"
         buf = io.BytesIO()
-        np.savez_compressed(
-            buf,
-            bins=np.asarray(samples.bins, dtype=np.int64),
-            values=np.asarray(samples.values, dtype=np.float32),
-            angle_deg=np.float64(angle_deg),
-        )
+        np.savez_compressed(buf, **pack_samples(samples), angle_deg=np.float64(angle_deg))
         self.folder_of("samples")
         atomic_write(self.folder / rel, buf.getvalue())
         return rel
@@ -434,19 +435,19 @@ class Session:
         return {e["index"]: e for e in self.journal()}
 
     def read_samples(self, entry: Mapping[str, Any]) -> Samples:
-        """The samples a journal entry names."""
+        """The samples a journal entry names (either layout, see :func:`unpack_samples`)."""
         path = self._inside(entry["samples"])
         try:
             # Our own handle: np.load leaks the one it opens when the zip is broken.
             with open(path, "rb") as f, np.load(f, allow_pickle=False) as z:
-                bins, values = z["bins"], z["values"]
-        except (OSError, ValueError, KeyError, zipfile.BadZipFile) as err:
+                arrays = {k: z[k] for k in ("bins", "values", "values_scale") if k in z.files}
+            samples = unpack_samples(arrays)
+        except (OSError, ValueError, KeyError, TypeError, zipfile.BadZipFile) as err:
             raise FormatError(f"{path}: not a samples file ({err})") from None
-        if bins.ndim != 1 or values.shape != (bins.size, 3):
-            raise FormatError(f"{path}: samples have shapes {bins.shape} and {values.shape}")
+        bins = samples.bins
         if bins.size and (bins.min() < 0 or bins.max() >= self.grid.size):
             raise FormatError(f"{path}: bin index outside the {self.grid} grid")
-        return Samples(bins.astype(np.int64), values.astype(np.float32))
+        return samples
 
     def all_samples(self) -> Samples:
         """Every finished angle's samples, concatenated."""
@@ -476,6 +477,60 @@ class Session:
         """Where a reconstruction called ``name`` goes (``reconstructions/NAME.binary``)."""
         safe = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in name)
         return self.folder_of("reconstructions") / f"{safe}.binary"
+
+
+#: Largest magnitude a packed value takes (float16's largest finite is 65504): the power-of-two
+#: scale puts the file's largest value in [2¹³, 2¹⁴), far above float16's smallest normal.
+_F16_TOP = 2.0**14
+
+
+def pack_samples(samples: Samples) -> dict[str, np.ndarray]:
+    """One image's samples as a samples file stores them (arrays for ``np.savez_compressed``).
+
+    ``bins`` int32 sorted (stable: a bin's samples keep their order), ``values`` float16 of
+    the values divided by ``values_scale``, a power of two that puts the largest magnitude in
+    [2¹³, 2¹⁴): relative rounding ≤ 2⁻¹¹ (4.9e-4) per value, rms 2e-4, some 60 times below the
+    spread of a bin's samples on the simulated lab camera (benchmarks/bench_photo.py,
+    docs/benchmarks.md); NaN stays NaN. Sorted bins compress to about 1 byte a sample: some
+    4 bytes a sample in all, against 11 for int64 bins and float32 values.
+    """
+    bins = np.asarray(samples.bins)
+    values = np.asarray(samples.values, dtype=np.float32)
+    if bins.ndim != 1 or values.shape != (bins.size, 3):
+        raise ValueError(f"samples have shapes {bins.shape} and {values.shape}")
+    order = np.argsort(bins, kind="stable")
+    bins, values = bins[order], values[order]
+    finite = np.abs(values[np.isfinite(values)])
+    top = float(finite.max()) if finite.size else 0.0
+    exponent = math.floor(math.log2(top)) + 1 - 14 if top > 0 else 0
+    exponent = min(max(exponent, -120), 120)  # 1/scale stays a finite float32
+    scale = math.ldexp(1.0, exponent)
+    packed = (values * np.float32(1.0 / scale)).astype(np.float16)  # exact: a power of two
+    itype = np.int32 if bins.size == 0 or int(bins.max()) < 2**31 else np.int64
+    return {"bins": bins.astype(itype), "values": packed, "values_scale": np.float64(scale)}
+
+
+def unpack_samples(arrays: Mapping[str, np.ndarray]) -> Samples:
+    """:class:`Samples` from a samples file's arrays: :func:`pack_samples`' layout, or the
+    older one (int64 bins, float32 values, no ``values_scale``).
+
+    Raises
+    ------
+    ValueError
+        Shapes or types that are not samples.
+    """
+    bins, values = arrays["bins"], arrays["values"]
+    if bins.ndim != 1 or values.shape != (bins.size, 3):
+        raise ValueError(f"samples have shapes {bins.shape} and {values.shape}")
+    if bins.dtype.kind not in "iu" or values.dtype.kind != "f":
+        raise ValueError(f"samples have types {bins.dtype} and {values.dtype}")
+    out = values.astype(np.float32)
+    if "values_scale" in arrays:
+        scale = float(arrays["values_scale"])
+        if not (math.isfinite(scale) and scale > 0):
+            raise ValueError(f"values_scale {scale!r} is not a positive number")
+        out *= np.float32(scale)
+    return Samples(bins.astype(np.int64), out)
 
 
 def _is_rig_calibration(data: Any) -> bool:

@@ -91,8 +91,15 @@ def test_scan_writes_the_session_and_reconstruct_reads_it(
     got, want = rec.values[measured], truth.values[measured]
     assert np.all(np.isfinite(got))
     ratio = got / want
-    assert np.all((ratio > 1 / BIN_FACTOR) & (ratio < BIN_FACTOR)), ratio.min()
+    # Every bin the photos saw is measured, the plan's and the rest; the rest include bins a
+    # photo grazes with a pixel or two at a corner of a wide coarse bin: those stray further.
+    inside = (ratio > 1 / BIN_FACTOR) & (ratio < BIN_FACTOR)
+    assert np.mean(inside) > 0.95, np.mean(inside)
     assert abs(np.median(ratio) - 1) < 0.1
+    planned = measured & s.plan.channel_mask()
+    assert planned.sum() == 3 * np.unique(s.plan.bins).size < measured.sum() / 3
+    ratio = rec.values[planned] / truth.values[planned]
+    assert np.all((ratio > 1 / BIN_FACTOR) & (ratio < BIN_FACTOR)), ratio.min()
     # The built-in dense plan is taken on the session's grid (it used to be MERL's).
     code, res, err = run_json(
         capsys,
@@ -106,7 +113,10 @@ def test_json_summary_of_a_scan(tiny_plan, tmp_path, capsys):
     code, res, err = run_json(capsys, scan_args(tiny_plan, tmp_path / "s"))
     assert code == 0, err
     assert res["state"] == "finished" and res["done"] == res["angles"] == 5
-    assert res["schedule"]["covered"] == res["schedule"]["plan_bins"] == res["measured_bins"]
+    assert res["schedule"]["covered"] == res["schedule"]["plan_bins"] == res["plan_bins_measured"]
+    assert (
+        res["plan_bins"] == res["plan_bins_measured"] and res["measured_bins"] >= res["plan_bins"]
+    )
     assert len(res["calibration"]) == 3
 
 

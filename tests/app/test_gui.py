@@ -292,8 +292,12 @@ def test_a_real_scan_through_the_scan_page_fills_bins_and_finishes(
     qtbot.waitUntil(lambda: page.filled > 0, timeout=SCAN_WAIT_MS)  # bins fill while it runs
     qtbot.waitUntil(lambda: worker.done, timeout=SCAN_WAIT_MS)
     assert page.header_state == "done", page.header.text()
-    n_bins = np.unique(plan_tiny.bins).size
+    # Every bin the photos saw fills, the plan's among them.
+    with np.load(folder / "bins.npz", allow_pickle=False) as z:
+        n_bins = int(z["bins"].size)
+    assert n_bins > np.unique(plan_tiny.bins).size
     assert page.filled == n_bins and page.progress.value() == page.progress.maximum() == 5
+    assert "151 of the plan's 151 bins measured" in page.log.toPlainText()
     qtbot.waitUntil(lambda: page.previews >= 1 and page.sphere.has_image, timeout=WAIT_MS)
     measured = window.state.measured
     assert np.count_nonzero(np.any(np.isfinite(measured.values), axis=0)) == n_bins
@@ -326,7 +330,10 @@ def test_reopening_a_session_and_reconstructing_it(window, qtbot, tmp_path, plan
     assert window.state.plan.name == "tiny" and window.state.measured is not None
     page = window.pages["reconstruct"]
     qtbot.waitUntil(page.isVisible, timeout=WAIT_MS)  # a finished session opens there
-    assert "measured 151 bins" in page.header.text()
+    # Every bin the photos saw, the plan's 151 among them.
+    with np.load(folder / "bins.npz", allow_pickle=False) as z:
+        n_bins = int(z["bins"].size)
+    assert n_bins > 5 * 151 and f"measured {n_bins:,} bins" in page.header.text()
     page.method.setCurrentText("pullpush")
     page.run_button.click()
     qtbot.waitUntil(lambda: page.result is not None, timeout=WAIT_MS)
@@ -336,7 +343,7 @@ def test_reopening_a_session_and_reconstructing_it(window, qtbot, tmp_path, plan
     kept = folder / "reconstructions" / "pullpush.binary"
     made = json.loads(kept.with_suffix(".json").read_text())
     assert "Kept in the session as pullpush.binary" in page.header.text()
-    assert made["method"] == "pullpush" and made["measured_bins"] == 151
+    assert made["method"] == "pullpush" and made["measured_bins"] == n_bins
     assert made["sha256"] == hashlib.sha256(kept.read_bytes()).hexdigest()
     assert kept.read_bytes() == merl.encode(window.state.reconstruction)
 
@@ -354,7 +361,8 @@ def test_reopening_a_paused_session_offers_resume_and_finishes_it(
     page = window.pages["scan"]
     qtbot.waitUntil(lambda: worker.done, timeout=SCAN_WAIT_MS)
     assert page.header_state == "done", page.header.text()
-    assert page.filled == np.unique(plan_tiny.bins).size
+    with np.load(folder / "bins.npz", allow_pickle=False) as z:
+        assert page.filled == z["bins"].size > np.unique(plan_tiny.bins).size
     assert Session.open(folder).state == "finished"
     assert len(Session.open(folder).journal()) == 5
 

@@ -9,7 +9,11 @@ import pytest
 
 from core import plans
 from core.acquisition import session as session_mod
+from core.acquisition.binning import Samples, SphereGeometry, brdf_samples, trimmed_mean
+from core.acquisition.calibration.fits import RigCalibration
+from core.acquisition.hdr import read_exr
 from core.acquisition.radiometry import RadiometricScale
+from core.acquisition.rebin import rebin
 from core.acquisition.scan import (
     Binned,
     Captured,
@@ -23,7 +27,7 @@ from core.errors import BrdflabError, FormatError
 from core.grid import Grid
 from core.progress import Progress
 
-from .scan_rig import EXPOSURES, sim_bench, sim_devices
+from .scan_rig import EXPOSURES, binned, sim_bench, sim_devices
 
 GRID = Grid(16, 16, 32)
 ANGLES = (25.0, 45.0, 70.0, 100.0)
@@ -131,8 +135,6 @@ def test_a_write_interrupted_midway_leaves_a_loadable_session(tmp_path, monkeypa
         raise OSError("disk pulled")
 
     monkeypatch.setattr(session_mod, "atomic_write", torn_write)
-    from core.acquisition.binning import Samples
-
     with pytest.raises(OSError, match="disk pulled"):
         s.write_samples(1, Samples(np.arange(3), np.ones((3, 3), np.float32)), angle_deg=1.0)
     with pytest.raises(OSError, match="disk pulled"):
@@ -195,14 +197,116 @@ def test_resume_after_a_stop_gives_the_same_bins(tmp_path):
     assert np.mean(rel < 2e-3) > 0.99 and rel.max() < 0.05
 
 
-def test_restricted_plan_keeps_only_its_bins(tmp_path):
+def test_a_restricted_plan_still_measures_every_bin_its_photos_see(tmp_path):
     dense = plans.dense(GRID)
     plan = plans.Plan("some", "cwb", GRID, dense.bins[::5])
     s = new_session(tmp_path / "s", angles=(40.0,), plan=plan)
     with sim_devices() as dev:
-        run_scan(dev, s)
+        events = run_scan(dev, s)
     got = np.isfinite(measured_table(Session.open(s.folder)).values[1]).ravel()
-    assert got.any() and not np.any(got & ~plan.bin_mask().ravel())
+    in_plan = plan.bin_mask().ravel()
+    assert np.any(got & in_plan) and np.count_nonzero(got & ~in_plan) > 3 * np.count_nonzero(
+        got & in_plan
+    )
+    # The plan's coverage is still what the scan reports, and what the runner sums up.
+    binned = [e for e in events if isinstance(e, Binned)][-1]
+    assert binned.plan_bins == np.unique(plan.bins).size
+    assert binned.plan_measured == np.count_nonzero(
+        np.isfinite(measured_table(Session.open(s.folder)).values).any(axis=0).ravel() & in_plan
+    )
+    # The plan changes nothing of what is measured: a dense scan of the same photo (the
+    # quiet sensor, the same seed) gives the same trimmed means in every bin.
+    d = new_session(tmp_path / "d", angles=(40.0,))
+    with sim_devices() as dev:
+        run_scan(dev, d)
+    a, b = measured_table(Session.open(s.folder)), measured_table(Session.open(d.folder))
+    np.testing.assert_array_equal(a.values, b.values)
+
+
+def test_rebinning_a_restricted_plan_session_keeps_every_bin_too(tmp_path):
+    dense = plans.dense(GRID)
+    plan = plans.Plan("some", "cwb", GRID, dense.bins[::5])
+    s = new_session(tmp_path / "s", angles=(40.0, 80.0), plan=plan)
+    with sim_devices() as dev:
+        run_scan(dev, s)
+    b = s.bench
+    same = RigCalibration(
+        intrinsics=(b.camera.fx, b.camera.fy, b.camera.cx, b.camera.cy),
+        sphere_centre_mm=tuple(b.sphere.centre),
+        sphere_radius_mm=b.sphere.radius,
+    )
+    again = rebin(s, same, out=tmp_path / "again")
+    got = np.isfinite(measured_table(again).values[1]).ravel()
+    assert np.count_nonzero(got & ~plan.bin_mask().ravel()) > np.count_nonzero(got) // 2
+    # The same geometry and scale: the same bins and trimmed means as the scan's.
+    np.testing.assert_array_equal(measured_table(again).values, measured_table(s).values)
+
+
+def test_plan_bins_keep_the_trimmed_means_a_plan_only_binning_gave(tmp_path):
+    """Stored compactly, the plan bins' trimmed means are those of binning only the plan's
+    bins (as the scan did before it kept every bin) to float16 rounding (2⁻¹¹)."""
+    dense = plans.dense(GRID)
+    plan = plans.Plan("some", "cwb", GRID, dense.bins[::5])
+    s = new_session(tmp_path / "s", angles=(40.0, 80.0), plan=plan)
+    with sim_devices() as dev:
+        run_scan(dev, s)
+    s = Session.open(s.folder)
+    geometry = SphereGeometry(binned(s.bench), options=s.options)
+    keep = plan.bin_mask().ravel()
+    parts = []
+    for entry in s.journal():
+        radiance, _ = read_exr(s.folder / entry["hdr"])
+        light = s.bench.arm.light_position(entry["actual_deg"])
+        parts.append(brdf_samples(radiance, geometry, light, GRID, s.calibration, keep_bins=keep))
+    bins = np.concatenate([p.bins for p in parts])
+    values = np.concatenate([p.values for p in parts])
+    before, count = trimmed_mean(bins, values, n_bins=GRID.size)
+    now = measured_table(s).values.reshape(3, -1)
+    planned = count > 0
+    assert planned.any()
+    np.testing.assert_allclose(now[planned], before[planned], rtol=2.0**-11, atol=0)
+    _, count_now = trimmed_mean(*s.all_samples(), n_bins=GRID.size)
+    np.testing.assert_array_equal(count_now[:, keep], count[:, keep])
+
+
+def test_samples_files_are_compact_and_read_back_within_float16_rounding(tmp_path):
+    s = new_session(tmp_path / "s")
+    rng = np.random.default_rng(1)
+    bins = rng.integers(0, GRID.size, 5000)
+    values = rng.lognormal(0.0, 3.0, (5000, 3)).astype(np.float32) * np.float32(1e6)
+    values[::97, 1] = np.nan  # saturated
+    values[::101, 0] = -0.5  # a dark pixel's noise
+    rel = s.write_samples(0, Samples(bins, values), angle_deg=10.0)
+    with np.load(s.folder / rel, allow_pickle=False) as z:
+        assert z["bins"].dtype == np.int32 and np.all(np.diff(z["bins"]) >= 0)
+        assert z["values"].dtype == np.float16
+    back = s.read_samples({"samples": rel})
+    order = np.argsort(bins, kind="stable")
+    np.testing.assert_array_equal(back.bins, bins[order])
+    assert back.bins.dtype == np.int64 and back.values.dtype == np.float32
+    want = values[order]
+    np.testing.assert_array_equal(np.isnan(back.values), np.isnan(want))
+    ok = np.isfinite(want) & (np.abs(want) > np.nanmax(np.abs(want)) * 2.0**-20)
+    np.testing.assert_allclose(back.values[ok], want[ok], rtol=2.0**-11, atol=0)
+    # Tiny and empty files too.
+    for v in (np.full((3, 3), 1e-30, np.float32), np.zeros((3, 3), np.float32)):
+        rel = s.write_samples(1, Samples(np.arange(3), v), angle_deg=1.0)
+        np.testing.assert_allclose(s.read_samples({"samples": rel}).values, v, rtol=2.0**-11)
+    rel = s.write_samples(2, Samples(np.zeros(0, np.int64), np.zeros((0, 3))), angle_deg=1.0)
+    assert s.read_samples({"samples": rel}).bins.size == 0
+
+
+def test_older_samples_files_still_read(tmp_path):
+    """int64 bins in pixel order and float32 values, no scale: as sessions stored them before."""
+    s = new_session(tmp_path / "s")
+    bins = np.array([7, 3, 7, 1], np.int64)
+    values = np.arange(12, dtype=np.float32).reshape(4, 3) * np.float32(1.1)
+    np.savez_compressed(
+        s.folder_of("samples") / "a0000.npz", bins=bins, values=values, angle_deg=np.float64(3.0)
+    )
+    back = s.read_samples({"samples": "samples/a0000.npz"})
+    np.testing.assert_array_equal(back.bins, bins)
+    np.testing.assert_array_equal(back.values, values)
 
 
 def test_reference_calibration_on_the_simulated_rig(tmp_path):
