@@ -29,10 +29,12 @@ run: setup
 	fi
 
 # The GUI clicking through a simulated session offscreen: screenshots and the session in $(OUT)/.
+# On sim-small (the sim rig's bench with a small camera): the 5 Mpx camera of --rig sim
+# renders and processes ~5 s a photo, past the demo's two minutes.
 gui-demo: setup
 	@mkdir -p $(OUT)
 	rm -rf $(OUT)/session-gui $(OUT)/screenshots
-	QT_QPA_PLATFORM=offscreen $(BIN)/brdflab gui --rig sim --demo \
+	QT_QPA_PLATFORM=offscreen $(BIN)/brdflab gui --rig sim-small --demo \
 	  --screenshots $(OUT)/screenshots --session $(OUT)/session-gui
 
 # The README's screenshots, from the demo.

@@ -67,7 +67,7 @@ def dumps(data: dict[str, Any], prefix: str = "") -> str:
 def rig_file(path: Path, **changes: dict[str, Any]) -> Path:
     """The shipped sim rig with some tables' keys changed (``turntable={"port": N}``;
     ``geometry={"stage_sample_mm": 10.0}``), written to ``path``."""
-    data = tomllib.loads(builtin_rig("sim").read_text(encoding="utf-8"))
+    data = tomllib.loads(builtin_rig("sim-small").read_text(encoding="utf-8"))
     for table, keys in changes.items():
         data[table].update(keys)
     path.write_text(dumps(data) + "\n", encoding="utf-8")

@@ -51,9 +51,10 @@ def run(args, out) -> dict:
 def _demo(args, out) -> dict:
     from app.gui.app import run_demo
     from core.errors import ConfigError
+    from devices.config import is_simulated
 
-    if args.rig != "sim":
-        raise ConfigError("--demo runs on the simulated rig only (--rig sim)")
+    if not is_simulated(args.rig):
+        raise ConfigError("--demo runs on a simulated rig only (--rig sim or sim-small)")
     if not args.screenshots or not args.session:
         raise ConfigError("--demo needs --screenshots DIR and --session DIR")
     if args.timeout <= 0:

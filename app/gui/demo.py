@@ -176,11 +176,11 @@ class Demo:
 
     def rig(self) -> None:
         page = self.go("rig")
-        page.choose("sim")
+        page.choose(self.w.state.rig_source)  # the rig the demo was asked for
         page.validate_button.click()  # the rig file, checked as the operator would
         self.wait("the rig file's validation", lambda: page.validation.text()[:1] in "✓✗")
         if not page.validation.text().startswith("✓"):
-            raise DemoError(f"demo: the sim rig file does not validate: {page.validation.text()}")
+            raise DemoError(f"demo: the rig file does not validate: {page.validation.text()}")
         page.connect_button.click()
         self.wait(
             "the simulated rig to connect",

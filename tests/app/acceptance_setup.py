@@ -14,7 +14,7 @@ Setup (all on an 8×8×16 grid, so that the 320×240 simulated camera reaches mo
   zeroed outside the reachable bins and its plan measures reachable bins only
   (``cwb_solve.build_plan(measurable=...)``); lincomb and PCA plans are drawn from the whole
   corpus and keep their reachable rows.
-- **Scan**: one scan (``app.scan_runner.open_scan`` on ``--rig sim``: Modbus TCP turntable,
+- **Scan**: one scan (``app.scan_runner.open_scan`` on ``--rig sim-small``: Modbus TCP turntable,
   Zaber stage with the white reference, the runner's rig calibration, DNGs, rawpy, EXR,
   bins) of the union of the plans; pull-push's plan is that union.
 - **Truth**: the material's mean over each bin (the model at 4×4×4 sub-bin lower edges,
@@ -109,7 +109,7 @@ def _restricted(plan: plans.Plan, reach: np.ndarray) -> plans.Plan:
 
 def build(folder: Path, *, material: str = MATERIAL) -> Setup:
     """Corpus, plans, truth and the ideal-sampling errors (no scan yet)."""
-    bench = load_rig("sim").geometry.bench()
+    bench = load_rig("sim-small").geometry.bench()
     reach = reachable(bench)
     c = corpora.build(CORPUS, folder / "corpus", grid=GRID)
     zeroed = ((name, np.where(reach, c.values[i], 0.0)) for i, name in enumerate(c.names))
@@ -153,10 +153,10 @@ def scan(
     """
     clock = FakeClock()
     link = None
-    rig: str | RigLink = "sim"
+    rig: str | RigLink = "sim-small"
     if camera_settings:
-        config = load_rig("sim").with_settings("camera", material=material, **camera_settings)
-        link = RigLink("sim", config=config, clock=clock).connect()
+        config = load_rig("sim-small").with_settings("camera", material=material, **camera_settings)
+        link = RigLink("sim-small", config=config, clock=clock).connect()
         rig = link
     try:
         run = open_scan(

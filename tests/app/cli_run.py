@@ -20,7 +20,7 @@ def scan_args(plan, session, *more):
     return [
         "scan",
         "--rig",
-        "sim",
+        "sim-small",
         "--plan",
         str(plan),
         "--session",

@@ -16,7 +16,7 @@ GRID = Grid(16, 16, 32)
 
 def tiny_plan() -> plans.Plan:
     """Bins that the arm angles 20°, 45°, … see at least 15 times (the planner picks five)."""
-    bench = load_rig("sim").geometry.bench()
+    bench = load_rig("sim-small").geometry.bench()
     geo = SphereGeometry(Bench(binned_camera(bench.camera), bench.sphere, bench.arm))
     picked = []
     for angle in (20.0, 45.0, 70.0, 95.0, 120.0):

@@ -69,7 +69,7 @@ def one_line_error(capsys, args) -> str:
     code = main(args)
     err = capsys.readouterr().err.strip()
     assert code == 2, err
-    # Setup steps (``connecting rig sim…``) may come first; the error is the one last line.
+    # Setup steps (``connecting rig sim-small…``) may come first; the error is the one last line.
     lines = err.splitlines()
     assert lines[-1].startswith("brdflab: error: "), err
     assert sum("error" in line for line in lines) == 1 and "Traceback" not in err, err
@@ -79,7 +79,7 @@ def one_line_error(capsys, args) -> str:
 def commands(folder, tmp_path, cal):
     """The four commands that read a session, each writing somewhere new."""
     return {
-        "resume": ["scan", "--rig", "sim", "--session", str(folder), "--instant", "--resume"],
+        "resume": ["scan", "--rig", "sim-small", "--session", str(folder), "--instant", "--resume"],
         "rebin": ["rebin", str(folder), "--calibration", str(cal), "--out", str(tmp_path / "rb")],
         "reconstruct": [
             "reconstruct",
@@ -131,7 +131,7 @@ HAND_EDITS = {
         "exposures_s: expected positive numbers, got 0",
     ),
     "material as text": (lambda f: edit_info(f, material="gold"), "material: expected a JSON"),
-    "rig as text": (lambda f: edit_info(f, rig="sim"), "rig: expected a JSON object"),
+    "rig as text": (lambda f: edit_info(f, rig="sim-small"), "rig: expected a JSON object"),
     "binning not a number": (
         lambda f: edit_info(f, binning={"min_cos": "x"}),
         "binning.min_cos: expected finite numbers",
@@ -236,7 +236,7 @@ def _cal_edits(cal_path):
         "not an object": ("[1, 2]", "not a rig calibration (a JSON object expected)"),
         "another rig": (
             json.dumps({**good, "rig": "bench2"}),
-            "this calibration is of rig 'bench2', not 'sim'",
+            "this calibration is of rig 'bench2', not 'sim-small'",
         ),
     }
 
@@ -258,6 +258,8 @@ def test_a_hand_edited_calibration_is_one_line(source, tmp_path, capsys):
             ],
             "calibrate": [
                 "calibrate",
+                "--rig",
+                "sim-small",
                 "--out",
                 str(tmp_path / "c.json"),
                 "--intrinsics",

@@ -20,7 +20,9 @@ def cal_file(tmp_path_factory):
     out = folder / "cal.json"
     work = folder / "work"
     assert (
-        main(["calibrate", "--rig", "sim", "--out", str(out), "--work", str(work), "--instant"])
+        main(
+            ["calibrate", "--rig", "sim-small", "--out", str(out), "--work", str(work), "--instant"]
+        )
         == 0
     )
     return out, work
@@ -33,18 +35,23 @@ def scan(capsys, plan, session, *more):
 def test_calibrate_writes_the_file_and_reports_residuals(cal_file, capsys, tmp_path):
     out, work = cal_file
     data = json.loads(out.read_text())
-    assert data["schema"] == 1 and data["rig"] == "sim"
+    assert data["schema"] == 1 and data["rig"] == "sim-small"
     assert set(data["residuals"]) >= {"outline_px", "arm_deg", "radiometry_relative_mad"}
     # The unperturbed sim rig calibrates to its nominal geometry.
     assert abs(data["arm"]["zero_offset_deg"]) < 0.1
     assert np.abs(data["sphere"]["centre_mm"][:2]).max() < 0.05
     assert len(list((work / "hdr").glob("*.exr"))) == 9
-    code, res, err = run_json(capsys, ["calibrate", "--out", str(tmp_path / "c.json"), "--instant"])
+    code, res, err = run_json(
+        capsys, ["calibrate", "--rig", "sim-small", "--out", str(tmp_path / "c.json"), "--instant"]
+    )
     assert code == 0, err
-    assert res["calibration"]["rig"] == "sim" and res["work"] is None
+    assert res["calibration"]["rig"] == "sim-small" and res["work"] is None
     assert any(line.startswith("arm zero offset") for line in res["report"])
     capsys.readouterr()
-    assert main(["calibrate", "--out", str(tmp_path / "c2.json"), "--instant"]) == 0
+    assert (
+        main(["calibrate", "--rig", "sim-small", "--out", str(tmp_path / "c2.json"), "--instant"])
+        == 0
+    )
     lines = capsys.readouterr().out.splitlines()
     assert any("outline residual" in line for line in lines)
     assert any("radiometric scale" in line for line in lines)
@@ -85,7 +92,7 @@ def test_another_rigs_calibration_is_refused(cal_file, tiny_plan, tmp_path, caps
     other.write_text(json.dumps({**json.loads(out.read_text()), "rig": "lab-2"}))
     code, _, err = scan(capsys, tiny_plan, tmp_path / "s", "--calibration", str(other))
     assert code == 2
-    assert "rig 'lab-2', not 'sim'" in err and len(err.strip().splitlines()) == 1
+    assert "rig 'lab-2', not 'sim-small'" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "s").exists()
 
 
@@ -103,7 +110,16 @@ def test_bad_calibration_files_are_one_line_errors(content, message, tiny_plan, 
     if content is not None:
         path.write_text(content)
     for args in (
-        ["scan", "--plan", str(tiny_plan), "--session", str(tmp_path / "s"), "--instant"],
+        [
+            "scan",
+            "--rig",
+            "sim-small",
+            "--plan",
+            str(tiny_plan),
+            "--session",
+            str(tmp_path / "s"),
+            "--instant",
+        ],
         ["rebin", str(tmp_path), "--out", str(tmp_path / "r")],
     ):
         code, res, err = run_json(capsys, [*args, "--calibration", str(path)])
@@ -180,17 +196,17 @@ def test_runner_on_a_callers_link_reuses_without_capturing(tiny_plan, tmp_path):
     from devices.clock import FakeClock
     from devices.config import load_rig
 
-    config = load_rig("sim").with_settings("camera", true_arm_zero_offset_deg=1.0)
-    link = RigLink("sim", config=config, clock=FakeClock()).connect()
+    config = load_rig("sim-small").with_settings("camera", true_arm_zero_offset_deg=1.0)
+    link = RigLink("sim-small", config=config, clock=FakeClock()).connect()
     try:
         with open_calibration(link, tmp_path / "work") as run:
             kinds = [type(ev).__name__ for ev in run]
         assert kinds[-1] == "Calibrated" and kinds.count("CalibrationImage") == 9
         cal = run.calibration
-        assert cal.rig == "sim" and abs(cal.arm_zero_offset_deg - 1.0) < 0.1
+        assert cal.rig == "sim-small" and abs(cal.arm_zero_offset_deg - 1.0) < 0.1
         assert link.connected  # a caller's link is stopped, not closed
         other = dataclasses.replace(cal, rig="lab-2")
-        with pytest.raises(ConfigError, match="rig 'lab-2', not 'sim'"):
+        with pytest.raises(ConfigError, match="rig 'lab-2', not 'sim-small'"):
             open_scan(link, tiny_plan, tmp_path / "refused", calibration=other)
         assert not (tmp_path / "refused").exists()
         frames_before = link.camera._frames
@@ -210,7 +226,7 @@ def _charuco_views(folder, n=8):
     from devices.cameras.charuco import CharucoSpec, facing_pose
     from devices.config import load_rig
 
-    camera = load_rig("sim").build("camera")
+    camera = load_rig("sim-small").build("camera")
     spec = CharucoSpec()
     tilts = [(0, 0), (30, 0), (0, 30), (-25, 20), (20, -30), (-30, -15), (35, 25), (-15, 35)]
     offsets = [(0, 0), (1, 0.5), (-1, 0.5), (0.5, -0.75), (-0.5, -0.5), (0.75, 0.75), (-0.75, 0.25)]
@@ -228,7 +244,16 @@ def test_charuco_views_give_the_intrinsics_of_the_calibration(tmp_path, capsys):
     out = tmp_path / "cal.json"
     code, result, err = run_json(
         capsys,
-        ["calibrate", "--rig", "sim", "--out", str(out), "--instant", "--charuco", str(views)],
+        [
+            "calibrate",
+            "--rig",
+            "sim-small",
+            "--out",
+            str(out),
+            "--instant",
+            "--charuco",
+            str(views),
+        ],
     )
     assert code == 0, err
     cal = json.loads(out.read_text())
@@ -257,7 +282,7 @@ def test_bad_charuco_requests_are_one_line(tmp_path, capsys, args, message):
     (tmp_path / "empty").mkdir()
     args = [a.replace("{tmp}", str(tmp_path / "empty")) for a in args]
     code, _, err = run_json(
-        capsys, ["calibrate", "--rig", "sim", "--out", str(tmp_path / "c.json"), *args]
+        capsys, ["calibrate", "--rig", "sim-small", "--out", str(tmp_path / "c.json"), *args]
     )
     assert code == 2 and message in err and len(err.strip().splitlines()) == 1
 
@@ -277,7 +302,7 @@ def test_an_abort_while_planning_leaves_nothing_and_closes_the_rig(tiny_plan, tm
             raise Aborted
 
     with pytest.raises(Aborted):
-        open_scan("sim", tiny_plan, tmp_path / "s", clock=FakeClock(), progress=progress)
+        open_scan("sim-small", tiny_plan, tmp_path / "s", clock=FakeClock(), progress=progress)
     assert seen[-1] == ("planning arm angles", 10, seen[0][2]) and seen[0][2] > 100
     # Calibrated, then stopped before the session was created: no folder, no staging left.
     assert list(tmp_path.iterdir()) == []

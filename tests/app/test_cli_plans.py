@@ -150,13 +150,13 @@ def test_analyze_for_a_rig_plans_only_bins_it_reaches(tmp_path, capsys):
     out = tmp_path / "p"
     code, res, err = run_json(
         capsys,
-        ["analyze", "--corpus", str(c.path), "--out", str(out), "--rig", "sim",
+        ["analyze", "--corpus", str(c.path), "--out", str(out), "--rig", "sim-small",
          "--lincomb-n", "100"],
     )  # fmt: skip
     assert code == 0, err
-    near = reach(load_rig("sim").geometry.bench(), grid, min_samples=4)
+    near = reach(load_rig("sim-small").geometry.bench(), grid, min_samples=4)
     cwb, lc = plans.load(out / "cwb.npz"), plans.load(out / "lincomb-100.npz")
-    assert cwb.meta["rig"] == "sim" and cwb.meta["reach_bins"] == int(near.sum())
+    assert cwb.meta["rig"] == "sim-small" and cwb.meta["reach_bins"] == int(near.sum())
     assert near.ravel()[cwb.bins].all() and near.ravel()[lc.bins].all()
     assert lc.meta["reach_bins"] == int(near.sum())
     # The CWB plan solves the bins in reach; pull-push extrapolates them into the rest.
@@ -186,10 +186,10 @@ def test_analyze_for_a_rig_plans_only_bins_it_reaches(tmp_path, capsys):
     assert code == 2 and "--max-theta-d is in (0, 90]" in err
     code, _, err = run_json(
         capsys,
-        ["analyze", "--corpus", str(c.path), "--out", str(out), "--rig", "sim",
+        ["analyze", "--corpus", str(c.path), "--out", str(out), "--rig", "sim-small",
          "--lincomb-n", "2000"],
     )  # fmt: skip
-    assert code == 2 and "rig sim reaches 1,902 rows" in err
+    assert code == 2 and "rig sim-small reaches 1,902 rows" in err
 
 
 def test_analyze_for_a_rig_keeps_to_its_turntable_limits(tmp_path, capsys):

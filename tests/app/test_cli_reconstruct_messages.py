@@ -159,7 +159,7 @@ def test_messages_name_what_was_typed(scanned, corpus_dir, tmp_path, capsys):
     one_line(code, err, "plan dense is a dense plan, not a CWB plan")
     code, _, err = run_json(
         capsys,
-        ["scan", "--rig", "sim", "--plan", "dense", "--grid", "8x8x16", "--session",
+        ["scan", "--rig", "sim-small", "--plan", "dense", "--grid", "8x8x16", "--session",
          str(tmp_path / "s"), "--instant", "--material", "ggx(rough=0.2)"],
     )  # fmt: skip
     one_line(code, err, "--material 'ggx(rough=0.2)': ggx: unknown parameter 'rough'")
@@ -182,7 +182,7 @@ def test_a_failed_first_corpus_build_leaves_no_folder(tmp_path):
 
 
 def test_material_is_checked_as_the_camera_reads_it_analytic_or_a_merl_file(tmp_path):
-    config = load_rig("sim")
+    config = load_rig("sim-small")
     table = tmp_path / "m.binary"
     assert main(["synth", "lambert", "--grid", "8x8x16", "--out", str(table)]) == 0
     assert _with_material(config, str(table)).roles["camera"].settings["material"] == str(table)

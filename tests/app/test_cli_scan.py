@@ -215,7 +215,7 @@ def test_an_unfinished_session_needs_resume(tiny_plan, tmp_path, capsys):
     folder = tmp_path / "s"
     Session.create(
         folder,
-        bench=load_rig("sim").geometry.bench(),
+        bench=load_rig("sim-small").geometry.bench(),
         plan=plans.load(tiny_plan),
         angles_deg=[-22.0],
         exposures_s=[0.01],
@@ -246,7 +246,7 @@ def test_bad_planner_options_are_refused_before_the_rig_is_used(tiny_plan, tmp_p
 def calibration_file(tmp_path_factory):
     """The sim rig's nominal geometry as a calibration file: ``--calibration`` skips the
     calibration's photos (the scans below are about their devices)."""
-    geometry = load_rig("sim").geometry
+    geometry = load_rig("sim-small").geometry
     cam, bench = geometry.camera, geometry.bench()
     cal = RigCalibration(
         intrinsics=(cam.fx, cam.fy, cam.cx, cam.cy),
@@ -254,7 +254,7 @@ def calibration_file(tmp_path_factory):
         sphere_radius_mm=bench.sphere.radius,
         radiometry=RadiometricScale(np.ones(3), residuals={"uncalibrated": True}),
         residuals={"uncalibrated": True},
-        rig="sim",
+        rig="sim-small",
     )
     return write_calibration(tmp_path_factory.mktemp("cal") / "calibration.json", cal)
 

@@ -233,7 +233,7 @@ def test_sessions_are_remembered_and_about_does_not_block(window, tmp_path):
 
 def test_closing_the_window_joins_every_thread(qtbot, tmp_path):
     settings = QSettings(str(tmp_path / "gui.ini"), QSettings.Format.IniFormat)
-    w = MainWindow(settings=settings, plan_folder=str(tmp_path))
+    w = MainWindow(rig="sim-small", settings=settings, plan_folder=str(tmp_path))
     qtbot.addWidget(w)
     w.show()
     before = set(threading.enumerate())
@@ -263,7 +263,7 @@ def nominal_calibration() -> RigCalibration:
     Given to the scans here so the runner does not photograph a calibration before each
     one (seconds per test); the Calibrate page's tests run the real procedure.
     """
-    geometry = load_rig("sim").geometry
+    geometry = load_rig("sim-small").geometry
     cam, bench = geometry.camera, geometry.bench()
     return RigCalibration(
         intrinsics=(cam.fx, cam.fy, cam.cx, cam.cy),
@@ -271,7 +271,7 @@ def nominal_calibration() -> RigCalibration:
         sphere_radius_mm=bench.sphere.radius,
         radiometry=RadiometricScale(np.ones(3), residuals={"uncalibrated": True}),
         residuals={"uncalibrated": True},
-        rig="sim",
+        rig="sim-small",
     )
 
 
@@ -286,7 +286,11 @@ def test_a_real_scan_through_the_scan_page_fills_bins_and_finishes(
     )
     folder = tmp_path / "session"
     src = scan_source(
-        plan_tiny, rig="sim", session=folder, clock=FakeClock(), calibration=nominal_calibration()
+        plan_tiny,
+        rig="sim-small",
+        session=folder,
+        clock=FakeClock(),
+        calibration=nominal_calibration(),
     )
     worker = page.start_source(src)
     qtbot.waitUntil(lambda: page.filled > 0, timeout=SCAN_WAIT_MS)  # bins fill while it runs
@@ -313,7 +317,7 @@ def test_a_real_scan_through_the_scan_page_fills_bins_and_finishes(
 def scan_on_disk(plan, folder, *, stop_after_angles=None):
     """A session measured with the runner (no GUI); optionally paused after some angles."""
     with open_scan(
-        "sim", plan, folder, clock=FakeClock(), calibration=nominal_calibration()
+        "sim-small", plan, folder, clock=FakeClock(), calibration=nominal_calibration()
     ) as run:
         binned = 0
         for ev in run:
@@ -375,7 +379,11 @@ def test_abort_while_the_scan_plans_its_arm_angles_ends_it_there(
     page = window.show_page("scan")
     folder = tmp_path / "session"
     src = scan_source(
-        plan_tiny, rig="sim", session=folder, clock=FakeClock(), calibration=nominal_calibration()
+        plan_tiny,
+        rig="sim-small",
+        session=folder,
+        clock=FakeClock(),
+        calibration=nominal_calibration(),
     )
     lines = []
 

@@ -62,16 +62,16 @@ def test_calibrating_shows_views_with_fits_and_residuals_then_accept_is_remember
     assert page.accept_button.isEnabled() and window.state.calibration is None
 
     page.accept_button.click()
-    assert window.state.calibration is page.result and window.state.calibration.rig == "sim"
+    assert window.state.calibration is page.result and window.state.calibration.rig == "sim-small"
     qtbot.waitUntil(lambda: (folder / ACCEPTED).is_file(), timeout=WAIT_MS)
     qtbot.waitUntil(lambda: page.saved is not None, timeout=WAIT_MS)
-    assert window.settings.value(remembered_key("sim")) == str(folder / ACCEPTED)
+    assert window.settings.value(remembered_key("sim-small")) == str(folder / ACCEPTED)
     back = read_calibration(folder / ACCEPTED)
     assert back.to_dict() == window.state.calibration.to_dict()
     assert page.header_state == "done" and not page.accept_button.isEnabled()
     window.state.set_plan(tiny_plan())
     scan = window.show_page("scan")
-    assert "accepted calibration of rig sim" in scan.source_label.text()
+    assert "accepted calibration of rig sim-small" in scan.source_label.text()
     window.close()
 
     # The next window on the same rig starts with it.
@@ -119,7 +119,7 @@ def test_load_save_other_rigs_and_redo(window, qtbot, tmp_path):
     qtbot.waitUntil(lambda: any("bench-2" in t for t in page.messages.texts()), timeout=WAIT_MS)
     assert page.result is None and window.state.calibration is None
     mine = tmp_path / "mine.json"
-    path.write_text(json.dumps({**other, "rig": "sim"}))
+    path.write_text(json.dumps({**other, "rig": "sim-small"}))
     page.load(path)
     qtbot.waitUntil(lambda: page.result is not None, timeout=WAIT_MS)
     assert page.accept_button.isEnabled() and "zero offset +0.500°" in page.residuals.toPlainText()
@@ -143,7 +143,7 @@ def test_load_save_other_rigs_and_redo(window, qtbot, tmp_path):
     qtbot.waitUntil(lambda: window.state.calibration is not None, timeout=WAIT_MS)
     # Another rig (the sim's file, renamed, applied on the Rig page) drops the calibration.
     rig_page, first = window.pages["rig"], window.state.rig
-    edited = rig_page.editor.toPlainText().replace('name = "sim"', 'name = "sim-b"')
+    edited = rig_page.editor.toPlainText().replace('name = "sim-small"', 'name = "sim-b"')
     rig_page.editor.setPlainText(edited)
     rig_page.apply_button.click()
     qtbot.waitUntil(lambda: window.state.rig not in (None, first), timeout=WAIT_MS)

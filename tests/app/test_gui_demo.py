@@ -35,7 +35,16 @@ def image_is_a_screenshot(path) -> None:
 
 def test_the_demo_drives_every_page_and_exports_into_the_session(qapp, qtbot, tmp_path, capsys):
     shots, session = tmp_path / "shots", tmp_path / "session"
-    argv = ["gui", "--demo", "--screenshots", str(shots), "--session", str(session)]
+    argv = [
+        "gui",
+        "--demo",
+        "--rig",
+        "sim-small",
+        "--screenshots",
+        str(shots),
+        "--session",
+        str(session),
+    ]
     assert cli_main(argv) == 0
     out = capsys.readouterr().out
     assert "demo finished: 6 screenshots" in out
@@ -64,7 +73,7 @@ def test_the_demo_drives_every_page_and_exports_into_the_session(qapp, qtbot, tm
     # The calibration the demo ran and accepted on the Calibrate page is the session's: the
     # scan did not calibrate again (no calibration photographs in the session).
     cal = opened.rig_calibration
-    assert cal is not None and cal.rig == "sim" and "outline_px" in cal.residuals
+    assert cal is not None and cal.rig == "sim-small" and "outline_px" in cal.residuals
     assert not [p.name for p in (session / "raw").iterdir() if not p.name.startswith("a")]
     # The session is finished now: the demo will not scan into it again (one line, exit 2).
     assert cli_main(argv) == 2
@@ -85,12 +94,12 @@ def reopen_and_reconstruct_with_pca(qtbot, tmp_path, session, *, truth) -> None:
     """The operator's next day: File → Open Session, then File → Recent in a new window,
     a second method (pca, with a corpus built from the Reconstruct page), the metrics."""
     settings = QSettings(str(tmp_path / "operator.ini"), QSettings.Format.IniFormat)
-    first = MainWindow(settings=settings, plan_folder=str(tmp_path / "plans"))
+    first = MainWindow(rig="sim-small", settings=settings, plan_folder=str(tmp_path / "plans"))
     qtbot.addWidget(first)
     first.open_session(session)  # what File → Open Session… does with the chosen folder
     qtbot.waitUntil(lambda: first.loaded_session is not None, timeout=WAIT_MS)
     first.close()
-    w = MainWindow(settings=settings, plan_folder=str(tmp_path / "plans"))
+    w = MainWindow(rig="sim-small", settings=settings, plan_folder=str(tmp_path / "plans"))
     qtbot.addWidget(w)
     w.show()
     try:
@@ -134,7 +143,7 @@ def test_the_demo_refuses_what_it_cannot_do(qapp, tmp_path, capsys):
 
 def test_emergency_stop_stops_the_rig_a_scan_connected_itself(qtbot, tmp_path):
     settings = QSettings(str(tmp_path / "gui.ini"), QSettings.Format.IniFormat)
-    w = MainWindow(settings=settings, plan_folder=str(tmp_path / "plans"))
+    w = MainWindow(rig="sim-small", settings=settings, plan_folder=str(tmp_path / "plans"))
     qtbot.addWidget(w)
     w.show()
     try:
@@ -143,7 +152,7 @@ def test_emergency_stop_stops_the_rig_a_scan_connected_itself(qtbot, tmp_path):
         page = w.show_page("scan")
         src = scan_source(
             plan,
-            rig="sim",
+            rig="sim-small",
             session=tmp_path / "s",
             clock=FakeClock(),
             calibration=nominal_calibration(),

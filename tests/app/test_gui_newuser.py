@@ -120,7 +120,7 @@ def test_a_camera_failing_mid_scan_is_reported_and_the_session_resumes(
     monkeypatch.setattr(SimCamera, "capture_bracket", failing)
     folder = tmp_path / "session"
     src = scan_source(
-        plan, rig="sim", session=folder, clock=FakeClock(), calibration=nominal_calibration()
+        plan, rig="sim-small", session=folder, clock=FakeClock(), calibration=nominal_calibration()
     )
     worker = page.start_source(src)
     qtbot.waitUntil(lambda: worker.done, timeout=SCAN_WAIT_MS)

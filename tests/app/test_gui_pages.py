@@ -31,16 +31,20 @@ WAIT_MS = 15000
 def test_the_rig_page_shows_the_rig_file_and_validation_names_the_bad_key(window, qtbot):
     page = window.pages["rig"]
     text = page.editor.toPlainText()
-    assert text == rig_editor.read_text("sim") and 'name = "sim"' in text
+    assert text == rig_editor.read_text("sim-small") and 'name = "sim-small"' in text
     assert "shipped" in page.file_label.text() and not page.revert_button.isEnabled()
     page.validate_button.click()
     qtbot.waitUntil(lambda: page.validation.text()[:1] in "✓✗", timeout=WAIT_MS)
-    assert page.validation.text().startswith("✓") and "rig <b>sim</b>" in page.validation.text()
+    assert (
+        page.validation.text().startswith("✓") and "rig <b>sim-small</b>" in page.validation.text()
+    )
     page.editor.setPlainText(text.replace("fx = 8000.0", "fx = -8000.0"))
     assert "edited, not saved" in page.file_label.text() and page.revert_button.isEnabled()
     page.validate_button.click()
     qtbot.waitUntil(lambda: page.validation.text().startswith("✗"), timeout=WAIT_MS)
-    assert "sim.toml: geometry.camera.fx: expected a positive number" in page.validation.text()
+    assert (
+        "sim-small.toml: geometry.camera.fx: expected a positive number" in page.validation.text()
+    )
     assert any("geometry.camera.fx" in t for t in page.messages.texts())
     page.revert_button.click()
     assert page.editor.toPlainText() == text
@@ -48,9 +52,9 @@ def test_the_rig_page_shows_the_rig_file_and_validation_names_the_bad_key(window
 
 def test_save_as_never_overwrites_a_shipped_rig_and_chooses_the_new_file(window, qtbot, tmp_path):
     page = window.pages["rig"]
-    shipped = rig_editor.builtin_rig("sim")
+    shipped = rig_editor.builtin_rig("sim-small")
     before = shipped.read_bytes()
-    edited = page.editor.toPlainText().replace("Simulated rig:", "Edited rig:")
+    edited = page.editor.toPlainText().replace("Simulated rig with", "Edited rig with")
     page.editor.setPlainText(edited)
     page.save_as(shipped)
     qtbot.waitUntil(lambda: page.validation.text().startswith("✗"), timeout=WAIT_MS)
@@ -63,7 +67,7 @@ def test_save_as_never_overwrites_a_shipped_rig_and_chooses_the_new_file(window,
     qtbot.waitUntil(lambda: page.source() == str(target), timeout=WAIT_MS)
     assert target.read_text() == edited == page.editor.toPlainText()
     assert "edited, not saved" not in page.file_label.text()
-    assert load_rig(target).description.startswith("Edited rig:")
+    assert load_rig(target).description.startswith("Edited rig with")
     assert window.state.rig_source == str(target)
 
 
@@ -141,7 +145,7 @@ def test_the_plan_page_shows_the_planners_arm_angles_and_time(window, qtbot):
     sched = page.schedule["schedule"]
     # What the scan runner plans on the sim rig's nominal bench (not connected): its soft
     # limits, arm speed and exposure ladder.
-    cfg = load_rig("sim")
+    cfg = load_rig("sim-small")
     timing = Timing(speed_deg_s=20.0, exposures_s=tuple(cfg.geometry.exposure_ladder_s))
     want = plan_scan(cfg.geometry.bench(), plan, limits_deg=(-170.0, 170.0), timing=timing)
     assert np.array_equal(sched.angles_deg, want.angles_deg) and want.angles_deg.size == 5

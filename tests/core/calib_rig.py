@@ -47,7 +47,7 @@ def perturbed_devices(
     settings = dict(TRUTH if truth is None else truth)
     if material is not None:
         settings["material"] = material
-    rig = load_rig("sim").with_settings("camera", **settings)
+    rig = load_rig("sim-small").with_settings("camera", **settings)
     with TurntableSimulator(port=0, clock=clock) as tt:
         rig = rig.with_settings("turntable", host="127.0.0.1", port=tt.port)
         turntable = rig.build("turntable", clock=clock)

@@ -27,7 +27,7 @@ def sim_devices(
     noise), so that two scans of the same angles give the same bins up to quantisation.
     """
     clock = FakeClock()
-    rig = load_rig("sim")
+    rig = load_rig("sim-small")
     with TurntableSimulator(port=0, clock=clock) as tt:
         rig = rig.with_settings("turntable", host="127.0.0.1", port=tt.port)
         turntable = rig.build("turntable", clock=clock)
@@ -47,7 +47,7 @@ def sim_devices(
 
 
 def sim_bench() -> Bench:
-    return load_rig("sim").geometry.bench()
+    return load_rig("sim-small").geometry.bench()
 
 
 def binned(bench: Bench) -> Bench:

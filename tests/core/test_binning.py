@@ -31,7 +31,7 @@ from devices.config import load_rig
 
 @pytest.fixture(scope="module")
 def full_bench() -> Bench:
-    return load_rig("sim").geometry.bench()
+    return load_rig("sim-small").geometry.bench()
 
 
 @pytest.fixture(scope="module")

@@ -29,7 +29,7 @@ from devices.config import load_rig
 
 @pytest.fixture(scope="module")
 def bench() -> Bench:
-    return load_rig("sim").geometry.bench()
+    return load_rig("sim-small").geometry.bench()
 
 
 def truth(camera: PinholeCamera, bench: Bench) -> tuple[np.ndarray, float]:

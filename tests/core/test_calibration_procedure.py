@@ -28,7 +28,7 @@ from .calib_rig import LADDER, REFERENCE_MM, SAMPLE_MM, TRUTH, perturbed_devices
 
 @pytest.fixture(scope="module")
 def nominal():
-    return load_rig("sim").geometry.bench()
+    return load_rig("sim-small").geometry.bench()
 
 
 @pytest.fixture(scope="module")
@@ -64,7 +64,7 @@ def test_recovers_the_perturbed_sphere_arm_and_scale(measured):
     assert abs(cal.arm_zero_offset_deg - TRUTH["true_arm_zero_offset_deg"]) < 0.1
     np.testing.assert_allclose(cal.arm_tilt_deg, TRUTH["true_arm_tilt_deg"], atol=0.1)
     # The calibrated light matches the true light to a fraction of a degree at any angle.
-    bench = cal.bench(load_rig("sim").geometry.bench())
+    bench = cal.bench(load_rig("sim-small").geometry.bench())
     for angle in (-60.0, 0.0, 30.0, 90.0, 150.0):
         got = bench.arm.light_position(angle) - truth.sphere.centre
         want = truth.arm.light_position(angle) - truth.sphere.centre

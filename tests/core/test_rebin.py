@@ -36,7 +36,7 @@ MATERIAL = "ggx(roughness=0.2,fresnel=gold)"
 def scanned(tmp_path_factory):
     """A dense scan of five arm angles on the perturbed rig, binned with its calibration."""
     root = tmp_path_factory.mktemp("rebin")
-    nominal = load_rig("sim").geometry.bench()
+    nominal = load_rig("sim-small").geometry.bench()
     with perturbed_devices(quiet=True, material=MATERIAL) as dev:
         cal = run_calibration(
             calibrate(
@@ -49,7 +49,7 @@ def scanned(tmp_path_factory):
                 sample_mm=SAMPLE_MM,
             )
         )
-        cal = dataclasses.replace(cal, rig="sim")
+        cal = dataclasses.replace(cal, rig="sim-small")
         session = Session.create(
             root / "measured",
             bench=nominal,
@@ -57,7 +57,7 @@ def scanned(tmp_path_factory):
             angles_deg=ANGLES,
             exposures_s=LADDER,
             calibration=cal,
-            rig={"name": "sim"},
+            rig={"name": "sim-small"},
             material={"name": "gold", "spec": MATERIAL},
         )
         for _ in scan(
@@ -77,14 +77,14 @@ def scanned(tmp_path_factory):
         arm_zero_offset_deg=TRUTH["true_arm_zero_offset_deg"],
         arm_tilt_deg=TRUTH["true_arm_tilt_deg"],
         radiometry=cal.radiometry,
-        rig="sim",
+        rig="sim-small",
     )
     nominal_cal = RigCalibration(
         intrinsics=cal.intrinsics,
         sphere_centre_mm=nominal.sphere.centre,
         sphere_radius_mm=nominal.sphere.radius,
         radiometry=cal.radiometry,
-        rig="sim",
+        rig="sim-small",
     )
     return root, Session.open(root / "measured"), true_cal, nominal_cal
 
@@ -150,7 +150,7 @@ def test_rebin_refusals(scanned, tmp_path):
     with pytest.raises(BrdflabError, match="inside the source"):
         rebin(measured, true_cal, out=measured.folder / "sub")
     other = dataclasses.replace(true_cal, rig="lab-2")
-    with pytest.raises(ConfigError, match="rig 'lab-2', not 'sim'"):
+    with pytest.raises(ConfigError, match="rig 'lab-2', not 'sim-small'"):
         rebin(measured, other, out=tmp_path / "new")
     assert not (tmp_path / "new").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["full"]  # no staging left

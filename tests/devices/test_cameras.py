@@ -45,7 +45,7 @@ def linear(frame: RawFrame) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def rig():
-    return load_rig("sim")
+    return load_rig("sim-small")
 
 
 @pytest.fixture

@@ -26,7 +26,9 @@ def parse(module, argv):
 
 def test_device_status_and_move_on_sim_rig():
     out = Output(json_mode=True, stream=io.StringIO())
-    r = cmd_device.run(parse(cmd_device, ["device", "turntable", "status", "--rig", "sim"]), out)
+    r = cmd_device.run(
+        parse(cmd_device, ["device", "turntable", "status", "--rig", "sim-small"]), out
+    )
     assert r["position"] == 0.0 and r["units"] == "deg" and r["driver"] == "modbus-tcp"
     r = cmd_device.run(parse(cmd_device, ["device", "stage", "move", "--to", "0.5"]), out)
     assert r["position"] == pytest.approx(0.5) and r["in_position"]

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from core.acquisition.bench import sphere_outline
 from core.errors import ConfigError, FormatError
 from devices import registry
 from devices.cameras.sim_camera import SimCamera
@@ -16,7 +17,7 @@ from devices.modbus_turntable import ModbusTurntable
 from devices.protocols import SoftLimits
 from devices.zaber_stage import ZaberStage
 
-SIM = builtin_rig("sim")
+SIM = builtin_rig("sim-small")
 
 
 def sim_data() -> dict:
@@ -30,8 +31,8 @@ def write(tmp_path: Path, text: str) -> Path:
 
 
 def test_sim_rig_loads_and_builds_devices():
-    rig = load_rig("sim")
-    assert rig.name == "sim" and set(rig.roles) == {"turntable", "stage", "camera"}
+    rig = load_rig("sim-small")
+    assert rig.name == "sim-small" and set(rig.roles) == {"turntable", "stage", "camera"}
     assert rig.roles["turntable"].driver == "modbus-tcp"
     assert rig.geometry.limits["turntable"] == SoftLimits(-170.0, 170.0)
     assert rig.geometry.exposure_ladder_s[0] == 0.001
@@ -41,6 +42,27 @@ def test_sim_rig_loads_and_builds_devices():
     assert isinstance(stage, ZaberStage) and stage.url == "socket://127.0.0.1:5021"
     assert isinstance(rig.build("camera"), SimCamera)
     assert rig.snapshot()["geometry"]["limits"]["stage"] == [0.0, 90.0]
+
+
+def test_the_default_sim_rig_has_a_lab_camera_and_sim_small_the_same_bench():
+    """``--rig sim`` is a camera a lab would use: ≥ 5 Mpx, 14 bit, the sphere filling
+    ≥ 80 % of the frame height, centred; ``sim-small`` is the same rig with a small one."""
+    rig, small = load_rig("sim"), load_rig("sim-small")
+    assert rig.name == "sim" and small.name == "sim-small"
+    cam = rig.geometry.bench().camera
+    assert cam.width * cam.height >= 5_000_000 and (cam.width, cam.height) == (2448, 2048)
+    assert rig.roles["camera"].settings["white_level"] == 2**14 - 1
+    outline = sphere_outline(cam, rig.geometry.bench().sphere)
+    height = outline[:, 1].max() - outline[:, 1].min()
+    assert 0.8 * cam.height <= height < cam.height and outline.min() > 0
+    assert (cam.cx, cam.cy) == ((cam.width - 1) / 2, (cam.height - 1) / 2)
+    assert small.geometry.bench().camera.width * small.geometry.bench().camera.height < 10**5
+    same = ("sphere_diameter_mm", "camera_distance_mm", "light_arm_radius_mm", "exposure_ladder_s")
+    for key in same:
+        assert getattr(rig.geometry, key) == getattr(small.geometry, key), key
+    assert {r: c.settings for r, c in rig.roles.items()} == {
+        r: c.settings for r, c in small.roles.items()
+    }
 
 
 def test_wrong_type_names_file_and_key(tmp_path):

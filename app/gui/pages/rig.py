@@ -391,7 +391,8 @@ class RigPage(Page):
             path = rig_editor.rig_file(self.source())
         except Exception:  # no such shipped rig: the choice is what there is to show
             path = self.source()
-        shipped = " (shipped with brdflab: Save as… keeps edits)" if self.source() == "sim" else ""
+        shipped = rig_editor.is_shipped(path)
+        shipped = " (shipped with brdflab: Save as… keeps edits)" if shipped else ""
         mark = "  — edited, not saved" if modified else ""
         self.file_label.setText(f"<b>{path}</b>{shipped}{mark}")
         self.revert_button.setEnabled(modified)
