@@ -44,7 +44,8 @@ screenshots: gui-demo
 # The main job, headless: make a material, inspect and preview it, decode a real MERL material
 # from the shared Neural-BRDF networks, build a plan, reconstruct that material from the plan's
 # bins and compare it with its full table, then measure one on the simulated rig and
-# reconstruct it.
+# reconstruct it. The rig is sim-small (sim's bench with a 320×240 camera): the plan's ~240 arm
+# angles take some 5 s each on the 5 Mpx camera of --rig sim.
 run-cli: setup
 	@mkdir -p $(OUT)
 	$(BIN)/brdflab synth ggx --param roughness=0.15 --param fresnel=gold --param diffuse=0.05 --out $(OUT)/ggx.binary
@@ -59,7 +60,7 @@ run-cli: setup
 	else echo "($(SHARED) not found: skipping the MERL material)"; fi
 	@echo "== A CWB plan of the bins the simulated rig measures, on a 16x16x32 grid"
 	$(BIN)/brdflab corpus build --source synthetic:12 --grid 16x16x32 --out $(OUT)/corpus
-	$(BIN)/brdflab analyze --corpus $(OUT)/corpus --out $(OUT)/plans --lincomb-n 0 --rig sim
+	$(BIN)/brdflab analyze --corpus $(OUT)/corpus --out $(OUT)/plans --lincomb-n 0 --rig sim-small
 	@if [ -f $(SHARED) ]; then \
 	  echo "== gold-paint (a test material of the paper, not in the corpus) sampled at the plan's bins," && \
 	  echo "   reconstructed, and compared with its own full 16x16x32 table: the two should agree where" && \
@@ -74,7 +75,7 @@ run-cli: setup
 	fi
 	@echo "== A measurement on the simulated rig (Modbus turntable, Zaber stage, DNG camera) at that plan"
 	rm -rf $(OUT)/session
-	$(BIN)/brdflab scan --rig sim --plan $(OUT)/plans/cwb.npz --session $(OUT)/session --instant \
+	$(BIN)/brdflab scan --rig sim-small --plan $(OUT)/plans/cwb.npz --session $(OUT)/session --instant \
 	  --material "ggx(roughness=0.2,fresnel=gold)"
 	@echo "== The paper's CWB solve over the bins the rig reaches, extrapolated beyond them by pull-push"
 	$(BIN)/brdflab reconstruct $(OUT)/session --method cwb --out $(OUT)/scanned.binary
