@@ -7,7 +7,8 @@ with the rig's exposure ladder by its simulated camera, the stages a scan runs i
 
 - render: the simulated camera's noise-free picture (once per bracket) and its sensor noise
   (once per frame);
-- DNG write, rawpy decode (every frame), HDR merge (merge and 2×2 binning), EXR write;
+- DNG write, rawpy decode (every frame), HDR merge (merge and 2×2 binning: the compiled pass a
+  scan runs, beside the numpy path), EXR write;
 - binning: every usable pixel to (θh, θd, φd) bins on the MERL grid and BRDF values
   (:func:`core.acquisition.binning.brdf_samples`), beside binning only a plan's bins (a
   random plan of 69,000 bins, the size of the paper's CWB plan), which is what the scan kept
@@ -43,6 +44,7 @@ from core.acquisition.hdr import (
     NoiseModel,
     bin_rgb,
     binned_camera,
+    merge_binned,
     merge_bracket,
     read_raw,
     write_exr,
@@ -117,10 +119,13 @@ def bench_rig(rig_name: str, repeat: int, folder: Path) -> None:
         for p, t in zip(paths, exposures, strict=True):
             read_raw(p, exposure_s=t)
 
-    def merge() -> np.ndarray:
+    def merge_numpy() -> np.ndarray:
         return bin_rgb(merge_bracket(frames, noise=noise), frames[0].colours)
 
-    radiance = merge()
+    def merge() -> np.ndarray:
+        return merge_binned(frames, noise=noise)  # what a scan runs (compiled when it can)
+
+    radiance = merge()  # warm-up: compiles
     exr = folder / "a0000.exr"
     grid = MERL_GRID
     light = bench.arm.light_position(ANGLE_DEG)
@@ -141,6 +146,7 @@ def bench_rig(rig_name: str, repeat: int, folder: Path) -> None:
         ("render (sim camera)", render),
         ("DNG write", dng_write),
         ("rawpy decode", decode),
+        ("HDR merge, numpy path", merge_numpy),
         ("HDR merge", merge),
         ("EXR write", lambda: write_exr(exr, radiance)),
         ("binning, plan bins only", lambda: brdf_samples(radiance, geometry, light, grid, cal,
@@ -149,12 +155,15 @@ def bench_rig(rig_name: str, repeat: int, folder: Path) -> None:
         ("samples write, every bin", lambda: session.write_samples(0, every, angle_deg=40.0)),
         ("accumulate (live preview)", lambda: Accumulator(grid).add(every)),
     ]  # fmt: skip
-    total = 0.0
+    total = processing = 0.0
     for name, fn in stages:
         secs = best_of(fn, repeat)
-        if name != "binning, plan bins only":
+        if name not in ("binning, plan bins only", "HDR merge, numpy path"):
             total += secs
+            if name not in ("render (sim camera)", "DNG write"):
+                processing += secs
         print(f"  {name:<28} {secs:8.3f} s")
+    print(f"  {'processing (decode → samples)':<28} {processing:8.3f} s   (target ≤ 1 s at 5 Mpx)")
     print(f"  {'one photo (every bin)':<28} {total:8.3f} s")
     sizes = {p.suffix: p.stat().st_size for p in (paths[0], exr)}
     samples_file = session.folder / "samples" / "a0000.npz"

@@ -43,6 +43,7 @@ import numpy as np
 
 from core.acquisition.bench import PinholeCamera
 from core.atomic import fsync_dir
+from core.compiled import kernel as compiled_kernel
 from core.errors import ConfigError, FormatError
 
 #: Samples at or above this fraction of the range count as saturated (weight 0). Real
@@ -158,10 +159,16 @@ def read_raw(path: str | os.PathLike, *, exposure_s: float | None = None) -> Raw
         lut = np.array([_LETTER_TO_CHANNEL[c] for c in desc[: len(black)]], dtype=np.int8)
     except KeyError:
         raise FormatError(f"{path}: not an RGB Bayer sensor (colours {desc!r})") from None
-    black_px = black[colour_idx]
-    span = np.maximum(white - black_px, 1.0)
-    signal = (mosaic - black_px) / span
-    return RawImage(signal.astype(np.float32), lut[colour_idx], t, path)
+    if np.all(black == black[0]):  # one black level (the usual case): no per-photosite gather
+        span = np.maximum(np.float32(white) - black[0], np.float32(1.0))
+        mosaic -= black[0]
+        mosaic /= span  # in place: the same float32 rounding as the per-photosite division
+        signal = mosaic
+    else:
+        black_px = black[colour_idx]
+        span_px = np.maximum(white - black_px, 1.0)
+        signal = ((mosaic - black_px) / span_px).astype(np.float32, copy=False)
+    return RawImage(signal, lut[colour_idx], t, path)
 
 
 def merge_bracket(
@@ -213,6 +220,58 @@ def merge_bracket(
     return estimate.astype(np.float32)
 
 
+def merge_binned(
+    frames: Sequence[RawImage],
+    *,
+    noise: NoiseModel | None = None,
+    saturation: float = SATURATION,
+    iterations: int = 2,
+) -> np.ndarray:
+    """``bin_rgb(merge_bracket(frames, ...), frames[0].colours)``: the bracket's HDR RGB image.
+
+    With numba (and ``BRDFLAB_NUMBA`` not ``0``) one compiled pass,
+    :func:`core.acquisition._hdr_kernel.merge_bin`, bit for bit the same (a 5-frame 5 Mpx bracket:
+    ~0.1 s against ~0.6 s, docs/benchmarks.md).
+
+    Returns
+    -------
+    ndarray, shape (H // 2, W // 2, 3), float32
+    """
+    if not frames:
+        raise ConfigError("an HDR bracket needs at least one frame")
+    kernel = compiled_kernel("acquisition._hdr_kernel")
+    if kernel is None:
+        return bin_rgb(
+            merge_bracket(frames, noise=noise, saturation=saturation, iterations=iterations),
+            frames[0].colours,
+        )
+    shape = frames[0].signal.shape
+    if any(f.signal.shape != shape for f in frames):
+        raise FormatError(f"{frames[0].path}: frames of one bracket differ in size")
+    block = _bayer_block(frames[0].colours)
+    sites = np.array(
+        [np.flatnonzero(block == 0)[0], *np.flatnonzero(block == 1), np.flatnonzero(block == 2)[0]],
+        dtype=np.int64,
+    )
+    noise = noise or NoiseModel()
+    signals = np.stack([np.asarray(f.signal, dtype=np.float32) for f in frames])
+    times = np.array([f.exposure_s for f in frames], dtype=np.float64)
+    out = np.empty((shape[0] // 2, shape[1] // 2, 3), dtype=np.float32)
+    kernel.merge_bin(
+        signals, times, float(noise.shot), float(noise.read_var), np.float32(saturation),
+        int(iterations), sites, out,
+    )  # fmt: skip
+    return out
+
+
+def _bayer_block(colours: np.ndarray) -> np.ndarray:
+    """The 2×2 colours (0/1/2, flattened) of a Bayer mosaic; FormatError if not one."""
+    block = np.asarray(colours[:2, :2]).ravel()
+    if sorted(block.tolist()) != [0, 1, 1, 2]:
+        raise FormatError(f"not a Bayer pattern: 2×2 colours {block.tolist()}")
+    return block
+
+
 def bin_rgb(mosaic: np.ndarray, colours: np.ndarray) -> np.ndarray:
     """Bin a Bayer mosaic 2×2 into RGB at half resolution.
 
@@ -229,9 +288,7 @@ def bin_rgb(mosaic: np.ndarray, colours: np.ndarray) -> np.ndarray:
         NaN propagates: a channel is NaN when any of its photosites is.
     """
     h, w = (mosaic.shape[0] // 2) * 2, (mosaic.shape[1] // 2) * 2
-    block = np.asarray(colours[:2, :2]).ravel()
-    if sorted(block.tolist()) != [0, 1, 1, 2]:
-        raise FormatError(f"not a Bayer pattern: 2×2 colours {block.tolist()}")
+    block = _bayer_block(colours)
     m = np.asarray(mosaic, dtype=np.float32)[:h, :w]
     sites = [m[i // 2 :: 2, i % 2 :: 2] for i in range(4)]
     out = np.empty((h // 2, w // 2, 3), dtype=np.float32)
@@ -301,8 +358,7 @@ def hdr_from_raws(
         read_raw(p, exposure_s=None if exposures_s is None else exposures_s[i])
         for i, p in enumerate(paths)
     ]
-    merged = merge_bracket(frames, noise=noise, saturation=saturation)
-    rgb = bin_rgb(merged, frames[0].colours)
+    rgb = merge_binned(frames, noise=noise, saturation=saturation)
     noise = noise or NoiseModel()
     return HdrImage(
         rgb,
@@ -350,7 +406,9 @@ def write_exr(
     if rgb.ndim != 3 or rgb.shape[2] != 3:
         raise ValueError(f"radiance must have shape (H, W, 3), got {rgb.shape}")
     header = {
-        "compression": OpenEXR.ZIP_COMPRESSION,
+        # Uncompressed: ZIP saves ~1 % of a photo (its background is sensor noise) and costs
+        # 0.2 s at 5 Mpx (docs/benchmarks.md). Readers take any compression.
+        "compression": OpenEXR.NO_COMPRESSION,
         "type": OpenEXR.scanlineimage,
         EXR_META_KEY: json.dumps(dict(meta or {}), allow_nan=False),
     }

@@ -371,10 +371,9 @@ class Session:
         power-of-two ``values_scale`` (relative rounding ≤ 2⁻¹¹), compressed.
         """
         rel = f"samples/a{index:04d}.npz"
-        buf = io.BytesIO()
-        np.savez_compressed(buf, **pack_samples(samples), angle_deg=np.float64(angle_deg))
+        data = _npz_fast({**pack_samples(samples), "angle_deg": np.float64(angle_deg)})
         self.folder_of("samples")
-        atomic_write(self.folder / rel, buf.getvalue())
+        atomic_write(self.folder / rel, data)
         return rel
 
     def append_journal(self, entry: Mapping[str, Any]) -> None:
@@ -508,6 +507,17 @@ def pack_samples(samples: Samples) -> dict[str, np.ndarray]:
     packed = (values * np.float32(1.0 / scale)).astype(np.float16)  # exact: a power of two
     itype = np.int32 if bins.size == 0 or int(bins.max()) < 2**31 else np.int64
     return {"bins": bins.astype(itype), "values": packed, "values_scale": np.float64(scale)}
+
+
+def _npz_fast(arrays: Mapping[str, np.ndarray]) -> bytes:
+    """An ``.npz`` as ``np.savez_compressed`` writes it, at deflate level 1: 2× faster, ~2 % larger
+    on a photo's samples (docs/benchmarks.md); ``np.load`` reads it the same."""
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED, compresslevel=1) as zf:
+        for key, value in arrays.items():
+            with zf.open(f"{key}.npy", "w", force_zip64=True) as f:
+                np.lib.format.write_array(f, np.asanyarray(value), allow_pickle=False)
+    return buf.getvalue()
 
 
 def unpack_samples(arrays: Mapping[str, np.ndarray]) -> Samples:

@@ -15,13 +15,14 @@ from core.acquisition.hdr import (
     choose_exposures,
     hdr_from_raws,
     ladder,
+    merge_binned,
     merge_bracket,
     meter,
     read_exr,
     read_raw,
     write_exr,
 )
-from core.errors import FormatError
+from core.errors import ConfigError, FormatError
 from devices.cameras.dng import write_dng
 from devices.cameras.sensor import SensorModel, cfa_colours
 
@@ -90,6 +91,34 @@ def test_saturated_frames_are_ignored_and_fully_saturated_is_nan(tmp_path):
     # Including the clipped frames would pull the estimate far down.
     only_short = merge_bracket(frames[:2], noise=NOISE)[4:]
     assert abs(float(np.mean(only_short)) / 100 - 1) < 0.005
+
+
+@pytest.mark.parametrize("cfa", ["RGGB", "GBRG", "BGGR"])
+def test_the_compiled_merge_equals_merge_then_bin_bit_for_bit(tmp_path, cfa):
+    pytest.importorskip("numba")
+    rng = np.random.default_rng(3)
+    x = rng.lognormal(3.0, 2.0, (31, 41))  # odd sizes: the last row and column are dropped
+    x[:3, :5] = 1e6  # saturated in every frame: NaN
+    x[5, 5] = 0.0
+    frames = [read_raw(p) for p in bracket(tmp_path, x, cfa=cfa)]
+    for subset in (frames, frames[2:], frames[:1]):
+        for iterations in (2, 0):
+            want = bin_rgb(
+                merge_bracket(subset, noise=NOISE, iterations=iterations), subset[0].colours
+            )
+            got = merge_binned(subset, noise=NOISE, iterations=iterations)
+            assert got.dtype == np.float32 and got.shape == (15, 20, 3)
+            np.testing.assert_array_equal(got, want)
+    assert np.isnan(merge_binned(frames, noise=NOISE)[0, 0]).all()
+
+
+def test_merge_binned_without_numba_is_merge_then_bin(tmp_path, monkeypatch):
+    monkeypatch.setenv("BRDFLAB_NUMBA", "0")
+    frames = [read_raw(p) for p in bracket(tmp_path, np.full((24, 24), 50.0))]
+    want = bin_rgb(merge_bracket(frames, noise=NOISE), frames[0].colours)
+    np.testing.assert_array_equal(merge_binned(frames, noise=NOISE), want)
+    with pytest.raises(ConfigError, match="at least one frame"):
+        merge_binned([], noise=NOISE)
 
 
 def test_dark_pixels_stay_unbiased(tmp_path):
