@@ -10,8 +10,8 @@ angles. Nothing here talks to hardware directly: the turntable and the camera ar
 
 One arm angle (the view's steps are :mod:`core.acquisition.photo`'s): move and wait → read the
 actual angle → capture the bracket into ``raw/`` → merge to HDR, write ``hdr/aNNNN.exr`` → bin
-with the light at the actual angle → write ``samples/aNNNN.npz`` → append the journal line
-(files first, line last).
+every usable pixel with the light at the actual angle (every bin the photo sees, whatever the
+plan) → write ``samples/aNNNN.npz`` → append the journal line (files first, line last).
 
 Exposures: a fixed bracket (the default, e.g. the rig's ladder), or ``exposures="auto"``, which
 meters every arm angle (:func:`core.acquisition.photo.auto_bracket`, ``raw/aNNNN_mK.dng``). The
@@ -101,13 +101,17 @@ class Binned:
         Samples this angle added.
     accumulator : Accumulator
         Running count/sum/sum² over all finished angles (for the live preview; shared,
-        read it before resuming the iteration).
+        read it before resuming the iteration). It holds every bin the photos saw.
+    plan_measured, plan_bins : int
+        The plan's coverage so far: its bins with a sample, of all its bins.
     """
 
     index: int
     angle_deg: float
     samples: int
     accumulator: Accumulator
+    plan_measured: int = 0
+    plan_bins: int = 0
 
 
 Event = Skipped | Moved | Captured | Binned | Progress
@@ -135,7 +139,7 @@ class _Run:
     geometry: SphereGeometry  # the 2×2-binned grid the HDR images are on
     calibration: RadiometricScale
     noise: NoiseModel
-    keep: np.ndarray | None  # the plan's bins (None: every bin)
+    plan_mask: np.ndarray  # the plan's bins, bool (grid.size,): its coverage is reported
     fixed: list[float]  # the bracket, unless metering
     auto: AutoExposure | None
     sphere: np.ndarray | None  # the sphere's pixels, when metering
@@ -181,7 +185,8 @@ def scan(
         Full-resolution geometry of the raw frames (calibrated); binning uses its 2×2-binned
         grid (:func:`core.acquisition.hdr.binned_camera`).
     plan : Plan
-        Restricted plans keep only their bins; a ``dense`` plan keeps every bin.
+        What the scan is for (its coverage is reported, :class:`Binned`); every photo keeps
+        the samples of every bin it sees, whatever the plan.
     session : Session
         Created with the same plan and angles (:meth:`Session.create`); its journal says
         which angles are done.
@@ -273,7 +278,6 @@ def _start(
         options=options or session.options,
     )
     noise = noise or NoiseModel.from_metadata(devices.camera.metadata())
-    keep = None if plan.method == "dense" else plan.bin_mask().ravel()
     metering = check_exposures(exposures)
     done = session.finished()
     acc = Accumulator(plan.grid)
@@ -286,7 +290,7 @@ def _start(
         geometry=geometry,
         calibration=calibration,
         noise=noise,
-        keep=keep,
+        plan_mask=plan.bin_mask().ravel(),
         fixed=[] if metering else [float(t) for t in exposures],
         auto=auto,
         sphere=sphere_mask(geometry) if metering else None,
@@ -323,9 +327,7 @@ def _measure_angle(run: _Run, index: int, target: float) -> Iterator[Event]:
         noise=run.noise,
         meta={"index": index, "target_deg": target, "actual_deg": actual},
     )
-    samples = brdf_samples(
-        hdr.radiance, run.geometry, light, session.grid, run.calibration, keep_bins=run.keep
-    )
+    samples = brdf_samples(hdr.radiance, run.geometry, light, session.grid, run.calibration)
     samples_rel = session.write_samples(index, samples, angle_deg=actual)
     entry = _journal_entry(
         run,
@@ -419,7 +421,9 @@ def _binned(run: _Run, index: int, actual: float, samples: Samples) -> Iterator[
     run.done[index] = {}
     run.acc.add(samples)
     run.measured_here += 1
-    yield Binned(index, actual, len(samples.bins), run.acc)
+    covered = run.acc.measured_bins(run.plan_mask)
+    plan_bins = int(np.count_nonzero(run.plan_mask))
+    yield Binned(index, actual, len(samples.bins), run.acc, covered, plan_bins)
     elapsed = run.clock() - run.started
     left = run.total - len(run.done)
     eta = elapsed / run.measured_here * left if run.measured_here else None

@@ -90,8 +90,15 @@ def test_scan_writes_the_session_and_reconstruct_reads_it(
     got, want = rec.values[measured], truth.values[measured]
     assert np.all(np.isfinite(got))
     ratio = got / want
-    assert np.all((ratio > 1 / BIN_FACTOR) & (ratio < BIN_FACTOR)), ratio.min()
+    # Every bin the photos saw is measured, the plan's and the rest; the rest include bins a
+    # photo grazes with a pixel or two at a corner of a wide coarse bin: those stray further.
+    inside = (ratio > 1 / BIN_FACTOR) & (ratio < BIN_FACTOR)
+    assert np.mean(inside) > 0.95, np.mean(inside)
     assert abs(np.median(ratio) - 1) < 0.1
+    planned = measured & s.plan.channel_mask()
+    assert planned.sum() == 3 * np.unique(s.plan.bins).size < measured.sum() / 3
+    ratio = rec.values[planned] / truth.values[planned]
+    assert np.all((ratio > 1 / BIN_FACTOR) & (ratio < BIN_FACTOR)), ratio.min()
     # The built-in dense plan is taken on the session's grid (it used to be MERL's).
     code, res, err = run_json(
         capsys,
@@ -119,7 +126,10 @@ def test_json_summary_of_a_scan(tiny_plan, tmp_path, capsys):
     code, res, err = run_json(capsys, scan_args(tiny_plan, tmp_path / "s"))
     assert code == 0, err
     assert res["state"] == "finished" and res["done"] == res["angles"] == 5
-    assert res["schedule"]["covered"] == res["schedule"]["plan_bins"] == res["measured_bins"]
+    assert res["schedule"]["covered"] == res["schedule"]["plan_bins"] == res["plan_bins_measured"]
+    assert (
+        res["plan_bins"] == res["plan_bins_measured"] and res["measured_bins"] >= res["plan_bins"]
+    )
     assert len(res["calibration"]) == 3
 
 
@@ -218,7 +228,7 @@ def test_an_unfinished_session_needs_resume(tiny_plan, tmp_path, capsys):
     folder = tmp_path / "s"
     Session.create(
         folder,
-        bench=load_rig("sim").geometry.bench(),
+        bench=load_rig("sim-small").geometry.bench(),
         plan=plans.load(tiny_plan),
         angles_deg=[-22.0],
         exposures_s=[0.01],
@@ -249,7 +259,7 @@ def test_bad_planner_options_are_refused_before_the_rig_is_used(tiny_plan, tmp_p
 def calibration_file(tmp_path_factory):
     """The sim rig's nominal geometry as a calibration file: ``--calibration`` skips the
     calibration's photos (the scans below are about their devices)."""
-    geometry = load_rig("sim").geometry
+    geometry = load_rig("sim-small").geometry
     cam, bench = geometry.camera, geometry.bench()
     cal = RigCalibration(
         intrinsics=(cam.fx, cam.fy, cam.cx, cam.cy),
@@ -257,7 +267,7 @@ def calibration_file(tmp_path_factory):
         sphere_radius_mm=bench.sphere.radius,
         radiometry=RadiometricScale(np.ones(3), residuals={"uncalibrated": True}),
         residuals={"uncalibrated": True},
-        rig="sim",
+        rig="sim-small",
     )
     return write_calibration(tmp_path_factory.mktemp("cal") / "calibration.json", cal)
 

@@ -234,7 +234,7 @@ def test_sessions_are_remembered_and_about_does_not_block(window, tmp_path):
 
 def test_closing_the_window_joins_every_thread(qtbot, tmp_path):
     settings = QSettings(str(tmp_path / "gui.ini"), QSettings.Format.IniFormat)
-    w = MainWindow(settings=settings, plan_folder=str(tmp_path))
+    w = MainWindow(rig="sim-small", settings=settings, plan_folder=str(tmp_path))
     qtbot.addWidget(w)
     w.show()
     before = set(threading.enumerate())
@@ -264,7 +264,7 @@ def nominal_calibration() -> RigCalibration:
     Given to the scans here so the runner does not photograph a calibration before each
     one (seconds per test); the Calibrate page's tests run the real procedure.
     """
-    geometry = load_rig("sim").geometry
+    geometry = load_rig("sim-small").geometry
     cam, bench = geometry.camera, geometry.bench()
     return RigCalibration(
         intrinsics=(cam.fx, cam.fy, cam.cx, cam.cy),
@@ -272,7 +272,7 @@ def nominal_calibration() -> RigCalibration:
         sphere_radius_mm=bench.sphere.radius,
         radiometry=RadiometricScale(np.ones(3), residuals={"uncalibrated": True}),
         residuals={"uncalibrated": True},
-        rig="sim",
+        rig="sim-small",
     )
 
 
@@ -287,14 +287,22 @@ def test_a_real_scan_through_the_scan_page_fills_bins_and_finishes(
     )
     folder = tmp_path / "session"
     src = scan_source(
-        plan_tiny, rig="sim", session=folder, clock=FakeClock(), calibration=nominal_calibration()
+        plan_tiny,
+        rig="sim-small",
+        session=folder,
+        clock=FakeClock(),
+        calibration=nominal_calibration(),
     )
     worker = page.start_source(src)
     qtbot.waitUntil(lambda: page.filled > 0, timeout=SCAN_WAIT_MS)  # bins fill while it runs
     qtbot.waitUntil(lambda: worker.done, timeout=SCAN_WAIT_MS)
     assert page.header_state == "done", page.header.text()
-    n_bins = np.unique(plan_tiny.bins).size
+    # Every bin the photos saw fills, the plan's among them.
+    with np.load(folder / "bins.npz", allow_pickle=False) as z:
+        n_bins = int(z["bins"].size)
+    assert n_bins > np.unique(plan_tiny.bins).size
     assert page.filled == n_bins and page.progress.value() == page.progress.maximum() == 5
+    assert "151 of the plan's 151 bins measured" in page.log.toPlainText()
     qtbot.waitUntil(lambda: page.previews >= 1 and page.sphere.has_image, timeout=WAIT_MS)
     measured = window.state.measured
     assert np.count_nonzero(np.any(np.isfinite(measured.values), axis=0)) == n_bins
@@ -310,7 +318,7 @@ def test_a_real_scan_through_the_scan_page_fills_bins_and_finishes(
 def scan_on_disk(plan, folder, *, stop_after_angles=None):
     """A session measured with the runner (no GUI); optionally paused after some angles."""
     with open_scan(
-        "sim", plan, folder, clock=FakeClock(), calibration=nominal_calibration()
+        "sim-small", plan, folder, clock=FakeClock(), calibration=nominal_calibration()
     ) as run:
         binned = 0
         for ev in run:
@@ -327,7 +335,10 @@ def test_reopening_a_session_and_reconstructing_it(window, qtbot, tmp_path, plan
     assert window.state.plan.name == "tiny" and window.state.measured is not None
     page = window.pages["reconstruct"]
     qtbot.waitUntil(page.isVisible, timeout=WAIT_MS)  # a finished session opens there
-    assert "measured 151 bins" in page.header.text()
+    # Every bin the photos saw, the plan's 151 among them.
+    with np.load(folder / "bins.npz", allow_pickle=False) as z:
+        n_bins = int(z["bins"].size)
+    assert n_bins > 5 * 151 and f"measured {n_bins:,} bins" in page.header.text()
     page.method.setCurrentText("pullpush")
     page.run_button.click()
     qtbot.waitUntil(lambda: page.result is not None, timeout=WAIT_MS)
@@ -337,7 +348,7 @@ def test_reopening_a_session_and_reconstructing_it(window, qtbot, tmp_path, plan
     kept = folder / "reconstructions" / "pullpush.binary"
     made = json.loads(kept.with_suffix(".json").read_text())
     assert "Kept in the session as pullpush.binary" in page.header.text()
-    assert made["method"] == "pullpush" and made["measured_bins"] == 151
+    assert made["method"] == "pullpush" and made["measured_bins"] == n_bins
     assert made["sha256"] == hashlib.sha256(kept.read_bytes()).hexdigest()
     assert kept.read_bytes() == merl.encode(window.state.reconstruction)
     # A table that is not the session's (running means after an abort, another file) is
@@ -364,7 +375,8 @@ def test_reopening_a_paused_session_offers_resume_and_finishes_it(
     page = window.pages["scan"]
     qtbot.waitUntil(lambda: worker.done, timeout=SCAN_WAIT_MS)
     assert page.header_state == "done", page.header.text()
-    assert page.filled == np.unique(plan_tiny.bins).size
+    with np.load(folder / "bins.npz", allow_pickle=False) as z:
+        assert page.filled == z["bins"].size > np.unique(plan_tiny.bins).size
     assert Session.open(folder).state == "finished"
     assert len(Session.open(folder).journal()) == 5
 
@@ -377,7 +389,11 @@ def test_abort_while_the_scan_plans_its_arm_angles_ends_it_there(
     page = window.show_page("scan")
     folder = tmp_path / "session"
     src = scan_source(
-        plan_tiny, rig="sim", session=folder, clock=FakeClock(), calibration=nominal_calibration()
+        plan_tiny,
+        rig="sim-small",
+        session=folder,
+        clock=FakeClock(),
+        calibration=nominal_calibration(),
     )
     lines = []
 
