@@ -67,7 +67,7 @@ def schedule_scan(
         outside = angles[~np.isfinite(angles) | (angles < limits.low) | (angles > limits.high)]
         if outside.size:
             raise ConfigError(
-                f"plan {plan.name} asks for arm angle {outside[0]!r}°, outside rig "
+                f"plan {plan.name} asks for arm angle {float(outside[0])!r}°, outside rig "
                 f"{config.name}'s turntable limits [{limits.low:g}, {limits.high:g}]°"
             )
         return schedule_angles(

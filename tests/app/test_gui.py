@@ -27,7 +27,7 @@ from core.materials.models.registry import parse_spec
 from core.reconstruction.reconstruct import sample
 from core.tabulate import tabulate
 from devices.clock import FakeClock
-from devices.config import load_rig
+from devices.config import is_simulated, load_rig
 
 from .demo_scan import DemoScan
 from .sim_plan import tiny_plan
@@ -414,7 +414,7 @@ def test_abort_while_the_scan_plans_its_arm_angles_ends_it_there(
 
 def test_the_scan_page_names_a_material_for_a_simulated_camera_only(window, tmp_path):
     page = window.pages["scan"]
-    assert window.state.rig is None and window.state.rig_source == "sim"
+    assert window.state.rig is None and is_simulated(window.state.rig_source)
     page.material.setText("")
     assert page._material() == DEFAULT_MATERIAL  # the sim rig's default sample
     window.state.rig_source = str(tmp_path / "lab.toml")  # a rig with a real camera

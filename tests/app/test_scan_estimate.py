@@ -46,6 +46,7 @@ def test_a_photo_plan_beyond_the_turntable_limits_is_refused(tmp_path):
     base = tiny_plan()
     plan = plans.Plan("photos-1", "pullpush", base.grid, base.bins, data={ARM_ANGLES: [175.0]})
     with pytest.raises(
-        ConfigError, match=r"arm angle 175°, outside rig sim-small's turntable limits \[-170, 170\]"
+        ConfigError,
+        match=r"arm angle 175.0°, outside rig sim-small's turntable limits \[-170, 170\]",
     ):
         schedule_scan(load_rig("sim-small"), plan)

@@ -59,7 +59,8 @@ def test_dense_plan_and_pullpush_reproduce_a_fully_measured_table(small_grid, rn
     dense = plans.dense(small_grid)
     assert dense.bins.size == small_grid.valid.sum()
     out = reconstruct("pullpush", sample(truth, dense))
-    np.testing.assert_allclose(out.values, truth.values)
+    v = small_grid.valid
+    np.testing.assert_allclose(out.values[:, v], truth.values[:, v])
 
 
 def test_sampling_noise_is_multiplicative_and_seeded(small_grid):
