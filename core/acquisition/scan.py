@@ -13,6 +13,14 @@ actual angle → capture the bracket into ``raw/`` → merge to HDR, write ``hdr
 every usable pixel with the light at the actual angle (every bin the photo sees, whatever the
 plan) → write ``samples/aNNNN.npz`` → append the journal line (files first, line last).
 
+Processing beside the next move: the merge, the EXR, the binning and the samples file of a photo
+run on one worker thread while the arm moves to the next arm angle; the generator waits for them,
+appends the photo's journal line (still in order, still after its files) and yields its
+``Binned`` and ``Progress``, then ``Moved`` for the angle the arm has reached meanwhile. The
+events keep their order. A move that fails meanwhile (an alarm, Ctrl-C) still lets the photo
+finish and be journaled before the error goes up; a kill leaves at worst a photo's files without
+its journal line, which a resume redoes.
+
 Exposures: a fixed bracket (the default, e.g. the rig's ladder), or ``exposures="auto"``, which
 meters every arm angle (:func:`core.acquisition.photo.auto_bracket`, ``raw/aNNNN_mK.dng``). The
 journal line records the exposures used and the metering shots; ``session.json`` keeps
@@ -26,6 +34,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -230,15 +239,37 @@ def scan(
     )
     session.update(state="scanning", **({"exposure_mode": AUTO} if run.metering else {}))
     finished = False
+    # One worker processes a photo while the arm moves to the next angle (module notes).
+    worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="scan-processing")
+    pending = [i for i in range(len(todo)) if i not in run.done]
+    reached: tuple[int, float] | None = None  # the next angle, reached while processing
     try:
         for index, target in enumerate(todo):
             if index in run.done:
                 yield Skipped(index, target)
                 continue
-            yield from _measure_angle(run, index, target)
+            if reached is not None and reached[0] == index:
+                actual = reached[1]
+            else:
+                actual = move_arm(run.devices.turntable, target, timeout_s=run.move_timeout_s)
+            yield Moved(index, target, actual)
+            photo = yield from _capture_angle(run, index, target, actual)
+            future = worker.submit(_process, photo, run)
+            later = [i for i in pending if i > index]
+            try:
+                reached = None
+                if later:  # move on meanwhile
+                    nxt = later[0]
+                    turntable = run.devices.turntable
+                    reached = (nxt, move_arm(turntable, todo[nxt], timeout_s=run.move_timeout_s))
+            finally:
+                # Whatever the move did, this photo is processed and journaled first.
+                samples = _journal(run, photo, *future.result())
+            yield from _binned(run, index, actual, samples)
         session.rebuild_bins()
         finished = True
     finally:
+        worker.shutdown(wait=True)  # a photo in progress finishes its files (not journaled)
         # Runs on close() (a pause) too; a kill -9 leaves "scanning", which resume accepts.
         session.update(state="finished" if finished else "paused")
 
@@ -305,12 +336,22 @@ def _start(
     )
 
 
-def _measure_angle(run: _Run, index: int, target: float) -> Iterator[Event]:
-    """One arm angle: move, (meter,) capture, merge, bin, journal; yields its events."""
-    session = run.session
-    actual = move_arm(run.devices.turntable, target, timeout_s=run.move_timeout_s)
-    yield Moved(index, target, actual)
-    raw_dir = session.folder_of("raw")
+@dataclass(frozen=True)
+class _Photo:
+    """One captured arm angle, handed to the processing worker."""
+
+    index: int
+    target_deg: float
+    actual_deg: float
+    light: np.ndarray
+    frames: tuple[RawFrame, ...]
+    metered: Metered | None
+
+
+def _capture_angle(run: _Run, index: int, target: float, actual: float) -> Iterator[Event]:
+    """(Meter and) capture the bracket at the arm angle reached; yields :class:`Captured` and
+    returns the :class:`_Photo` to process."""
+    raw_dir = run.session.folder_of("raw")
     light = run.bench.arm.light_position(actual)
     metered = _meter(run, raw_dir, index, light) if run.metering else None
     bracket = run.fixed if metered is None else list(metered.exposures_s)
@@ -319,31 +360,46 @@ def _measure_angle(run: _Run, index: int, target: float) -> Iterator[Event]:
     yield Captured(
         index, tuple(Path(f.path) for f in frames), tuple(float(f.exposure_s) for f in frames)
     )
+    return _Photo(index, target, actual, light, tuple(frames), metered)
+
+
+def _process(photo: _Photo, run: _Run) -> tuple[str, Samples, str]:
+    """Merge, write the EXR, bin every pixel, write the samples (the worker thread): the EXR's
+    and the samples' paths in the session, and the samples.
+
+    Writes only this photo's own files (atomically), never the journal or ``session.json``.
+    """
+    session, index = run.session, photo.index
     hdr_rel = f"hdr/{_stem(index)}.exr"
     session.folder_of("hdr")
     hdr = develop(
-        frames,
+        photo.frames,
         session.folder / hdr_rel,
         noise=run.noise,
-        meta={"index": index, "target_deg": target, "actual_deg": actual},
+        meta={"index": index, "target_deg": photo.target_deg, "actual_deg": photo.actual_deg},
     )
-    samples = brdf_samples(hdr.radiance, run.geometry, light, session.grid, run.calibration)
-    samples_rel = session.write_samples(index, samples, angle_deg=actual)
+    samples = brdf_samples(hdr.radiance, run.geometry, photo.light, session.grid, run.calibration)
+    samples_rel = session.write_samples(index, samples, angle_deg=photo.actual_deg)
+    return hdr_rel, samples, samples_rel
+
+
+def _journal(run: _Run, photo: _Photo, hdr_rel: str, samples: Samples, samples_rel: str) -> Samples:
+    """Append a processed photo's journal line (its files are on disk); its samples."""
     entry = _journal_entry(
         run,
-        index,
-        target,
-        actual,
-        frames,
-        metered,
+        photo.index,
+        photo.target_deg,
+        photo.actual_deg,
+        photo.frames,
+        photo.metered,
         hdr_rel=hdr_rel,
         samples_rel=samples_rel,
         n_samples=len(samples.bins),
     )
-    if metered is not None:
-        _widen_bounds(run, frames)
-    session.append_journal(entry)
-    yield from _binned(run, index, actual, samples)
+    if photo.metered is not None:
+        _widen_bounds(run, photo.frames)
+    run.session.append_journal(entry)
+    return samples
 
 
 def _meter(run: _Run, raw_dir: Path, index: int, light: np.ndarray) -> Metered:
