@@ -13,6 +13,14 @@ merge to HDR, write ``hdr/aNNNN.exr`` → bin every usable pixel with the light 
 angle (every bin the photo sees, whatever the plan) → write ``samples/aNNNN.npz`` → append
 the journal line (files first, line last).
 
+Processing beside the next move: the merge, the EXR, the binning and the samples file of a photo
+run on one worker thread while the arm moves to the next arm angle; the generator waits for them,
+appends the photo's journal line (still in order, still after its files) and yields its
+``Binned`` and ``Progress``, then ``Moved`` for the angle the arm has reached meanwhile. The
+events keep their order. A move that fails meanwhile (an alarm, Ctrl-C) still lets the photo
+finish and be journaled before the error goes up; a kill leaves at worst a photo's files without
+its journal line, which a resume redoes.
+
 Exposures: a fixed bracket (the default, e.g. the rig's ladder), or ``exposures="auto"``: at every
 arm angle a metering shot (:func:`core.acquisition.hdr.meter`, ``raw/aNNNN_mK.dng``) estimates the
 sphere's radiance, a second one at the provisional longest exposure re-measures the dark end (in the
@@ -31,6 +39,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -41,6 +50,7 @@ from core.acquisition.bench import Bench, sphere_pixels
 from core.acquisition.binning import (
     Accumulator,
     BinningOptions,
+    Samples,
     SphereGeometry,
     brdf_samples,
     map_pixels,
@@ -395,13 +405,22 @@ def scan(
     measured_here = 0
     session.update(state="scanning", **({"exposure_mode": AUTO} if metering else {}))
     finished = False
+    pending = [i for i, _ in enumerate(todo) if i not in done]
+    moved_to: tuple[int, float] | None = None  # the next angle, reached while processing
+    # One worker processes a photo (decode, merge, EXR, binning, samples) while the arm moves
+    # to the next angle; the journal is written here, in order, after the files are on disk.
+    worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="scan-processing")
     try:
         for index, target in enumerate(todo):
             if index in done:
                 yield Skipped(index, target)
                 continue
-            devices.turntable.move_to(target, timeout=move_timeout_s)
-            actual = float(devices.turntable.position())
+            if moved_to is not None and moved_to[0] == index:
+                actual = moved_to[1]
+            else:
+                devices.turntable.move_to(target, timeout=move_timeout_s)
+                actual = float(devices.turntable.position())
+            moved_to = None
             yield Moved(index, target, actual)
             raw_dir = session.folder_of("raw")
             light = bench.arm.light_position(actual)
@@ -427,49 +446,28 @@ def scan(
             for p in [*paths, *([] if metered is None else metered.shots)]:
                 fsync_file(p)
             yield Captured(index, tuple(paths), tuple(float(f.exposure_s) for f in frames))
-            hdr = hdr_from_raws(paths, exposures_s=[f.exposure_s for f in frames], noise=noise)
-            hdr_rel = f"hdr/{_stem(index)}.exr"
-            session.folder_of("hdr")
-            write_exr(
-                session.folder / hdr_rel,
-                hdr.radiance,
-                meta={**hdr.meta, "index": index, "target_deg": target, "actual_deg": actual},
+            job = _Photo(index, target, actual, light, tuple(frames), metered)
+            future = worker.submit(
+                _process, job, session, geometry, grid, calibration, noise, keep_raw
             )
-            samples = brdf_samples(hdr.radiance, geometry, light, grid, calibration)
-            samples_rel = session.write_samples(index, samples, angle_deg=actual)
-            raw_rel = [p.relative_to(session.folder).as_posix() for p in paths]
-            shots = [] if metered is None else list(metered.shots)
-            shots_rel = [p.relative_to(session.folder).as_posix() for p in shots]
-            if not keep_raw:
-                for p in [*paths, *shots]:
-                    p.unlink(missing_ok=True)
-                raw_rel, shots_rel = [], []
-            entry: dict[str, Any] = {
-                "index": index,
-                "target_deg": target,
-                "actual_deg": actual,
-                "exposures_s": [float(f.exposure_s) for f in frames],
-                "raw": raw_rel,
-                "hdr": hdr_rel,
-                "samples": samples_rel,
-                "n_samples": len(samples.bins),
-                "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-            }
-            if metered is not None:
-                entry["exposure_mode"] = AUTO
-                entry["metering"] = {
-                    "exposures_s": list(metered.shot_exposures_s),
-                    "raw": shots_rel,
-                }
-                used = [float(f.exposure_s) for f in frames]
-                wider = _widen(bounds, used)
-                if wider != bounds:  # the session keeps the ladder's bounds so far
-                    bounds = wider
-                    session.update(exposure_bounds_s=bounds)
-            session.append_journal(entry)
-            done[index] = {}
-            acc.add(samples)
-            measured_here += 1
+            later = [i for i in pending if i > index]
+            try:
+                if later:  # move on meanwhile
+                    nxt = later[0]
+                    devices.turntable.move_to(todo[nxt], timeout=move_timeout_s)
+                    moved_to = (nxt, float(devices.turntable.position()))
+            finally:
+                # Whatever the move did, this photo is processed and journaled first.
+                entry, samples = future.result()
+                if metered is not None:
+                    wider = _widen(bounds, entry["exposures_s"])
+                    if wider != bounds:  # the session keeps the ladder's bounds so far
+                        bounds = wider
+                        session.update(exposure_bounds_s=bounds)
+                session.append_journal(entry)
+                done[index] = {}
+                acc.add(samples)
+                measured_here += 1
             covered = acc.measured_bins(plan_mask)
             yield Binned(index, actual, len(samples.bins), acc, covered, plan_bins)
             elapsed = clock() - started
@@ -479,8 +477,76 @@ def scan(
         session.rebuild_bins()
         finished = True
     finally:
+        worker.shutdown(wait=True)  # a photo in progress finishes its files (not journaled)
         # Runs on close() (a pause) too; a kill -9 leaves "scanning", which resume accepts.
         session.update(state="finished" if finished else "paused")
+
+
+@dataclass(frozen=True)
+class _Photo:
+    """One captured arm angle, handed to the processing worker."""
+
+    index: int
+    target_deg: float
+    actual_deg: float
+    light: np.ndarray
+    frames: tuple[Any, ...]
+    metered: Metered | None
+
+
+def _process(
+    job: _Photo,
+    session: Session,
+    geometry: SphereGeometry,
+    grid: Grid,
+    calibration: RadiometricScale,
+    noise: NoiseModel,
+    keep_raw: bool,
+) -> tuple[dict[str, Any], Samples]:
+    """Merge, write the EXR, bin every pixel, write the samples: the journal entry and samples.
+
+    Runs on the scan's worker thread; writes only this photo's own files (atomically), never
+    the journal or ``session.json``.
+    """
+    index, frames, metered = job.index, job.frames, job.metered
+    paths = [Path(f.path) for f in frames]
+    hdr = hdr_from_raws(paths, exposures_s=[f.exposure_s for f in frames], noise=noise)
+    hdr_rel = f"hdr/{_stem(index)}.exr"
+    session.folder_of("hdr")
+    write_exr(
+        session.folder / hdr_rel,
+        hdr.radiance,
+        meta={
+            **hdr.meta,
+            "index": index,
+            "target_deg": job.target_deg,
+            "actual_deg": job.actual_deg,
+        },
+    )
+    samples = brdf_samples(hdr.radiance, geometry, job.light, grid, calibration)
+    samples_rel = session.write_samples(index, samples, angle_deg=job.actual_deg)
+    raw_rel = [p.relative_to(session.folder).as_posix() for p in paths]
+    shots = [] if metered is None else list(metered.shots)
+    shots_rel = [p.relative_to(session.folder).as_posix() for p in shots]
+    if not keep_raw:
+        for p in [*paths, *shots]:
+            p.unlink(missing_ok=True)
+        raw_rel, shots_rel = [], []
+    entry: dict[str, Any] = {
+        "index": index,
+        "target_deg": job.target_deg,
+        "actual_deg": job.actual_deg,
+        "exposures_s": [float(f.exposure_s) for f in frames],
+        "raw": raw_rel,
+        "hdr": hdr_rel,
+        "samples": samples_rel,
+        "n_samples": len(samples.bins),
+        "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+    }
+    if metered is not None:
+        entry["exposure_mode"] = AUTO
+        entry["metering"] = {"exposures_s": list(metered.shot_exposures_s), "raw": shots_rel}
+    return entry, samples
 
 
 def check_exposures(exposures: Sequence[float] | str) -> bool:

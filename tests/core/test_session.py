@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import time
 
 import numpy as np
 import pytest
 
 from core import plans
+from core.acquisition import scan as scan_mod
 from core.acquisition import session as session_mod
 from core.acquisition.binning import Samples, SphereGeometry, brdf_samples, trimmed_mean
 from core.acquisition.calibration.fits import RigCalibration
@@ -26,6 +29,7 @@ from core.acquisition.session import Session, bench_from_dict, bench_to_dict, me
 from core.errors import BrdflabError, FormatError
 from core.grid import Grid
 from core.progress import Progress
+from devices.errors import DeviceError
 
 from .scan_rig import EXPOSURES, binned, sim_bench, sim_devices
 
@@ -195,6 +199,67 @@ def test_resume_after_a_stop_gives_the_same_bins(tmp_path):
     m = np.isfinite(a.values)
     rel = np.abs(a.values[m] / b.values[m] - 1)
     assert np.mean(rel < 2e-3) > 0.99 and rel.max() < 0.05
+
+
+class _Recording:
+    """A turntable that records its moves (and can fail one), delegating to the real one."""
+
+    def __init__(self, axis, log, *, fail_at=None):
+        self.axis, self.log, self.fail_at = axis, log, fail_at
+
+    def move_to(self, target, *, timeout=None):
+        self.log.append(("move", target, time.perf_counter()))
+        if self.fail_at is not None and target == self.fail_at:
+            raise DeviceError("turntable: drive alarm (test)")
+        return self.axis.move_to(target, timeout=timeout)
+
+    def position(self):
+        return self.axis.position()
+
+
+def test_a_photo_is_processed_while_the_arm_moves_to_the_next(tmp_path, monkeypatch):
+    log = []
+    real = scan_mod._process
+
+    def slow(job, *args):
+        log.append(("start", job.index, time.perf_counter()))
+        time.sleep(0.3)
+        out = real(job, *args)
+        log.append(("end", job.index, time.perf_counter()))
+        return out
+
+    monkeypatch.setattr(scan_mod, "_process", slow)
+    s = new_session(tmp_path / "s", angles=(25.0, 45.0, 70.0))
+    with sim_devices() as dev:
+        dev = dataclasses.replace(dev, turntable=_Recording(dev.turntable, log))
+        events = run_scan(dev, s)
+    moves = [at for kind, target, at in log if kind == "move"]
+    ends = {i: at for kind, i, at in log if kind == "end"}
+    starts = {i: at for kind, i, at in log if kind == "start"}
+    assert sorted(starts) == sorted(ends) == [0, 1, 2]
+    assert len(moves) == 3  # each angle once: the one reached while processing is not re-moved
+    # The move to the next angle starts before the photo's processing ends (it sleeps 0.3 s).
+    assert moves[1] < ends[0] and moves[2] < ends[1]
+    assert starts[1] > ends[0]  # one worker: photos are processed one after another
+    # The events and the journal keep their order.
+    kinds = [type(e).__name__ for e in events]
+    assert kinds == ["Moved", "Captured", "Binned", "Progress"] * 3
+    assert [e["index"] for e in Session.open(s.folder).journal()] == [0, 1, 2]
+
+
+def test_a_move_that_fails_while_a_photo_is_processed_still_journals_it(tmp_path):
+    s = new_session(tmp_path / "s", angles=(25.0, 45.0, 70.0))
+    with sim_devices() as dev:
+        dev = dataclasses.replace(dev, turntable=_Recording(dev.turntable, [], fail_at=45.0))
+        with pytest.raises(DeviceError, match="drive alarm"):
+            run_scan(dev, s)
+    again = Session.open(s.folder)
+    assert again.state == "paused" and [e["index"] for e in again.journal()] == [0]
+    assert again.read_samples(again.journal()[0]).bins.size > 0
+    with sim_devices() as dev:
+        events = run_scan(dev, again)
+    assert [type(e).__name__ for e in events][:2] == ["Skipped", "Moved"]
+    assert [e["index"] for e in Session.open(s.folder).journal()] == [0, 1, 2]
 
 
 def test_a_restricted_plan_still_measures_every_bin_its_photos_see(tmp_path):
