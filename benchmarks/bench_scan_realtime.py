@@ -7,7 +7,8 @@ moves at the rig's speed, as without ``--instant``), reuses the given rig calibr
 one it calibrates first, on a fake clock, and prints how long that took), and scans ``--photos``
 arm angles evenly spread over 10°–160° on the MERL grid (every bin each photo sees) into a
 temporary session. Prints per photo the move, the capture (the simulated camera renders and
-writes its DNGs) and the processing (decode, merge, EXR, binning, samples, journal), then the
+writes its DNGs) and the processing (decode, merge, EXR, binning, samples, journal), which runs
+beside the move to the next angle (a move the scan made meanwhile shows as ~0 s), then the
 total. The target (issue 14): 20 photos of ``--rig sim`` in ≤ 2 minutes. Asserts nothing.
 """
 
@@ -104,12 +105,13 @@ def main() -> None:
         for angle, t, n in rows:
             print(
                 f"  arm {angle:6.1f}°  move {t['move']:5.2f} s  capture {t['capture']:5.2f} s  "
-                f"process {t['process']:5.2f} s  ({n:,} samples)"
+                f"process ‖ next move {t['process']:5.2f} s  ({n:,} samples)"
             )
         sums = {k: sum(t[k] for _, t, _ in rows) for k in ("move", "capture", "process")}
         print(
             f"in all {total:.1f} s: connect and session {setup:.1f} s, moves {sums['move']:.1f} s, "
-            f"captures {sums['capture']:.1f} s, processing {sums['process']:.1f} s (target ≤ 120 s)"
+            f"captures {sums['capture']:.1f} s, processing beside the next move "
+            f"{sums['process']:.1f} s (target ≤ 120 s)"
         )
 
 
