@@ -1,4 +1,9 @@
-"""``brdflab analyze --corpus DIR --out DIR``: the CWB analysis and the plans it yields."""
+"""``brdflab analyze --corpus DIR --out DIR``: the CWB analysis and the plans it yields.
+
+With ``--rig R --photos 3,20`` it writes photo plans instead (``photos-3.npz``, ``photos-20.npz``):
+the arm angles a sphere rig photographs, chosen for the corpus by leave-one-material-out error
+of the reconstruction from every bin those photos see (``core.planning``).
+"""
 
 from __future__ import annotations
 
@@ -8,9 +13,13 @@ from pathlib import Path
 import numpy as np
 
 from core.acquisition import arm_angles
+from core.acquisition.binning import BinningOptions
 from core.errors import ConfigError
 from core.materials import corpus as corpora
 from core.metrics import OBJECTIVES
+from core.planning import select as photo_select
+from core.planning.build import STEP_DEG, build_photo_plans
+from core.planning.photo_plan import check_photo_counts
 from core.reconstruction import cwb_solve, lincomb
 from core.reconstruction.cwb import DOMAINS, analyze, residual_mean
 from devices.config import load_rig
@@ -60,12 +69,57 @@ def register(sub):
         "reconstructs those bins (no value elsewhere); the lincomb plan draws its rows there "
         "and still fills the whole table",
     )
-    p.add_argument("--min-samples", type=int, default=4, help="with --rig: samples a bin needs (4)")
+    p.add_argument(
+        "--min-samples",
+        type=int,
+        default=None,
+        help="with --rig: samples a bin needs (bin plans: 4; photo plans: 1, every bin a pixel "
+        "falls in, weighted by its count)",
+    )
+    p.add_argument(
+        "--photos",
+        metavar="K[,K...]",
+        help="with --rig: write photo plans photos-K.npz (K arm angles each, chosen for the "
+        "corpus) instead of the bin plans",
+    )
+    p.add_argument(
+        "--photo-step",
+        type=float,
+        default=STEP_DEG,
+        metavar="DEG",
+        help=f"photo plans: spacing of the candidate arm angles ({STEP_DEG:g}°)",
+    )
+    p.add_argument(
+        "--loo-materials",
+        type=int,
+        default=photo_select.LOO_MATERIALS,
+        metavar="N",
+        help="photo plans: corpus materials each selection score leaves out in turn "
+        f"({photo_select.LOO_MATERIALS}; 0: all)",
+    )
+    p.add_argument(
+        "--exchange-passes",
+        type=int,
+        default=1,
+        metavar="N",
+        help="photo plans: exchange passes after the greedy choice (1; 0: greedy only)",
+    )
+    p.add_argument(
+        "--predict-materials",
+        type=int,
+        default=0,
+        metavar="N",
+        help="photo plans: corpus materials the predicted error averages over (0: all)",
+    )
     p.set_defaults(func=run)
     return p
 
 
 def run(args, out) -> dict:
+    if args.photos is not None:
+        return run_photos(args, out)
+    if args.min_samples is None:
+        args.min_samples = 4
     c = corpora.load(args.corpus)
     if args.lincomb_n < 0:
         raise ConfigError(
@@ -154,3 +208,67 @@ def run(args, out) -> dict:
         )
         result["lincomb"] = {**lc.summary(), "file": str(lc_path)}
     return result
+
+
+def run_photos(args, out) -> dict:
+    """``--photos``: one photo plan per K for the rig."""
+    ks = check_photo_counts(args.photos)
+    if not args.rig:
+        raise ConfigError("--photos needs --rig sim|RIG.toml (the rig the photos are taken on)")
+    min_samples = 1 if args.min_samples is None else args.min_samples
+    if min_samples < 1:
+        raise ConfigError(f"--min-samples must be at least 1, not {min_samples}")
+    if not args.photo_step > 0:
+        raise ConfigError(
+            f"--photo-step must be a positive number of degrees, not {args.photo_step}"
+        )
+    for name in ("loo_materials", "exchange_passes", "predict_materials"):
+        if getattr(args, name) < 0:
+            flag = "--" + name.replace("_", "-")
+            raise ConfigError(f"{flag} must be ≥ 0, not {getattr(args, name)}")
+    c = corpora.load(args.corpus)
+    dest = Path(args.out)
+    if dest.exists() and not dest.is_dir():
+        raise ConfigError(f"--out {dest} exists and is not a folder")
+    config = load_rig(args.rig)
+    turntable = config.geometry.limits["turntable"]
+    started = time.monotonic()
+    plans = build_photo_plans(
+        c,
+        config.geometry.bench(),
+        ks,
+        rig=config.name,
+        limits_deg=(turntable.low, turntable.high),
+        step_deg=args.photo_step,
+        binning=BinningOptions(),
+        loo_materials=args.loo_materials or None,
+        exchange_passes=args.exchange_passes,
+        predict_materials=args.predict_materials or None,
+        min_samples=min_samples,
+        corpus_meta={
+            "corpus": str(Path(c.path).resolve()),
+            "corpus_identity": c.identity,
+            "materials": len(c),
+        },
+        progress=lambda done, total, what: out.progress(done, total, what, started=started),
+        log=out.say,
+    )
+    dest.mkdir(parents=True, exist_ok=True)
+    written = {}
+    for plan in plans.values():
+        path = plan.to_plan().save(dest / f"{plan.name}.npz")
+        out.say(f"  -> {path}")
+        pred = plan.meta["predicted"]
+        written[plan.name] = {
+            "file": str(path),
+            "arm_angles_deg": [float(a) for a in plan.angles_deg],
+            "seen_bins": int(plan.seen().size),
+            "predicted": {k: v for k, v in pred.items() if k != "per_material"},
+        }
+    return {
+        "corpus": str(c.path),
+        "materials": len(c),
+        "rig": config.name,
+        "seconds": round(time.monotonic() - started, 1),
+        "photo_plans": written,
+    }

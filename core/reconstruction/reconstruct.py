@@ -22,7 +22,7 @@ from core.reconstruction.pullpush import pull_push
 Method = Callable[..., TabulatedBrdf]
 METHODS: dict[str, Method] = {}
 #: Methods that combine corpus tables, and so need a corpus.
-CORPUS_METHODS = ("lincomb", "pca")
+CORPUS_METHODS = ("lincomb", "pca", "footprint-fit")
 
 
 def method(name: str) -> Callable[[Method], Method]:
@@ -67,7 +67,7 @@ def reconstruct(
 
 def load_methods() -> None:
     # Methods living in other modules register on import; importing here avoids cycles.
-    from core.reconstruction import cwb_solve, lincomb, pca  # noqa: F401
+    from core.reconstruction import cwb_solve, footprint_fit, lincomb, pca  # noqa: F401
 
 
 def sample(

@@ -1,0 +1,41 @@
+"""What a rig's camera resolves near the specular peak: its pixel footprint in θh.
+
+A pixel of a sphere D binned pixels across (the HDR images' 2×2-binned grid,
+``core.acquisition.hdr.binned_camera``) spans 2/D radians of the sphere's normal at the centre
+of the image. The pixel that holds the mirror point sees the BRDF averaged over normals within
+about a half pixel of it, θh ≲ 1/D: bins with θh below that are *sub-pixel* — what the rig
+measures there is one footprint mean per θd, not bin values (``docs/photo-plans.md``;
+``/work/shared/REFERENCE.md``, "What one photo of a sphere measures"). On the simulated rig
+(a 320×240 camera, the sphere ~102 binned pixels across) that is θh < 0.56°, the first 8 of
+MERL's 90 θh bins; on a lab camera with the sphere 820 binned pixels across, θh < 0.07°, 3 bins.
+A real light of diameter d at distance R blurs the peak over ~d/R more; a rig file does not
+say its light's size, so ``factor`` is where to add it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from core.acquisition.bench import Bench
+from core.acquisition.hdr import binned_camera
+from core.errors import ConfigError
+
+
+def sphere_diameter_px(bench: Bench) -> float:
+    """The sphere's apparent diameter in binned pixels (the HDR images' grid)."""
+    cam = binned_camera(bench.camera)
+    dist = float(np.linalg.norm(bench.sphere.centre - bench.camera.centre))
+    r = bench.sphere.radius
+    if dist <= r:
+        raise ConfigError("the camera is inside the sphere")
+    half_angle = math.asin(r / dist)
+    return float(2.0 * 0.5 * (cam.fx + cam.fy) * math.tan(half_angle))
+
+
+def footprint_theta_h(bench: Bench, *, factor: float = 1.0) -> float:
+    """θh (radians) below which the rig's pixels average the peak: ``factor``/D."""
+    if not (math.isfinite(factor) and factor > 0):
+        raise ConfigError(f"footprint factor must be a positive number, got {factor}")
+    return factor / sphere_diameter_px(bench)

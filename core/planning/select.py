@@ -1,0 +1,337 @@
+"""Choosing a photo plan's arm angles: greedy, then exchange, by leave-one-material-out error.
+
+The reconstruction a plan is made for (``core.reconstruction.footprint_fit``) is a weighted
+non-negative least-squares fit of the corpus tables, so everything it does with a set S of
+photos is in Gram matrices of the tables over the rows S gives: the seen bins (weight
+count·cos²; counts add over photos, so the Gram of S is the sum of its photos' Grams) and one
+footprint equation per θd the photos' mirror points cover. A corpus material m is itself a
+table, so the fit of m from the *other* materials' tables, and its error over the whole table,
+are blocks of the same matrices: no table is ever built while choosing.
+
+- :func:`greedy` adds, K times, the candidate arm angle whose photo lowers the mean
+  leave-one-out cosine-weighted error of the fit most (over ``loo`` corpus materials: each is
+  fitted from the others, so the plan is not tuned to a material it then measures); the score
+  is that of the *global* fit (one NNLS per material and channel; the local fits' 90 would make
+  it 90 times slower).
+- :func:`exchange` then moves each angle to the best candidate within ``window_deg`` of it while
+  that lowers the score.
+- :func:`predict` fits every corpus material (or ``n`` of them) from the others with the whole
+  method — global and local fits — from the plan's ideal, noiseless rows and scores the tables
+  in the three metrics and the relative RMS below the grazing limit.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from core.errors import ConfigError
+from core.planning.photo_plan import Coverage
+from core.reconstruction.footprint_fit import Layout, Options, nnls_gram, solve
+
+#: Called as ``(done, total, what)``.
+Progress = Callable[[int, int, str], None]
+#: Leave-one-out materials a score averages over by default.
+LOO_MATERIALS = 16
+#: How far (degrees) the exchange pass moves an angle.
+EXCHANGE_WINDOW_DEG = 10.0
+#: A material's error counts at most this much in the score (a hopeless one does not steer).
+ERROR_CAP = 1.0
+
+
+def channel_tables(corpus, channel: int, valid: np.ndarray) -> np.ndarray:
+    """(M, n_valid) float32: channel ``channel`` of every material at the valid bins."""
+    values = corpus.values
+    out = np.empty((values.shape[0], valid.size), dtype=np.float32)
+    for m in range(values.shape[0]):
+        out[m] = np.asarray(values[m, channel]).reshape(-1)[valid]
+    return out
+
+
+def pick_materials(n_materials: int, n: int | None) -> np.ndarray:
+    """``n`` material rows spread evenly over the corpus (all for None, 0 or ≥ the size)."""
+    if not n or n >= n_materials:
+        return np.arange(n_materials)
+    return np.unique(np.linspace(0, n_materials - 1, n).round().astype(np.intp))
+
+
+@dataclass
+class Grams:
+    """Per channel: each candidate's Gram, the footprint rows, the whole table's Gram.
+
+    Attributes
+    ----------
+    photo : ndarray (3, n_cand, M, M)
+        Σ count·cw²·aaᵀ over the candidate's bins at or above the footprint.
+    fp_row : ndarray (3, n_td, M)
+        Per θd, the solid-angle mean of each table over the sub-footprint bins.
+    fp_weight : ndarray (n_td,)
+        The footprint equation's weight (``Layout.group_weight``).
+    table : ndarray (3, M, M)
+        Σ cw²·aaᵀ over every valid bin: the cosine-weighted error's quadratic form.
+    """
+
+    photo: np.ndarray
+    fp_row: np.ndarray
+    fp_weight: np.ndarray
+    table: np.ndarray
+
+
+def grams(
+    corpus,
+    cov: Coverage,
+    layout: Layout,
+    options: Options,
+    *,
+    progress: Progress | None = None,
+) -> Grams:
+    """:class:`Grams` of a corpus for the candidate photos of ``cov`` (one pass per channel)."""
+    M = len(corpus)
+    n_cand = len(cov)
+    photo = np.zeros((3, n_cand, M, M))
+    fp_row = np.zeros((3, layout.grid.n_td, M))
+    table = np.zeros((3, M, M))
+    fp_weight = np.array(
+        [layout.group_weight(d, options.footprint_weight) for d in range(layout.grid.n_td)]
+    )
+    counts = cov.counts.tocsr()
+    for c in range(3):
+        A = channel_tables(corpus, c, layout.valid)
+        for s in range(0, A.shape[1], 1 << 16):
+            B = A[:, s : s + (1 << 16)].astype(np.float64) * layout.cw[s : s + (1 << 16)]
+            table[c] += B @ B.T
+        for d, g in enumerate(layout.groups):
+            if g.size:
+                fp_row[c, d] = A[:, g].astype(np.float64) @ layout.group_w[d]
+        for p in range(n_cand):
+            cols = counts.indices[counts.indptr[p] : counts.indptr[p + 1]]
+            n = counts.data[counts.indptr[p] : counts.indptr[p + 1]].astype(np.float64)
+            keep = ~layout.sub[cols]
+            cols, n = cols[keep], n[keep]
+            if cols.size:
+                B = A[:, cols].astype(np.float64)
+                photo[c, p] = (B * (n * layout.cw[cols] ** 2)) @ B.T
+            if progress is not None:
+                progress(c * n_cand + p + 1, 3 * n_cand, "corpus Gram matrices")
+    return Grams(photo, fp_row, fp_weight, table)
+
+
+class Scorer:
+    """The leave-one-out score of sets of candidate photos (the global fit's error)."""
+
+    def __init__(self, g: Grams, fp_td: np.ndarray, loo: np.ndarray, options: Options) -> None:
+        self.g = g
+        self.fp_td = np.asarray(fp_td, dtype=np.int64)
+        self.loo = np.asarray(loo, dtype=np.intp)
+        self.options = options
+        self.M = g.table.shape[1]
+        self.evaluations = 0
+
+    def gram(self, rows: Sequence[int]) -> np.ndarray:
+        """(3, M, M): the fit's Gram for photos ``rows`` (their bins and footprints)."""
+        rows = list(rows)
+        G = self.g.photo[:, rows].sum(axis=1) if rows else np.zeros_like(self.g.table)
+        for d in {int(self.fp_td[r]) for r in rows if self.fp_td[r] >= 0}:
+            r = self.g.fp_row[:, d]
+            G = G + self.g.fp_weight[d] * r[:, :, None] * r[:, None, :]
+        return G
+
+    def errors(self, G: np.ndarray) -> np.ndarray:
+        """Per leave-one-out material, the global fit's cosine-weighted RMS over the table."""
+        out = np.empty(self.loo.size)
+        T = self.g.table
+        allm = np.arange(self.M)
+        for i, m in enumerate(self.loo):
+            o = allm[allm != m]
+            num = den = 0.0
+            for c in range(3):
+                Go, h = G[c][np.ix_(o, o)], G[c][o, m]
+                e = np.full(o.size, 1.0 / o.size)
+                q = float(e @ Go @ e)
+                s = float(e @ h) / q if q > 0 else 1.0
+                prior = e * (s if s > 0 and math.isfinite(s) else 1.0)
+                a = nnls_gram(Go, h, self.options.global_ridge, prior)
+                Tc = T[c]
+                num += float(a @ Tc[np.ix_(o, o)] @ a - 2.0 * a @ Tc[o, m] + Tc[m, m])
+                den += float(Tc[m, m])
+            out[i] = math.sqrt(max(num, 0.0) / den) if den > 0 else 0.0
+        self.evaluations += 1
+        return out
+
+    def score(self, rows: Sequence[int]) -> float:
+        """Mean over the leave-one-out materials of the error (each capped at :data:`ERROR_CAP`)."""
+        return float(np.mean(np.minimum(self.errors(self.gram(rows)), ERROR_CAP)))
+
+
+def greedy(
+    scorer: Scorer,
+    k_max: int,
+    *,
+    candidates: np.ndarray | None = None,
+    progress: Progress | None = None,
+) -> tuple[list[int], list[float]]:
+    """Add the best candidate ``k_max`` times; the order and the score after each step."""
+    n = scorer.g.photo.shape[1]
+    pool = np.arange(n) if candidates is None else np.asarray(candidates)
+    chosen: list[int] = []
+    scores: list[float] = []
+    for step in range(k_max):
+        best, best_s = -1, math.inf
+        for j, p in enumerate(pool):
+            if p in chosen:
+                continue
+            s = scorer.score([*chosen, int(p)])
+            if s < best_s - 1e-12:
+                best, best_s = int(p), s
+            if progress is not None:
+                progress(step * pool.size + j + 1, k_max * pool.size, f"greedy photo {step + 1}")
+        if best < 0:
+            break
+        chosen.append(best)
+        scores.append(best_s)
+    return chosen, scores
+
+
+def exchange(
+    scorer: Scorer,
+    rows: Sequence[int],
+    angles_deg: np.ndarray,
+    *,
+    window_deg: float = EXCHANGE_WINDOW_DEG,
+    passes: int = 1,
+    progress: Progress | None = None,
+) -> tuple[list[int], float]:
+    """Move each photo to the best candidate within ``window_deg`` while the score falls."""
+    rows = [int(r) for r in rows]
+    current = scorer.score(rows)
+    for _ in range(max(passes, 0)):
+        improved = False
+        for i in range(len(rows)):
+            near = np.flatnonzero(np.abs(angles_deg - angles_deg[rows[i]]) <= window_deg + 1e-9)
+            for p in near:
+                if int(p) in rows:
+                    continue
+                trial = [*rows[:i], int(p), *rows[i + 1 :]]
+                s = scorer.score(trial)
+                if s < current - 1e-9:
+                    rows, current, improved = trial, s, True
+            if progress is not None:
+                progress(i + 1, len(rows), f"exchange ({len(rows)} photos)")
+        if not improved:
+            break
+    return rows, current
+
+
+# -- the whole method's predicted error ------------------------------------------------------------
+
+
+def _parts(est: np.ndarray, truth: np.ndarray, cw: np.ndarray, below: np.ndarray) -> np.ndarray:
+    """Sums of squares: relative (num, den), cosine (num, den), log (num), below grazing (2)."""
+    d = est - truth
+    logd = np.log1p(np.clip(est, 0, None) * cw) - np.log1p(np.clip(truth, 0, None) * cw)
+    return np.array(
+        [
+            np.sum(d * d),
+            np.sum(truth * truth),
+            np.sum((d * cw) ** 2),
+            np.sum((truth * cw) ** 2),
+            np.sum(logd * logd),
+            np.sum(d[below] ** 2),
+            np.sum(truth[below] ** 2),
+        ]
+    )
+
+
+def predict(
+    corpus,
+    cov: Coverage,
+    rows: Sequence[int],
+    layout: Layout,
+    options: Options,
+    *,
+    materials: np.ndarray | None = None,
+    grazing_deg: float,
+    progress: Progress | None = None,
+) -> dict:
+    """Each material fitted by the whole method from the others, from the rows ``rows`` give.
+
+    Returns
+    -------
+    dict
+        ``{"materials": n, "per_material": {name: {metric: value}}, metric: {"median", "mean",
+        "max"}}`` for ``cosine_weighted_rms``, ``relative_rms``,
+        ``relative_rms_below_grazing``, ``log_rmse``.
+    """
+    M = len(corpus)
+    mats = np.arange(M) if materials is None else np.asarray(materials, dtype=np.intp)
+    if M < 2:
+        raise ConfigError("a leave-one-out prediction needs a corpus of at least 2 materials")
+    rows = list(rows)
+    n_td = layout.grid.n_td
+    counts = cov.counts[rows].tocsr()
+    total = np.asarray(counts.sum(axis=0)).ravel().astype(np.float64)
+    fp_d = sorted({int(cov.footprint_theta_d[r]) for r in rows if cov.footprint_theta_d[r] >= 0})
+    below = layout.grid.theta_d_below(grazing_deg)[layout.i_td]
+    parts = np.zeros((mats.size, 7))
+    n_valid = layout.valid.size
+    allm = np.arange(M)
+    for c in range(3):
+        A = channel_tables(corpus, c, layout.valid)
+        Gd = np.zeros((n_td, M, M))
+        for d in range(n_td):
+            s = layout.slices[d]
+            s = s[total[s] > 0]
+            if s.size:
+                B = A[:, s].astype(np.float64)
+                Gd[d] = (B * (total[s] * layout.cw[s] ** 2)) @ B.T
+        Gf = np.zeros((M, M))
+        for d in fp_d:
+            if layout.groups[d].size and options.footprint_weight > 0:
+                r = A[:, layout.groups[d]].astype(np.float64) @ layout.group_w[d]
+                Gf += layout.group_weight(d, options.footprint_weight) * np.outer(r, r)
+        for i, m in enumerate(mats):
+            o = allm[allm != m]
+            Gs = Gd[:, o][:, :, o]
+            hs = Gd[:, o, m]
+            Go = Gs.sum(axis=0) + Gf[np.ix_(o, o)]
+            h = hs.sum(axis=0) + Gf[o, m]
+            e = np.full(o.size, 1.0 / o.size)
+            q = float(e @ Go @ e)
+            sc = float(e @ h) / q if q > 0 else 1.0
+            prior = e * (sc if sc > 0 and math.isfinite(sc) else 1.0)
+            a_glob, a_loc = solve(Gs, hs, Gf[np.ix_(o, o)], Gf[o, m], layout.td_deg, prior, options)
+            full = np.zeros(M)
+            full[o] = a_glob
+            est = np.empty(n_valid)
+            est[:] = full @ A
+            if a_loc is not None:
+                for d in range(n_td):
+                    cols = layout.slices[d]
+                    if cols.size:
+                        full[o] = a_loc[d]
+                        est[cols] = full @ A[:, cols]
+            parts[i] += _parts(est, A[m].astype(np.float64), layout.cw, below)
+            if progress is not None:
+                progress(c * mats.size + i + 1, 3 * mats.size, "leave-one-out prediction")
+    per = {}
+    for i, m in enumerate(mats):
+        p = parts[i]
+        per[corpus.names[m]] = {
+            "relative_rms": math.sqrt(p[0] / p[1]) if p[1] > 0 else 0.0,
+            "cosine_weighted_rms": math.sqrt(p[2] / p[3]) if p[3] > 0 else 0.0,
+            "log_rmse": math.sqrt(p[4] / (3 * n_valid)),
+            "relative_rms_below_grazing": math.sqrt(p[5] / p[6]) if p[6] > 0 else 0.0,
+        }
+    out: dict = {"materials": int(mats.size), "noise": 0.0}
+    for key in ("cosine_weighted_rms", "relative_rms", "relative_rms_below_grazing", "log_rmse"):
+        v = np.array([per[n][key] for n in per])
+        out[key] = {
+            "median": float(np.median(v)),
+            "mean": float(np.mean(v)),
+            "max": float(np.max(v)),
+        }
+    out["per_material"] = per
+    return out

@@ -1,0 +1,465 @@
+"""A non-negative fit of the corpus tables to what a sphere rig's pixels measure.
+
+A photo of a sphere measures a whole θh × φd slice at θd ≈ half the phase angle, every bin it
+sees with as many samples as pixels fall in it — except near the specular peak: a pixel sees
+the BRDF averaged over its footprint, so the bins with θh below the footprint
+(``footprint_theta_h``, about 1/D radians for a sphere D binned pixels across) hold *footprint
+means*, not bin values. This method (``footprint-fit``) fits the corpus's tables to both:
+
+- every seen bin at or above the footprint, a row weighted by its sample count (the inverse
+  variance of a mean of that many samples), in the cosine-weighted domain f·cos θi·cos θo
+  (what a renderer sees, the metric it is scored in);
+- for each θd whose sub-footprint bins hold values, **one footprint equation**: the
+  solid-angle mean of the model over the sub-footprint bins of that θd (θh from 0 to the
+  footprint, the last bin by the part of it below) equals the count-weighted mean of what the
+  pixels gave there. Its weight is that of the sub-footprint bins it stands for (their number
+  times their mean cos θi·cos θo squared, times ``footprint_weight``).
+
+The fit is non-negative least squares (NNLS) with a small ridge towards a prior, per channel,
+over that channel's M corpus tables: a non-negative combination of measured BRDFs, so it never
+explodes and it fills everything the rig cannot resolve (θh below the footprint, θd beyond the
+grazing limit, θd no photo covers) from the corpus. Two fits make the table:
+
+- a **global** fit to every row and every footprint equation gives the sub-footprint bins (the
+  peak's shape comes from the materials that explain the footprint means *and* the resolved
+  flanks at every θd together);
+- a **local** fit per θd slice, the rows weighted by a Gaussian window in θd (``window_deg``)
+  and ridged towards the global coefficients, gives the bins at and above the footprint: the
+  combination that explains the nearby slices best, not the whole table on average. Measured
+  on the paper's four held-out materials from 20 ideal photos on the simulated rig, this took
+  the error outside the peak from 5–13 % to 1.3–1.7 % (``docs/photo-plans.md``).
+
+It never refuses for missing bins: with nothing measured in a channel it returns the corpus
+mean. The same solve runs from Gram matrices (:func:`solve`), which is how
+``core.planning`` scores arm angles by leave-one-material-out without building tables.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.optimize import nnls
+
+from core.brdf import TabulatedBrdf
+from core.errors import ConfigError
+from core.grid import Grid
+from core.metrics import cosine_weights
+from core.plans import Plan
+from core.reconstruction.reconstruct import method
+
+NAME = "footprint-fit"
+#: Relative ridge of the global fit (towards the scaled corpus mean), times trace(G)/M.
+GLOBAL_RIDGE = 1e-6
+#: Relative ridge of the local fits (towards the global coefficients).
+LOCAL_RIDGE = 1e-4
+#: Width (σ, degrees of θd) of the local fits' window.
+WINDOW_DEG = 4.0
+#: Weight of a footprint equation relative to the sub-footprint bins it stands for.
+FOOTPRINT_WEIGHT = 1.0
+#: Plan meta keys this method reads.
+META_FOOTPRINT = "footprint_theta_h_deg"
+
+
+@dataclass(frozen=True)
+class Options:
+    """The fit's settings (the defaults are the module constants).
+
+    Attributes
+    ----------
+    footprint_theta_h : float
+        Radians; bins whose lower θh edge lies below it are footprint means (0: none).
+    footprint_weight : float
+        ≥ 0; 0 drops the footprint equations.
+    window_deg : float
+        σ of the local fits' θd window; 0 or less: the global fit everywhere.
+    global_ridge, local_ridge : float
+        Relative ridges (> 0).
+    """
+
+    footprint_theta_h: float = 0.0
+    footprint_weight: float = FOOTPRINT_WEIGHT
+    window_deg: float = WINDOW_DEG
+    global_ridge: float = GLOBAL_RIDGE
+    local_ridge: float = LOCAL_RIDGE
+
+    def __post_init__(self) -> None:
+        for name in ("footprint_theta_h", "footprint_weight"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ConfigError(f"{name} must be a finite number ≥ 0, got {v}")
+        for name in ("global_ridge", "local_ridge"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ConfigError(f"{name} must be a finite number > 0, got {v}")
+        if not math.isfinite(self.window_deg):
+            raise ConfigError(f"window_deg must be finite, got {self.window_deg}")
+
+
+# -- the footprint on a grid --------------------------------------------------------------------
+
+
+def footprint_bins(grid: Grid, theta_h: float) -> int:
+    """How many θh bins lie (partly) below the footprint: those whose lower edge is below it."""
+    if not theta_h > 0:
+        return 0
+    lower = grid.theta_h_edges()[:-1]
+    return int(np.count_nonzero(lower < theta_h))
+
+
+def footprint_solid_angle(grid: Grid, theta_h: float) -> np.ndarray:
+    """Per θh bin, the solid angle (per unit azimuth) of its part below the footprint.
+
+    ``cos(lower edge) − cos(min(upper edge, footprint))``, 0 from :func:`footprint_bins` on:
+    the weight of each θh bin in the solid-angle mean a pixel at the mirror point integrates.
+    """
+    e = grid.theta_h_edges()
+    if not theta_h > 0:
+        return np.zeros(grid.n_th)
+    return np.clip(np.cos(e[:-1]) - np.cos(np.minimum(e[1:], theta_h)), 0.0, None)
+
+
+def footprint_of(plan: Plan | None) -> float:
+    """The footprint θh (radians) a plan records (a photo plan's ``footprint_theta_h_deg``),
+    or 0."""
+    if plan is None:
+        return 0.0
+    try:
+        v = float(plan.meta.get(META_FOOTPRINT, 0.0))
+    except (TypeError, ValueError):
+        return 0.0
+    return math.radians(v) if math.isfinite(v) and v > 0 else 0.0
+
+
+class Layout:
+    """The valid bins of a grid and what the fit needs to know of each.
+
+    Attributes
+    ----------
+    grid : Grid
+    valid : ndarray of int64, (n,)
+        Flat indices of the valid bins (the corpus matrix's columns).
+    cw : ndarray (n,)
+        cos θi·cos θo at each.
+    i_th, i_td : ndarray of int, (n,)
+    n_fp : int
+        :func:`footprint_bins`.
+    sub : ndarray of bool, (n,)
+        Below the footprint.
+    slices : list of ndarray
+        Per θd index, the columns at or above the footprint.
+    groups : list of ndarray
+        Per θd index, the columns below the footprint.
+    group_w : list of ndarray
+        Their solid-angle weights (:func:`footprint_solid_angle`), normalised to sum 1.
+    """
+
+    def __init__(self, grid: Grid, footprint_theta_h: float) -> None:
+        self.grid = grid
+        self.valid = np.flatnonzero(grid.valid.ravel())
+        self.cw = cosine_weights(grid).ravel()[self.valid]
+        self.i_th, self.i_td, _ = grid.unravel(self.valid)
+        self.n_fp = footprint_bins(grid, footprint_theta_h)
+        self.sub = self.i_th < self.n_fp
+        sa = footprint_solid_angle(grid, footprint_theta_h)
+        order = np.argsort(self.i_td, kind="stable")
+        bounds = np.searchsorted(self.i_td[order], np.arange(grid.n_td + 1))
+        self.slices, self.groups, self.group_w = [], [], []
+        for d in range(grid.n_td):
+            cols = order[bounds[d] : bounds[d + 1]]
+            self.slices.append(cols[~self.sub[cols]])
+            g = cols[self.sub[cols]]
+            w = sa[self.i_th[g]]
+            if g.size and w.sum() <= 0:
+                w = np.ones(g.size)
+            self.groups.append(g)
+            self.group_w.append(w / w.sum() if g.size else w)
+        self.td_deg = np.degrees(grid.theta_d_edges()[:-1] + 0.5 * math.pi / 2 / grid.n_td)
+
+    def group_weight(self, d: int, footprint_weight: float) -> float:
+        """Weight of θd ``d``'s footprint equation: its bins' number times their mean cw²."""
+        g = self.groups[d]
+        if not g.size:
+            return 0.0
+        return float(footprint_weight * g.size * np.mean(self.cw[g]) ** 2)
+
+
+# -- the solve ------------------------------------------------------------------------------------
+
+
+def nnls_gram(G: np.ndarray, h: np.ndarray, ridge: float, prior: np.ndarray) -> np.ndarray:
+    """argmin over a ≥ 0 of aᵀGa − 2hᵀa + λ‖a − prior‖², λ = ridge·trace(G)/q (or ridge if 0).
+
+    Always finite: the ridge makes the problem strictly convex.
+    """
+    q = G.shape[0]
+    scale = float(np.trace(G)) / q
+    lam = ridge * scale if scale > 0 else 1.0
+    A = G + lam * np.eye(q)
+    b = h + lam * prior
+    try:
+        L = np.linalg.cholesky(A)
+    except np.linalg.LinAlgError:  # round-off on a near-singular Gram: more ridge
+        lam2 = max(lam, 1e-8 * max(scale, 1.0)) * 100
+        A = G + lam2 * np.eye(q)
+        b = h + lam2 * prior
+        L = np.linalg.cholesky(A)
+    coef, _ = nnls(L.T, np.linalg.solve(L, b), maxiter=50 * q)
+    return coef
+
+
+def solve(
+    slice_grams: np.ndarray,
+    slice_rhs: np.ndarray,
+    fp_gram: np.ndarray,
+    fp_rhs: np.ndarray,
+    td_deg: np.ndarray,
+    prior: np.ndarray,
+    options: Options,
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """The global and per-slice local coefficients from the rows' Gram matrices.
+
+    Parameters
+    ----------
+    slice_grams : ndarray (n_td, q, q)
+        Per θd slice, Σ wᵦ aᵦaᵦᵀ over its rows (aᵦ the tables at bin b, cosine-weighted).
+    slice_rhs : ndarray (n_td, q)
+        Σ wᵦ aᵦ yᵦ.
+    fp_gram, fp_rhs : ndarray (q, q), (q,)
+        The footprint equations' part (every θd together).
+    td_deg : ndarray (n_td,)
+        Slice centres, degrees.
+    prior : ndarray (q,)
+        The global fit's ridge target (the scaled corpus mean).
+    options : Options
+
+    Returns
+    -------
+    a_global : ndarray (q,)
+    a_local : ndarray (n_td, q) or None
+        None when ``options.window_deg`` ≤ 0 (the global fit everywhere).
+    """
+    G = slice_grams.sum(axis=0) + fp_gram
+    h = slice_rhs.sum(axis=0) + fp_rhs
+    a_global = nnls_gram(G, h, options.global_ridge, prior)
+    if not options.window_deg > 0:
+        return a_global, None
+    n_td = slice_grams.shape[0]
+    a_local = np.empty((n_td, a_global.size))
+    data = np.array([np.trace(g) > 0 for g in slice_grams])
+    for t in range(n_td):
+        if not data.any():
+            a_local[t] = a_global
+            continue
+        k = np.exp(-0.5 * ((td_deg - td_deg[t]) / options.window_deg) ** 2) * data
+        # Far from every measured slice the window's weights underflow: take the nearest.
+        if k.max() < 1e-12:
+            k = (np.abs(td_deg - td_deg[t]) == np.min(np.abs(td_deg - td_deg[t])[data])) * data
+        k = k / k.max()
+        a_local[t] = nnls_gram(
+            np.tensordot(k, slice_grams, 1), k @ slice_rhs, options.local_ridge, a_global
+        )
+    return a_global, a_local
+
+
+def prior_scale(mean_rows: np.ndarray, y: np.ndarray, w: np.ndarray) -> float:
+    """The non-negative scale s with s·(corpus mean) closest to the rows (1 when nothing says)."""
+    den = float(np.sum(w * mean_rows * mean_rows))
+    if den <= 0:
+        return 1.0
+    s = float(np.sum(w * mean_rows * y)) / den
+    return s if s > 0 and math.isfinite(s) else 1.0
+
+
+# -- from a measured table ------------------------------------------------------------------------
+
+
+def _counts(measured: TabulatedBrdf, counts: Any, plan: Plan | None) -> np.ndarray:
+    """Samples per (channel, valid or not) bin, shape (3, grid.size), ≥ 1 where measured."""
+    grid = measured.grid
+    finite = np.isfinite(measured.values).reshape(3, -1)
+    if counts is None and plan is not None and "photo_counts" in plan.data:
+        counts = np.zeros(grid.size)
+        b = np.asarray(plan.data.get("photo_bins", []), dtype=np.int64)
+        c = np.asarray(plan.data["photo_counts"], dtype=np.float64)
+        if b.shape == c.shape and (b.size == 0 or (b.min() >= 0 and b.max() < grid.size)):
+            np.add.at(counts, b, c)
+        else:
+            counts = None
+    if counts is None:
+        n = np.ones((3, grid.size))
+    else:
+        n = np.asarray(counts, dtype=np.float64)
+        if n.shape == grid.shape or n.shape == (grid.size,):
+            n = np.broadcast_to(n.reshape(1, -1), (3, grid.size))
+        elif n.shape in ((3, *grid.shape), (3, grid.size)):
+            n = n.reshape(3, -1)
+        else:
+            raise ConfigError(
+                f"counts of shape {n.shape} do not fit the {grid} grid "
+                f"(expected {grid.shape} or (3, {', '.join(map(str, grid.shape))}))"
+            )
+        n = np.where(np.isfinite(n) & (n >= 1), n, 1.0)
+    return np.where(finite, n, 0.0)
+
+
+def _channel_tables(corpus: Any, channel: int, valid: np.ndarray) -> np.ndarray:
+    """Channel ``channel`` of every corpus table at the valid bins, (M, n) float32."""
+    values = corpus.values
+    out = np.empty((values.shape[0], valid.size), dtype=np.float32)
+    for m in range(values.shape[0]):  # one material at a time: memory = the output
+        out[m] = np.asarray(values[m, channel]).reshape(-1)[valid]
+    return out
+
+
+def fit_channel(
+    tables: np.ndarray,
+    y: np.ndarray,
+    n: np.ndarray,
+    layout: Layout,
+    options: Options,
+) -> tuple[np.ndarray, dict]:
+    """One channel's estimate at every valid bin from its measured values.
+
+    Parameters
+    ----------
+    tables : ndarray (M, n_valid)
+        The corpus tables (this channel) at the valid bins.
+    y : ndarray (n_valid,)
+        Measured values, NaN where not measured.
+    n : ndarray (n_valid,)
+        Samples per bin (0 where not measured).
+    layout : Layout
+    options : Options
+
+    Returns
+    -------
+    estimate : ndarray (n_valid,)
+    info : dict
+        ``rows`` (bins fitted), ``footprints`` (θd with a footprint equation).
+    """
+    M = tables.shape[0]
+    cw = layout.cw
+    have = np.isfinite(y) & (n > 0)
+    yv = np.where(have, y, 0.0)
+    n_td = layout.grid.n_td
+    Gd = np.zeros((n_td, M, M))
+    hd = np.zeros((n_td, M))
+    Gf = np.zeros((M, M))
+    hf = np.zeros(M)
+    mean_table = tables.mean(axis=0, dtype=np.float64)
+    # For the prior's scale: rows and footprint means of the corpus mean.
+    pm, py, pw = [], [], []
+    rows = footprints = 0
+    for d in range(n_td):
+        s = layout.slices[d]
+        s = s[have[s]]
+        if s.size:
+            w = n[s] * cw[s] ** 2
+            A = tables[:, s].astype(np.float64)
+            Gd[d] = (A * w) @ A.T
+            hd[d] = A @ (w * yv[s])
+            rows += s.size
+            pm.append(mean_table[s])
+            py.append(yv[s])
+            pw.append(w)
+        g = layout.groups[d]
+        if options.footprint_weight > 0 and g.size:
+            seen = g[have[g]]
+            if seen.size:
+                mu = float(np.sum(n[seen] * yv[seen]) / np.sum(n[seen]))
+                r = tables[:, g].astype(np.float64) @ layout.group_w[d]
+                wg = layout.group_weight(d, options.footprint_weight)
+                Gf += wg * np.outer(r, r)
+                hf += wg * r * mu
+                footprints += 1
+                pm.append([float(mean_table[g] @ layout.group_w[d])])
+                py.append([mu])
+                pw.append([wg])
+    s = prior_scale(np.concatenate(pm), np.concatenate(py), np.concatenate(pw)) if pm else 1.0
+    prior = np.full(M, s / M)
+    a_global, a_local = solve(Gd, hd, Gf, hf, layout.td_deg, prior, options)
+    est = a_global @ tables
+    if a_local is not None:
+        for d in range(n_td):
+            cols = layout.slices[d]
+            if cols.size:
+                est[cols] = a_local[d] @ tables[:, cols]
+    return np.asarray(est, dtype=np.float64), {"rows": rows, "footprints": footprints}
+
+
+def fit(
+    measured: TabulatedBrdf,
+    corpus: Any,
+    *,
+    counts: Any = None,
+    plan: Plan | None = None,
+    options: Options | None = None,
+) -> TabulatedBrdf:
+    """:func:`fit_channel` for the three channels; see the module notes.
+
+    Parameters
+    ----------
+    measured : TabulatedBrdf
+        Values where measured, NaN elsewhere; bins below the footprint hold footprint means.
+    corpus : Corpus
+        On the measured table's grid.
+    counts : array or None, keyword-only
+        Samples per bin (grid.shape or (3, *grid.shape)); None: the plan's expected counts
+        (a photo plan's), else 1 per measured bin.
+    plan : Plan, keyword-only
+    options : Options, keyword-only
+        Default: the plan's footprint and the module constants.
+    """
+    grid = measured.grid
+    if corpus is None:
+        raise ConfigError(f"{NAME} needs a corpus (--corpus DIR)")
+    if corpus.grid != grid:
+        raise ConfigError(f"the corpus is on a {corpus.grid} grid, the measurement on {grid}")
+    options = options or Options(footprint_theta_h=footprint_of(plan))
+    layout = Layout(grid, options.footprint_theta_h)
+    n_all = _counts(measured, counts, plan)
+    values = measured.values.reshape(3, -1)
+    out = np.full((3, grid.size), np.nan)
+    info = []
+    for c in range(3):
+        tables = _channel_tables(corpus, c, layout.valid)
+        y = values[c, layout.valid]
+        est, i = fit_channel(tables, y, n_all[c, layout.valid], layout, options)
+        out[c, layout.valid] = est
+        info.append(i)
+    meta = {
+        "footprint_theta_h_deg": math.degrees(options.footprint_theta_h),
+        "footprint_bins": layout.n_fp,
+        "rows": int(sum(i["rows"] for i in info)),
+        "footprint_equations": int(sum(i["footprints"] for i in info)),
+        "corpus_identity": getattr(corpus, "identity", None),
+    }
+    return TabulatedBrdf(out.reshape(3, *grid.shape), name=measured.name, meta=meta)
+
+
+@method(NAME)
+def footprint_fit_method(
+    measured: TabulatedBrdf,
+    *,
+    plan: Plan | None = None,
+    corpus: Any = None,
+    counts: Any = None,
+    footprint_theta_h_deg: float | None = None,
+    footprint_weight: float = FOOTPRINT_WEIGHT,
+    window_deg: float = WINDOW_DEG,
+    **_: Any,
+) -> TabulatedBrdf:
+    """The ``footprint-fit`` method: :func:`fit` with the plan's footprint.
+
+    ``footprint_theta_h_deg`` overrides the plan's (degrees; 0: every bin is a bin value).
+    """
+    theta = footprint_of(plan) if footprint_theta_h_deg is None else footprint_theta_h_deg
+    if footprint_theta_h_deg is not None:
+        theta = math.radians(float(footprint_theta_h_deg))
+    opts = Options(
+        footprint_theta_h=theta, footprint_weight=footprint_weight, window_deg=window_deg
+    )
+    return fit(measured, corpus, counts=counts, plan=plan, options=opts)
