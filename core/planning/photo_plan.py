@@ -137,8 +137,17 @@ def coverage(
     valid = np.flatnonzero(grid.valid.ravel())
     if not np.array_equal(bins, valid):  # the dense plan's bins are the valid ones, sorted
         raise RuntimeError("coverage columns are not the grid's valid bins")
-    counts = counts.tocsr()
-    return Coverage(grid, angles, counts, mirror_theta_d(counts, grid, theta_fp))
+    # Beyond the grazing limit only part of a bin is observable, and the mean of its samples
+    # is that part's, not the bin's (as core.acquisition.arm_angles.reach): not seen.
+    options = options or BinningOptions()
+    inside = grid.theta_d_below(math.degrees(math.acos(options.min_cos)))
+    keep = inside[grid.unravel(valid)[1]]
+    counts = counts.tocsr().astype(np.int32)
+    counts.data[~keep[counts.indices]] = 0
+    counts.eliminate_zeros()
+    fp = mirror_theta_d(counts, grid, theta_fp)
+    fp[(fp >= 0) & ~inside[np.maximum(fp, 0)]] = -1
+    return Coverage(grid, angles, counts, fp)
 
 
 @dataclass
@@ -337,3 +346,52 @@ def check_photo_counts(values: str | Sequence[int]) -> list[int]:
     if not out:
         raise ConfigError("--photos needs at least one number of photos, e.g. 3,20")
     return sorted(out)
+
+
+def on_rig(
+    plan: PhotoPlan,
+    bench: Bench,
+    *,
+    rig: str,
+    limits_deg: tuple[float, float],
+    options: BinningOptions | None = None,
+    footprint_factor: float | None = None,
+) -> PhotoPlan:
+    """The same arm angles photographed on another rig: its coverage and footprint.
+
+    The plan itself when the rig's identity is the plan's; otherwise a copy whose photos are
+    what ``bench`` sees at the plan's angles (``meta["rig"]`` and ``meta["rig_identity"]`` the
+    new rig's, ``meta["planned_on"]`` the old one).
+    """
+    from core.planning.footprint import footprint_theta_h, sphere_diameter_px
+
+    options = options or BinningOptions()
+    ident = rig_identity(bench, limits_deg, options)
+    if ident == plan.meta.get("rig_identity"):
+        return plan
+    low, high = limits_deg
+    outside = [a for a in plan.angles_deg if not low - 1e-9 <= a <= high + 1e-9]
+    if outside:
+        raise ConfigError(
+            f"rig {rig}: arm angle(s) {', '.join(f'{a:g}°' for a in outside)} of plan "
+            f"{plan.name} lie outside its turntable limits [{low:g}°, {high:g}°]"
+        )
+    factor = float(
+        plan.meta.get("footprint_factor", 1.0) if footprint_factor is None else footprint_factor
+    )
+    theta_fp = footprint_theta_h(bench, factor=factor)
+    cov = coverage(bench, plan.grid, plan.angles_deg, theta_fp=theta_fp, options=options)
+    meta = {
+        **plan.meta,
+        "rig": rig,
+        "rig_identity": ident,
+        "planned_on": {"rig": plan.meta.get("rig"), "rig_identity": plan.meta.get("rig_identity")},
+        "sphere_px": round(sphere_diameter_px(bench), 2),
+        "footprint_theta_h_deg": math.degrees(theta_fp),
+        "footprint_bins": footprint_bins(plan.grid, theta_fp),
+        "turntable_limits_deg": [float(low), float(high)],
+        "min_cos": options.min_cos,
+    }
+    out = PhotoPlan.from_coverage(plan.name, cov, np.arange(plan.k), meta=meta)
+    out.method = plan.method
+    return out
