@@ -35,8 +35,12 @@ def register(sub):
         "MERL .binary file and into the session's reconstructions/ folder.",
     )
     p.add_argument("session", metavar="SESSION", help="session folder")
-    p.add_argument("--method", required=True, choices=sorted(METHODS), help="reconstruction")
-    p.add_argument("--corpus", metavar="DIR", help="corpus folder (lincomb, pca)")
+    p.add_argument(
+        "--method",
+        choices=sorted(METHODS),
+        help="reconstruction (default: the plan's method, e.g. footprint-fit for a photo plan)",
+    )
+    p.add_argument("--corpus", metavar="DIR", help="corpus folder (lincomb, pca, footprint-fit)")
     p.add_argument("--plan", help="another plan on the session's grid (default the session's)")
     p.add_argument("--plans", metavar="DIR", help="plan folder for --plan")
     p.add_argument("--out", required=True, metavar="F", help="MERL .binary file to write")
@@ -59,9 +63,19 @@ def run(args, out) -> dict:
     n_bins = int(np.sum(np.any(np.isfinite(measured.values), axis=0)))
     if n_bins == 0:
         raise ConfigError(f"{session.folder}: no measured bins yet (scan first)")
+    if args.method is None:
+        if plan.method not in METHODS:
+            raise ConfigError(
+                f"plan {plan.name} is a {plan.method} plan, no reconstruction method of that "
+                f"name: give --method ({', '.join(sorted(METHODS))})"
+            )
+        args.method = plan.method
     c = corpus_arg.load_for(args.method, args.corpus, plan)
+    options = {}
+    if args.method == "footprint-fit":  # it weights each bin by its samples
+        options["counts"] = np.bincount(session.all_samples().bins, minlength=session.grid.size)
     started = time.perf_counter()
-    estimate = reconstruct(args.method, measured, plan=plan, corpus=c)
+    estimate = reconstruct(args.method, measured, plan=plan, corpus=c, **options)
     seconds = time.perf_counter() - started
     data = merl.encode(estimate)  # one encoding for both files and the hash
     written = atomic_write(args.out, data)
