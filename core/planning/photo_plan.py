@@ -101,18 +101,24 @@ class Coverage:
 def mirror_theta_d(counts: sparse.csr_matrix, grid: Grid, theta_fp: float) -> np.ndarray:
     """Per photo, the θd index of its bins nearest the mirror point, or −1.
 
-    The pixels within a pixel of the mirror point (θh below twice the footprint, at least the
-    first θh bin) see it; their most sampled θd index is the footprint's. A photo without such
-    pixels (the light's housing in front of the mirror point, a grazing phase angle) has none.
+    The pixels within a pixel of the mirror point see it: θh below twice the footprint, which
+    the sphere's curvature stretches by 1/cos θo towards the outline (cos θo = cos θd at the
+    mirror point), and at least the first θh bin. Their most sampled θd index is the
+    footprint's. A photo without such pixels (the light's housing in front of the mirror point,
+    a grazing phase angle) has none.
     """
     valid = np.flatnonzero(grid.valid.ravel())
     i_th, i_td, _ = grid.unravel(valid)
-    near = max(1, footprint_bins(grid, 2.0 * theta_fp))
+    td_centre = (np.arange(grid.n_td) + 0.5) * (math.pi / 2) / grid.n_td
     out = np.full(counts.shape[0], -1, dtype=np.int64)
     counts = counts.tocsr()
     for k in range(counts.shape[0]):
         cols = counts.indices[counts.indptr[k] : counts.indptr[k + 1]]
         n = counts.data[counts.indptr[k] : counts.indptr[k + 1]]
+        if not cols.size:
+            continue
+        td = float(np.average(td_centre[i_td[cols]], weights=n))
+        near = max(1, footprint_bins(grid, 2.0 * theta_fp / max(math.cos(td), 0.2)))
         close = i_th[cols] < near
         if close.any():
             per = np.bincount(i_td[cols[close]], weights=n[close], minlength=grid.n_td)

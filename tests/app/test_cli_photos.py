@@ -1,0 +1,120 @@
+"""analyze --photos → plan show/list → evaluate the ideal → scan and reconstruct, on 16×16×32."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from app.cli.main import main
+from core import merl, plans
+
+from .cli_run import run_json, scan_args
+from .test_cli_bad_input import one_line_error
+
+GRID = "16x16x32"
+
+
+@pytest.fixture(scope="module")
+def corpus_dir(tmp_path_factory):
+    d = tmp_path_factory.mktemp("corpus")
+    assert (
+        main(["corpus", "build", "--source", "synthetic:8", "--grid", GRID, "--out", str(d)]) == 0
+    )
+    return d
+
+
+@pytest.fixture(scope="module")
+def truth(tmp_path_factory):
+    f = tmp_path_factory.mktemp("truth") / "truth.binary"
+    spec = ["synth", "ggx", "--param", "roughness=0.15", "--grid", GRID, "--out", str(f)]
+    assert main(spec) == 0
+    return f
+
+
+@pytest.fixture(scope="module")
+def plan_dir(corpus_dir, tmp_path_factory):
+    d = tmp_path_factory.mktemp("plans")
+    code = main(
+        [
+            "analyze",
+            "--corpus",
+            str(corpus_dir),
+            "--out",
+            str(d),
+            "--rig",
+            "sim",
+            "--photos",
+            "1,3",
+            "--photo-step",
+            "10",
+            "--loo-materials",
+            "4",
+        ]
+    )
+    assert code == 0
+    return d
+
+
+def test_analyze_writes_photo_plans_that_plan_show_and_list_print(plan_dir, capsys, monkeypatch):
+    assert sorted(p.name for p in plan_dir.glob("*.npz")) == ["photos-1.npz", "photos-3.npz"]
+    p = plans.load(plan_dir / "photos-3.npz")
+    assert p.method == "footprint-fit" and p.meta["kind"] == "photos"
+    assert len(p.data["arm_angles_deg"]) == 3 and p.meta["rig"] == "sim"
+    monkeypatch.setenv("BRDFLAB_PLANS", str(plan_dir))
+    code, shown, _ = run_json(capsys, ["plan", "show", "photos-3"])
+    assert code == 0 and len(shown["arm_angles_deg"]) == 3 and len(shown["photos"]) == 3
+    assert all(ph["bins"] > 0 for ph in shown["photos"])
+    capsys.readouterr()
+    assert main(["plan", "show", "photos-3"]) == 0
+    text = capsys.readouterr().out
+    assert "arm angles" in text and "footprint" in text and "predicted error" in text
+    code, listing, _ = run_json(capsys, ["plan", "list"])
+    assert code == 0 and [q["name"] for q in listing["plans"]] == ["photos-1", "photos-3"]
+
+
+def test_evaluate_a_photo_plan_on_the_sim_rig(plan_dir, corpus_dir, truth, tmp_path, capsys):
+    out = tmp_path / "r.binary"
+    args = ["evaluate", "--truth", str(truth), "--plan", str(plan_dir / "photos-3.npz")]
+    args += ["--rig", "sim", "--corpus", str(corpus_dir), "--out", str(out)]
+    code, res, err = run_json(capsys, args)
+    assert code == 0, err
+    assert res["method"] == "footprint-fit" and res["photos"] == 3 and res["noise"] == 0.02
+    for key in ("cosine_weighted_rms", "relative_rms", "relative_rms_below_grazing", "log_rmse"):
+        assert np.isfinite(res[key]), key
+    assert res["cosine_weighted_rms"] < 1.0
+    est = merl.load(out)
+    assert np.all(np.isfinite(est.values[:, est.grid.valid]))
+    # Pull-push from the same ideal, and a method that needs a corpus without one.
+    code, pp, _ = run_json(capsys, [*args[:-4], "--method", "pullpush", "--noise", "0"])
+    assert code == 0 and pp["method"] == "pullpush" and pp["noise"] == 0.0
+    msg = one_line_error(capsys, args[:7])
+    assert "--corpus" in msg
+
+
+def test_bad_photos_values_are_one_line_errors(corpus_dir, tmp_path, capsys):
+    base = ["analyze", "--corpus", str(corpus_dir), "--out", str(tmp_path / "p"), "--rig", "sim"]
+    for bad, what in (
+        ("0", "at least 1 photo"),
+        ("x", "not a whole number"),
+        ("3,,4", "empty item"),
+        ("-2", "at least 1 photo"),
+    ):
+        assert what in one_line_error(capsys, [*base, "--photos", bad])
+    assert "needs --rig" in one_line_error(capsys, [*base[:-2], "--photos", "3"])
+    assert "only" in one_line_error(capsys, [*base, "--photos", "500"])
+    assert not (tmp_path / "p").exists()
+
+
+def test_a_scan_of_a_photo_plan_reconstructs_with_the_plans_method(
+    plan_dir, corpus_dir, tmp_path, capsys
+):
+    session = tmp_path / "s"
+    code, _, err = run_json(capsys, scan_args(plan_dir / "photos-1.npz", session))
+    assert code == 0, err
+    out = tmp_path / "rec.binary"
+    args = ["reconstruct", str(session), "--corpus", str(corpus_dir), "--out", str(out)]
+    code, res, err = run_json(capsys, args)
+    assert code == 0, err
+    assert res["method"] == "footprint-fit"
+    est = merl.load(out)
+    assert np.all(np.isfinite(est.values[:, est.grid.valid]))

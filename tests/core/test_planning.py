@@ -1,0 +1,285 @@
+"""Photo plans (core.planning) and the footprint-fit reconstruction, on small grids."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from core import plans
+from core.brdf import TabulatedBrdf
+from core.errors import ConfigError, FormatError
+from core.grid import Grid
+from core.materials import corpus as corpus_mod
+from core.materials.models.registry import parse_spec
+from core.metrics import cosine_weighted_rms
+from core.planning import select
+from core.planning.build import build_photo_plans, candidates
+from core.planning.footprint import footprint_theta_h, sphere_diameter_px
+from core.planning.ideal import ideal, trimmed_noise
+from core.planning.photo_plan import PhotoPlan, check_photo_counts, coverage, on_rig
+from core.reconstruction import footprint_fit
+from core.reconstruction.reconstruct import reconstruct
+from core.tabulate import tabulate
+from devices.config import load_rig
+
+from ..conftest import REPO
+
+GRID = Grid(16, 16, 32)
+N = 12
+HELD_OUT = 5  # a material of synthetic:N left out of the corpus, then measured
+
+
+@pytest.fixture(scope="module")
+def sim():
+    config = load_rig("sim")
+    t = config.geometry.limits["turntable"]
+    return config.geometry.bench(), (t.low, t.high)
+
+
+@pytest.fixture(scope="module")
+def corpora(tmp_path_factory):
+    """(corpus without the held-out material, the held-out material's table)."""
+    full = corpus_mod.build(f"synthetic:{N}", tmp_path_factory.mktemp("full"), grid=GRID)
+    name = full.names[HELD_OUT]
+    rest = corpus_mod.build(
+        f"synthetic:{N}", tmp_path_factory.mktemp("rest"), grid=GRID, exclude=name
+    )
+    return rest, full.brdf(name)
+
+
+@pytest.fixture(scope="module")
+def photo_plans(corpora, sim):
+    corpus, _ = corpora
+    bench, limits = sim
+    return build_photo_plans(
+        corpus,
+        bench,
+        [1, 3],
+        rig="sim",
+        limits_deg=limits,
+        step_deg=10.0,
+        loo_materials=6,
+        predict_materials=6,
+        corpus_meta={"corpus_identity": corpus.identity},
+    )
+
+
+def test_the_sim_rigs_footprint_comes_from_its_geometry(sim):
+    bench, _ = sim
+    # 25.4 mm at 1 m with fx = 8000 raw, 4000 binned: ~101.6 px; 1/D rad ≈ 0.564°.
+    assert sphere_diameter_px(bench) == pytest.approx(101.6, abs=0.2)
+    theta = footprint_theta_h(bench)
+    assert math.degrees(theta) == pytest.approx(0.564, abs=0.005)
+    assert footprint_fit.footprint_bins(Grid(), theta) == 8
+    assert footprint_fit.footprint_bins(GRID, theta) == 2
+    assert footprint_fit.footprint_bins(GRID, 0.0) == 0
+    w = footprint_fit.footprint_solid_angle(Grid(), theta)
+    assert np.all(w[:8] > 0) and np.all(w[8:] == 0)
+
+
+def test_candidates_are_one_side_of_zero_within_the_limits():
+    assert candidates((-170, 170), 10.0).tolist() == list(range(10, 171, 10))
+    assert candidates((-170, 30), 10.0).tolist() == [-10 * k for k in range(1, 18)]
+    with pytest.raises(ConfigError):
+        candidates((0, 0), 1.0)
+
+
+def test_a_photo_plan_round_trips_through_its_file(photo_plans, tmp_path):
+    p = photo_plans[3]
+    assert p.k == 3 and np.all(np.diff(p.angles_deg) > 0)
+    path = p.to_plan().save(tmp_path / "photos-3.npz")
+    back = plans.load(path)
+    assert back.method == "footprint-fit" and back.meta["kind"] == "photos"
+    assert back.meta["photos"] == 3 and back.meta["rig"] == "sim"
+    q = PhotoPlan.from_plan(back)
+    for name in ("angles_deg", "indptr", "bins", "counts", "footprint_theta_d"):
+        assert np.array_equal(getattr(q, name), getattr(p, name)), name
+    # The Plan's bins are the union of what the photos see: a bin-plan reader understands it.
+    assert np.array_equal(back.bins, np.flatnonzero(p.total_counts() >= 1))
+    assert set(back.meta["predicted"]) >= {
+        "cosine_weighted_rms",
+        "relative_rms",
+        "relative_rms_below_grazing",
+        "log_rmse",
+    }
+    assert back.meta["footprint_bins"] == 2 and back.meta["min_samples"] == 1
+    assert back.meta["selection"]["how"] == "greedy+exchange"
+    # A bin plan is not a photo plan; a photo plan missing its photos is a FormatError.
+    with pytest.raises(FormatError):
+        PhotoPlan.from_plan(plans.dense(GRID))
+    broken = plans.load(path)
+    del broken.data["photo_counts"]
+    with pytest.raises(FormatError, match="photo_counts"):
+        PhotoPlan.from_plan(broken)
+
+
+def test_old_bin_plans_still_load(tmp_path):
+    p = plans.Plan("old", "lincomb", GRID, np.array([3, 5, 7]), data={"rows": np.arange(3)})
+    back = plans.load(p.save(tmp_path / "old.npz"))
+    assert back.method == "lincomb" and back.bins.tolist() == [3, 5, 7]
+
+
+def test_every_photo_sees_its_slice_and_its_mirror_point(sim):
+    bench, _ = sim
+    theta = footprint_theta_h(bench)
+    cov = coverage(bench, GRID, [20.0, 90.0, 140.0], theta_fp=theta)
+    _, i_td, _ = GRID.unravel(cov.valid)
+    for k, alpha in enumerate([20.0, 90.0, 140.0]):
+        row = cov.counts[k]
+        td = i_td[row.indices]
+        mid = alpha / 2 / 90 * GRID.n_td  # θd ≈ half the phase angle
+        assert abs(np.average(td, weights=row.data) + 0.5 - mid) < 1.0
+        assert cov.footprint_theta_d[k] == int(mid)
+    # Nothing beyond the grazing limit (78.5°) counts as seen.
+    assert i_td[cov.counts.indices].max() < 14
+
+
+def test_ideal_puts_footprint_means_below_the_footprint(photo_plans, corpora):
+    _, truth = corpora
+    p = photo_plans[3]
+    measured, counts = ideal(truth, p, noise=0.0)
+    v = measured.values
+    n_fp = p.meta["footprint_bins"]
+    for d in p.footprint_theta_d[p.footprint_theta_d >= 0]:
+        block = v[:, :n_fp, d]
+        ok = GRID.valid[:n_fp, d]
+        # One value per channel over the group: the solid-angle mean, not the bin values.
+        assert np.allclose(block[:, ok], block[:, ok][:, :1])
+        w = footprint_fit.footprint_solid_angle(GRID, p.footprint_theta_h())[:n_fp]
+        t = truth.values[:, :n_fp, d]
+        ww = np.where(ok, w[:, None], 0.0)
+        assert np.allclose(block[:, ok][:, 0], (t * ww).sum(axis=(1, 2)) / ww.sum())
+    seen = counts.reshape(GRID.shape) > 0
+    above = seen.copy()
+    above[:n_fp] = False
+    assert np.allclose(v[:, above], truth.values[:, above])
+    assert np.all(np.isnan(v[:, ~seen]))
+    # Noise shrinks with the samples, ×1.1 from 4 on (the trim).
+    assert trimmed_noise(0.02, np.array([1, 4, 100])) == pytest.approx([0.02, 0.011, 0.0022])
+
+
+def test_the_ideal_error_falls_from_one_photo_to_three(photo_plans, corpora):
+    corpus, truth = corpora
+    err = {}
+    for k, p in photo_plans.items():
+        measured, counts = ideal(truth, p, noise=0.02, rng=np.random.default_rng(1))
+        est = reconstruct("footprint-fit", measured, plan=p.to_plan(), corpus=corpus, counts=counts)
+        assert np.all(np.isfinite(est.values[:, GRID.valid]))
+        err[k] = cosine_weighted_rms(est, truth)
+    assert err[3] < 0.7 * err[1], err
+    pred = photo_plans[3].meta["predicted"]["cosine_weighted_rms"]
+    assert pred["median"] < photo_plans[1].meta["predicted"]["cosine_weighted_rms"]["median"]
+
+
+def test_the_footprint_equations_recover_a_sharp_peak(tmp_path_factory, sim):
+    """A sharp held-out material: without the footprint means its sub-pixel peak is a guess."""
+    grid = Grid(32, 32, 64)
+    corpus = corpus_mod.build("synthetic:24", tmp_path_factory.mktemp("c32"), grid=grid)
+    truth = tabulate(parse_spec("ggx(roughness=0.01,diffuse=0.1)").eval, grid, invalid=np.nan)
+    bench, _ = sim
+    theta = footprint_theta_h(bench)
+    cov = coverage(bench, grid, [20.0, 50.0, 80.0, 110.0, 140.0], theta_fp=theta)
+    p = PhotoPlan.from_coverage("photos-5", cov, range(5), meta={
+        "footprint_theta_h_deg": math.degrees(theta),
+    })  # fmt: skip
+    measured, counts = ideal(truth, p, noise=0.0)
+    errs = {}
+    for w in (0.0, 1.0):
+        est = reconstruct(
+            "footprint-fit",
+            measured,
+            plan=p.to_plan(),
+            corpus=corpus,
+            counts=counts,
+            footprint_weight=w,
+        )
+        errs[w] = cosine_weighted_rms(est, truth)
+    assert errs[1.0] < 0.5 * errs[0.0], errs
+
+
+def test_the_fit_never_explodes_and_never_refuses(corpora, rng):
+    corpus, truth = corpora
+    valid = GRID.valid
+    top = float(np.max(corpus.values))
+    # 99 % of the bins missing, noisy, some negative: finite, ≥ 0, bounded by the corpus.
+    keep = rng.random(GRID.shape) < 0.01
+    noisy = truth.values * (1 + 0.3 * rng.standard_normal(truth.values.shape)) - 0.01
+    m = TabulatedBrdf(np.where(keep & valid, noisy, np.nan))
+    est = reconstruct("footprint-fit", m, corpus=corpus, footprint_theta_h_deg=0.6)
+    assert np.all(np.isfinite(est.values[:, valid])) and np.all(est.values[:, valid] >= 0)
+    assert np.max(est.values[:, valid]) < 10 * top
+    # Nothing measured at all: the corpus mean.
+    empty = TabulatedBrdf(np.full((3, *GRID.shape), np.nan))
+    est = reconstruct("footprint-fit", empty, corpus=corpus)
+    mean = np.asarray(corpus.values, dtype=np.float64).mean(axis=0)
+    assert np.allclose(est.values[:, valid], mean[:, valid], rtol=1e-4, atol=1e-9)
+    # One channel only, a single bin, huge counts: still a whole table.
+    one = np.full((3, GRID.size), np.nan)
+    one[1, np.flatnonzero(valid.ravel())[100]] = 0.3
+    est = reconstruct(
+        "footprint-fit",
+        TabulatedBrdf(one.reshape(3, *GRID.shape)),
+        corpus=corpus,
+        counts=np.full(GRID.shape, 1e9),
+    )
+    assert np.all(np.isfinite(est.values[:, valid]))
+    with pytest.raises(ConfigError, match="counts"):
+        reconstruct("footprint-fit", empty, corpus=corpus, counts=np.ones(7))
+    with pytest.raises(ConfigError, match="corpus"):
+        reconstruct("footprint-fit", empty)
+
+
+def test_a_plan_taken_on_another_rig_gets_that_rigs_footprint(photo_plans, sim, tmp_path):
+    bench, limits = sim
+    p = photo_plans[3]
+    assert on_rig(p, bench, rig="sim", limits_deg=limits) is p
+    rig = tmp_path / "lab.toml"
+    text = (REPO / "resources" / "rigs" / "sim.toml").read_text()
+    text = text.replace("fx = 8000.0", "fx = 32000.0").replace("fy = 8000.0", "fy = 32000.0")
+    text = text.replace("width = 320", "width = 1280").replace("height = 240", "height = 960")
+    text = text.replace("cx = 159.5", "cx = 639.5").replace("cy = 119.5", "cy = 479.5")
+    rig.write_text(text)
+    lab = load_rig(str(rig))
+    t = lab.geometry.limits["turntable"]
+    q = on_rig(p, lab.geometry.bench(), rig="lab", limits_deg=(t.low, t.high))
+    assert q is not p and np.array_equal(q.angles_deg, p.angles_deg)
+    assert q.meta["footprint_theta_h_deg"] == pytest.approx(p.meta["footprint_theta_h_deg"] / 4)
+    assert q.total_counts().sum() > 10 * p.total_counts().sum()
+    assert q.meta["planned_on"]["rig"] == "sim"
+
+
+def test_photo_counts_are_checked():
+    assert check_photo_counts("20,3,3") == [3, 20]
+    for bad in ("0", "-2", "a", "3,,4", ""):
+        with pytest.raises(ConfigError, match="--photos"):
+            check_photo_counts(bad)
+
+
+def test_the_score_is_the_leave_one_out_fit(corpora, sim):
+    """The Gram-matrix score equals the error of fitting a corpus material from the others."""
+    corpus, _ = corpora
+    bench, _ = sim
+    theta = footprint_theta_h(bench)
+    cov = coverage(bench, GRID, [40.0, 100.0], theta_fp=theta)
+    opts = footprint_fit.Options(footprint_theta_h=theta, window_deg=0.0)
+    layout = footprint_fit.Layout(GRID, theta)
+    g = select.grams(corpus, cov, layout, opts)
+    scorer = select.Scorer(g, cov.footprint_theta_d, np.array([2]), opts)
+    score = scorer.errors(scorer.gram([0, 1]))[0]
+    # The same by building the table: material 2 measured ideally, fitted from the rest.
+    p = PhotoPlan.from_coverage(
+        "p", cov, [0, 1], meta={"footprint_theta_h_deg": math.degrees(theta)}
+    )
+    truth = corpus.brdf(2)
+    measured, counts = ideal(truth, p, noise=0.0)
+    others = [n for i, n in enumerate(corpus.names) if i != 2]
+
+    class Subset:
+        grid = corpus.grid
+        values = np.asarray(corpus.values)[[corpus.index(n) for n in others]]
+        identity = "subset"
+
+    est = footprint_fit.fit(measured, Subset(), counts=counts, options=opts)
+    assert cosine_weighted_rms(est, truth) == pytest.approx(score, rel=1e-3)
