@@ -14,6 +14,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Sequence
@@ -33,6 +34,13 @@ from core.reconstruction.footprint_fit import footprint_bins as n_footprint_bins
 
 #: Spacing of the candidate arm angles, degrees.
 STEP_DEG = 1.0
+#: The reconstruction settings a plan chooses among (``peak_window_deg``,
+#: ``footprint_weight``), by the leave-one-out error of the whole method: below the footprint
+#: the global fit suits a camera that resolves little of the peak (the simulated rig), a local
+#: fit one that resolves most of it (a lab camera; ``docs/photo-plans.md``).
+FIT_CHOICES = ((0.0, 1.0), (2.0, 1.0), (0.0, 0.3), (2.0, 0.3))
+#: Materials the choice among :data:`FIT_CHOICES` is scored on.
+CHOICE_MATERIALS = 12
 
 
 def candidates(limits_deg: tuple[float, float], step_deg: float) -> np.ndarray:
@@ -63,6 +71,7 @@ def build_photo_plans(
     exchange_window_deg: float = select.EXCHANGE_WINDOW_DEG,
     predict_materials: int | None = None,
     min_samples: int = 1,
+    choose_fit: bool = True,
     corpus_meta: dict | None = None,
     progress: select.Progress | None = None,
     log=None,
@@ -96,6 +105,9 @@ def build_photo_plans(
         Materials the predicted error is averaged over (None: all).
     min_samples : int, keyword-only
         Least samples for a bin to count as seen (1: every bin a pixel falls in).
+    choose_fit : bool, keyword-only
+        Choose the reconstruction's ``peak_window_deg`` and ``footprint_weight`` among
+        :data:`FIT_CHOICES` by the leave-one-out error of the largest plan (else ``fit``'s).
     corpus_meta : dict, keyword-only
         Recorded as is (folder, identity).
     progress : callable(done, total, what), keyword-only
@@ -114,13 +126,7 @@ def build_photo_plans(
     grid = corpus.grid
     theta_fp = footprint_theta_h(bench, factor=footprint_factor)
     base = fit or Options()
-    options = Options(
-        footprint_theta_h=theta_fp,
-        footprint_weight=base.footprint_weight,
-        window_deg=base.window_deg,
-        global_ridge=base.global_ridge,
-        local_ridge=base.local_ridge,
-    )
+    options = dataclasses.replace(base, footprint_theta_h=theta_fp)
     started = time.monotonic()
     cands = candidates(limits_deg, step_deg)
     cov = coverage(
@@ -180,12 +186,15 @@ def build_photo_plans(
                 progress=progress,
             )
             how = "greedy+exchange"
+        chosen, chosen_by = options, None
+        if choose_fit:
+            chosen, chosen_by = choose(corpus, cov, rows, layout, options, grazing, say)
         predicted = select.predict(
             corpus,
             cov,
             rows,
             layout,
-            options,
+            chosen,
             materials=select.pick_materials(len(corpus), predict_materials),
             grazing_deg=grazing,
             progress=progress,
@@ -202,12 +211,7 @@ def build_photo_plans(
             "footprint_bins": n_footprint_bins(grid, theta_fp),
             "footprint_factor": footprint_factor,
             "min_samples": int(min_samples),
-            "fit": {
-                "footprint_weight": options.footprint_weight,
-                "window_deg": options.window_deg,
-                "global_ridge": options.global_ridge,
-                "local_ridge": options.local_ridge,
-            },
+            "fit": {**chosen.fit_meta(), "chosen_by": chosen_by},
             "selection": {
                 "how": how,
                 "score": "mean leave-one-out cosine-weighted RMS of the global fit",
@@ -231,3 +235,28 @@ def build_photo_plans(
             f"(mean {100 * cw['mean']:.2f} %) over {predicted['materials']} materials"
         )
     return plans
+
+
+def choose(corpus, cov, rows, layout, options, grazing, say):
+    """The settings of :data:`FIT_CHOICES` with the least mean leave-one-out error for ``rows``."""
+    t = time.monotonic()
+    mats = select.pick_materials(len(corpus), CHOICE_MATERIALS)
+    trials = []
+    for peak, weight in FIT_CHOICES:
+        o = dataclasses.replace(options, peak_window_deg=peak, footprint_weight=weight)
+        p = select.predict(corpus, cov, rows, layout, o, materials=mats, grazing_deg=grazing)
+        trials.append((p["cosine_weighted_rms"]["mean"], peak, weight))
+    best = min(trials)
+    say(
+        f"  fit settings for {len(rows)} photos by leave-one-out over {mats.size} materials "
+        f"({time.monotonic() - t:.1f} s): "
+        + ", ".join(f"peak {pk:g}°/footprint {w:g}: {100 * e:.2f} %" for e, pk, w in trials)
+    )
+    chosen = dataclasses.replace(options, peak_window_deg=best[1], footprint_weight=best[2])
+    by = {
+        "materials": int(mats.size),
+        "mean_cosine_weighted_rms": {
+            f"peak_window {pk:g}, footprint_weight {w:g}": e for e, pk, w in trials
+        },
+    }
+    return chosen, by

@@ -30,7 +30,7 @@ import numpy as np
 
 from core.errors import ConfigError
 from core.planning.photo_plan import Coverage
-from core.reconstruction.footprint_fit import Layout, Options, nnls_gram, solve
+from core.reconstruction.footprint_fit import Layout, Options, estimate, nnls_gram, solve
 
 #: Called as ``(done, total, what)``.
 Progress = Callable[[int, int, str], None]
@@ -287,32 +287,34 @@ def predict(
             if s.size:
                 B = A[:, s].astype(np.float64)
                 Gd[d] = (B * (total[s] * layout.cw[s] ** 2)) @ B.T
-        Gf = np.zeros((M, M))
+        Gf = np.zeros((n_td, M, M))
         for d in fp_d:
             if layout.groups[d].size and options.footprint_weight > 0:
                 r = A[:, layout.groups[d]].astype(np.float64) @ layout.group_w[d]
-                Gf += layout.group_weight(d, options.footprint_weight) * np.outer(r, r)
+                Gf[d] = layout.group_weight(d, options.footprint_weight) * np.outer(r, r)
         for i, m in enumerate(mats):
             o = allm[allm != m]
             Gs = Gd[:, o][:, :, o]
             hs = Gd[:, o, m]
-            Go = Gs.sum(axis=0) + Gf[np.ix_(o, o)]
-            h = hs.sum(axis=0) + Gf[o, m]
+            Fs = Gf[:, o][:, :, o]
+            fs = Gf[:, o, m]
+            Go = Gs.sum(axis=0) + Fs.sum(axis=0)
+            h = hs.sum(axis=0) + fs.sum(axis=0)
             e = np.full(o.size, 1.0 / o.size)
             q = float(e @ Go @ e)
             sc = float(e @ h) / q if q > 0 else 1.0
             prior = e * (sc if sc > 0 and math.isfinite(sc) else 1.0)
-            a_glob, a_loc = solve(Gs, hs, Gf[np.ix_(o, o)], Gf[o, m], layout.td_deg, prior, options)
-            full = np.zeros(M)
-            full[o] = a_glob
-            est = np.empty(n_valid)
-            est[:] = full @ A
-            if a_loc is not None:
-                for d in range(n_td):
-                    cols = layout.slices[d]
-                    if cols.size:
-                        full[o] = a_loc[d]
-                        est[cols] = full @ A[:, cols]
+            coefs = solve(Gs, hs, Fs, fs, layout.td_deg, prior, options)
+            # The tables' own coefficients with material m's at 0: no copy of the others.
+            padded = []
+            for a in coefs:
+                if a is None:
+                    padded.append(None)
+                    continue
+                full = np.zeros((*a.shape[:-1], M))
+                full[..., o] = a
+                padded.append(full)
+            est = estimate(A, layout, *padded)
             parts[i] += _parts(est, A[m].astype(np.float64), layout.cw, below)
             if progress is not None:
                 progress(c * mats.size + i + 1, 3 * mats.size, "leave-one-out prediction")

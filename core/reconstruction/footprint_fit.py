@@ -74,7 +74,10 @@ class Options:
     footprint_weight : float
         ≥ 0; 0 drops the footprint equations.
     window_deg : float
-        σ of the local fits' θd window; 0 or less: the global fit everywhere.
+        σ of the local fits' θd window at and above the footprint; 0 or less: the global fit.
+    peak_window_deg : float
+        σ of the local fits' θd window below the footprint (those fits take the footprint
+        equations too); 0 or less (the default): the global fit there.
     global_ridge, local_ridge : float
         Relative ridges (> 0).
     """
@@ -82,6 +85,7 @@ class Options:
     footprint_theta_h: float = 0.0
     footprint_weight: float = FOOTPRINT_WEIGHT
     window_deg: float = WINDOW_DEG
+    peak_window_deg: float = 0.0
     global_ridge: float = GLOBAL_RIDGE
     local_ridge: float = LOCAL_RIDGE
 
@@ -94,8 +98,34 @@ class Options:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ConfigError(f"{name} must be a finite number > 0, got {v}")
-        if not math.isfinite(self.window_deg):
-            raise ConfigError(f"window_deg must be finite, got {self.window_deg}")
+        for name in ("window_deg", "peak_window_deg"):
+            if not math.isfinite(getattr(self, name)):
+                raise ConfigError(f"{name} must be finite, got {getattr(self, name)}")
+
+    def fit_meta(self) -> dict:
+        """The settings a photo plan records under ``meta["fit"]`` (the footprint apart)."""
+        return {
+            "footprint_weight": self.footprint_weight,
+            "window_deg": self.window_deg,
+            "peak_window_deg": self.peak_window_deg,
+            "global_ridge": self.global_ridge,
+            "local_ridge": self.local_ridge,
+        }
+
+    @classmethod
+    def of_plan(cls, plan: Plan | None, **overrides: Any) -> Options:
+        """The plan's footprint and ``meta["fit"]`` settings, then ``overrides`` (not None)."""
+        kw: dict[str, Any] = {"footprint_theta_h": footprint_of(plan)}
+        fit = plan.meta.get("fit") if plan is not None else None
+        if isinstance(fit, dict):
+            for key in ("footprint_weight", "window_deg", "peak_window_deg"):
+                if isinstance(fit.get(key), int | float):
+                    kw[key] = float(fit[key])
+            for key in ("global_ridge", "local_ridge"):
+                if isinstance(fit.get(key), int | float) and fit[key] > 0:
+                    kw[key] = float(fit[key])
+        kw.update({k: v for k, v in overrides.items() if v is not None})
+        return cls(**kw)
 
 
 # -- the footprint on a grid --------------------------------------------------------------------
@@ -210,16 +240,26 @@ def nnls_gram(G: np.ndarray, h: np.ndarray, ridge: float, prior: np.ndarray) -> 
     return coef
 
 
+def _window(td_deg: np.ndarray, t: int, sigma: float, data: np.ndarray) -> np.ndarray:
+    """Gaussian weights in θd around slice ``t`` over the slices with data, max 1; where they
+    underflow (far from every measured slice), the nearest measured slice alone."""
+    k = np.exp(-0.5 * ((td_deg - td_deg[t]) / sigma) ** 2) * data
+    if k.max() < 1e-12:
+        dist = np.abs(td_deg - td_deg[t])
+        k = ((dist == np.min(dist[data])) & data).astype(float)
+    return k / k.max()
+
+
 def solve(
     slice_grams: np.ndarray,
     slice_rhs: np.ndarray,
-    fp_gram: np.ndarray,
+    fp_grams: np.ndarray,
     fp_rhs: np.ndarray,
     td_deg: np.ndarray,
     prior: np.ndarray,
     options: Options,
-) -> tuple[np.ndarray, np.ndarray | None]:
-    """The global and per-slice local coefficients from the rows' Gram matrices.
+) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """The global, per-slice local and per-slice peak coefficients from the rows' Grams.
 
     Parameters
     ----------
@@ -227,8 +267,8 @@ def solve(
         Per θd slice, Σ wᵦ aᵦaᵦᵀ over its rows (aᵦ the tables at bin b, cosine-weighted).
     slice_rhs : ndarray (n_td, q)
         Σ wᵦ aᵦ yᵦ.
-    fp_gram, fp_rhs : ndarray (q, q), (q,)
-        The footprint equations' part (every θd together).
+    fp_grams, fp_rhs : ndarray (n_td, q, q), (n_td, q)
+        Per θd, its footprint equation's part (0 where it has none).
     td_deg : ndarray (n_td,)
         Slice centres, degrees.
     prior : ndarray (q,)
@@ -239,29 +279,40 @@ def solve(
     -------
     a_global : ndarray (q,)
     a_local : ndarray (n_td, q) or None
-        None when ``options.window_deg`` ≤ 0 (the global fit everywhere).
+        The bins at and above the footprint; None when ``options.window_deg`` ≤ 0 (the global
+        fit there).
+    a_peak : ndarray (n_td, q) or None
+        The bins below the footprint; None when ``options.peak_window_deg`` ≤ 0 (the global
+        fit there).
     """
-    G = slice_grams.sum(axis=0) + fp_gram
-    h = slice_rhs.sum(axis=0) + fp_rhs
+    G = slice_grams.sum(axis=0) + fp_grams.sum(axis=0)
+    h = slice_rhs.sum(axis=0) + fp_rhs.sum(axis=0)
     a_global = nnls_gram(G, h, options.global_ridge, prior)
-    if not options.window_deg > 0:
-        return a_global, None
     n_td = slice_grams.shape[0]
-    a_local = np.empty((n_td, a_global.size))
-    data = np.array([np.trace(g) > 0 for g in slice_grams])
-    for t in range(n_td):
-        if not data.any():
-            a_local[t] = a_global
+    rows = np.array([np.trace(g) > 0 for g in slice_grams])
+    fps = np.array([np.trace(g) > 0 for g in fp_grams])
+    out: list[np.ndarray | None] = []
+    for sigma, grams, rhs, data, near in (
+        (options.window_deg, slice_grams, slice_rhs, rows, None),
+        (options.peak_window_deg, slice_grams + fp_grams, slice_rhs + fp_rhs, rows | fps, fps),
+    ):
+        if not sigma > 0:
+            out.append(None)
             continue
-        k = np.exp(-0.5 * ((td_deg - td_deg[t]) / options.window_deg) ** 2) * data
-        # Far from every measured slice the window's weights underflow: take the nearest.
-        if k.max() < 1e-12:
-            k = (np.abs(td_deg - td_deg[t]) == np.min(np.abs(td_deg - td_deg[t])[data])) * data
-        k = k / k.max()
-        a_local[t] = nnls_gram(
-            np.tensordot(k, slice_grams, 1), k @ slice_rhs, options.local_ridge, a_global
-        )
-    return a_global, a_local
+        a = np.empty((n_td, a_global.size))
+        for t in range(n_td):
+            # The peak's local fit only within two windows of a footprint equation: farther,
+            # nothing local speaks for the peak's shape, and the global fit does better.
+            far = near is not None and (
+                not near.any() or np.min(np.abs(td_deg[near] - td_deg[t])) > 2 * sigma
+            )
+            if not data.any() or far:
+                a[t] = a_global
+                continue
+            k = _window(td_deg, t, sigma, data)
+            a[t] = nnls_gram(np.tensordot(k, grams, 1), k @ rhs, options.local_ridge, a_global)
+        out.append(a)
+    return a_global, out[0], out[1]
 
 
 def prior_scale(mean_rows: np.ndarray, y: np.ndarray, w: np.ndarray) -> float:
@@ -347,8 +398,8 @@ def fit_channel(
     n_td = layout.grid.n_td
     Gd = np.zeros((n_td, M, M))
     hd = np.zeros((n_td, M))
-    Gf = np.zeros((M, M))
-    hf = np.zeros(M)
+    Gf = np.zeros((n_td, M, M))
+    hf = np.zeros((n_td, M))
     mean_table = tables.mean(axis=0, dtype=np.float64)
     # For the prior's scale: rows and footprint means of the corpus mean.
     pm, py, pw = [], [], []
@@ -372,22 +423,36 @@ def fit_channel(
                 mu = float(np.sum(n[seen] * yv[seen]) / np.sum(n[seen]))
                 r = tables[:, g].astype(np.float64) @ layout.group_w[d]
                 wg = layout.group_weight(d, options.footprint_weight)
-                Gf += wg * np.outer(r, r)
-                hf += wg * r * mu
+                Gf[d] = wg * np.outer(r, r)
+                hf[d] = wg * r * mu
                 footprints += 1
                 pm.append([float(mean_table[g] @ layout.group_w[d])])
                 py.append([mu])
                 pw.append([wg])
     s = prior_scale(np.concatenate(pm), np.concatenate(py), np.concatenate(pw)) if pm else 1.0
     prior = np.full(M, s / M)
-    a_global, a_local = solve(Gd, hd, Gf, hf, layout.td_deg, prior, options)
-    est = a_global @ tables
-    if a_local is not None:
-        for d in range(n_td):
-            cols = layout.slices[d]
+    coefs = solve(Gd, hd, Gf, hf, layout.td_deg, prior, options)
+    return estimate(tables, layout, *coefs), {"rows": rows, "footprints": footprints}
+
+
+def estimate(
+    tables: np.ndarray,
+    layout: Layout,
+    a_global: np.ndarray,
+    a_local: np.ndarray | None,
+    a_peak: np.ndarray | None,
+) -> np.ndarray:
+    """The table at every valid bin from :func:`solve`'s coefficients, (n_valid,) float64."""
+    dt = tables.dtype  # a float64 vector times float32 tables would copy them to float64
+    est = np.asarray(np.asarray(a_global, dtype=dt) @ tables, dtype=np.float64)
+    for a, cols_of in ((a_local, layout.slices), (a_peak, layout.groups)):
+        if a is None:
+            continue
+        a = np.asarray(a, dtype=dt)
+        for d, cols in enumerate(cols_of):
             if cols.size:
-                est[cols] = a_local[d] @ tables[:, cols]
-    return np.asarray(est, dtype=np.float64), {"rows": rows, "footprints": footprints}
+                est[cols] = a[d] @ tables[:, cols]
+    return est
 
 
 def fit(
@@ -418,7 +483,7 @@ def fit(
         raise ConfigError(f"{NAME} needs a corpus (--corpus DIR)")
     if corpus.grid != grid:
         raise ConfigError(f"the corpus is on a {corpus.grid} grid, the measurement on {grid}")
-    options = options or Options(footprint_theta_h=footprint_of(plan))
+    options = options or Options.of_plan(plan)
     layout = Layout(grid, options.footprint_theta_h)
     n_all = _counts(measured, counts, plan)
     values = measured.values.reshape(3, -1)
@@ -448,18 +513,22 @@ def footprint_fit_method(
     corpus: Any = None,
     counts: Any = None,
     footprint_theta_h_deg: float | None = None,
-    footprint_weight: float = FOOTPRINT_WEIGHT,
-    window_deg: float = WINDOW_DEG,
+    footprint_weight: float | None = None,
+    window_deg: float | None = None,
+    peak_window_deg: float | None = None,
     **_: Any,
 ) -> TabulatedBrdf:
-    """The ``footprint-fit`` method: :func:`fit` with the plan's footprint.
+    """The ``footprint-fit`` method: :func:`fit` with the plan's footprint and settings.
 
-    ``footprint_theta_h_deg`` overrides the plan's (degrees; 0: every bin is a bin value).
+    Each keyword, when given, overrides the plan's (``footprint_theta_h_deg`` in degrees; 0:
+    every bin is a bin value).
     """
-    theta = footprint_of(plan) if footprint_theta_h_deg is None else footprint_theta_h_deg
-    if footprint_theta_h_deg is not None:
-        theta = math.radians(float(footprint_theta_h_deg))
-    opts = Options(
-        footprint_theta_h=theta, footprint_weight=footprint_weight, window_deg=window_deg
+    theta = None if footprint_theta_h_deg is None else math.radians(float(footprint_theta_h_deg))
+    opts = Options.of_plan(
+        plan,
+        footprint_theta_h=theta,
+        footprint_weight=footprint_weight,
+        window_deg=window_deg,
+        peak_window_deg=peak_window_deg,
     )
     return fit(measured, corpus, counts=counts, plan=plan, options=opts)
