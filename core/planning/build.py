@@ -159,10 +159,9 @@ def build_photo_plans(
         f"({time.monotonic() - started:.1f} s)"
     )
     t = time.monotonic()
-    g = select.grams(corpus, cov, layout, options, progress=progress)
     loo = select.pick_materials(len(corpus), loo_materials)
-    scorer = select.Scorer(g, cov.footprint_theta_d, loo, options)
-    say(f"Gram matrices of {len(corpus)} materials ({time.monotonic() - t:.1f} s)")
+    scorer = select.Scorer(corpus, cov, layout, loo, options)
+    say(f"tables of {len(corpus)} materials ({time.monotonic() - t:.1f} s)")
     t = time.monotonic()
     order, greedy_scores = select.greedy(scorer, ks[-1], progress=progress)
     say(

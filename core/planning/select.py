@@ -3,8 +3,8 @@
 The reconstruction a plan is made for (``core.reconstruction.footprint_fit``) is a weighted
 non-negative least-squares fit of the corpus tables, so everything it does with a set S of
 photos is in Gram matrices of the tables over the rows S gives: the seen bins (weight
-count·cos²; counts add over photos, so the Gram of S is the sum of its photos' Grams) and one
-footprint equation per θd the photos' mirror points cover. A corpus material m is itself a
+cos²·n/(n + n₀), nearly cos² from one sample on) and one footprint equation per θd the photos'
+mirror points cover. A corpus material m is itself a
 table, so the fit of m from the *other* materials' tables, and its error over the whole table,
 are blocks of the same matrices: no table is ever built while choosing.
 
@@ -12,7 +12,9 @@ are blocks of the same matrices: no table is ever built while choosing.
   leave-one-out cosine-weighted error of the fit most (over ``loo`` corpus materials: each is
   fitted from the others, so the plan is not tuned to a material it then measures); the score
   is that of the *global* fit (one NNLS per material and channel; the local fits' 90 would make
-  it 90 times slower).
+  it 90 times slower) from the union of the bins the photos see (:class:`Scorer`: a bin seen
+  twice weighs as much as once, as it nearly does in the fit, so a repeated photo gains
+  nothing).
 - :func:`exchange` then moves each angle to the best candidate within ``window_deg`` of it while
   that lowers the score.
 - :func:`predict` fits every corpus material (or ``n`` of them) from the others with the whole
@@ -24,13 +26,19 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 
 import numpy as np
 
 from core.errors import ConfigError
 from core.planning.photo_plan import Coverage
-from core.reconstruction.footprint_fit import Layout, Options, estimate, nnls_gram, solve
+from core.reconstruction.footprint_fit import (
+    Layout,
+    Options,
+    count_weight,
+    estimate,
+    nnls_gram,
+    solve,
+)
 
 #: Called as ``(done, total, what)``.
 Progress = Callable[[int, int, str], None]
@@ -58,91 +66,90 @@ def pick_materials(n_materials: int, n: int | None) -> np.ndarray:
     return np.unique(np.linspace(0, n_materials - 1, n).round().astype(np.intp))
 
 
-@dataclass
-class Grams:
-    """Per channel: each candidate's Gram, the footprint rows, the whole table's Gram.
+class Scorer:
+    """The leave-one-out score of sets of candidate photos: the global fit's error.
 
-    Attributes
+    Every bin a set's photos see (at or above the footprint) is one row of weight cw², the
+    fit's weight n/(n + n₀) at n ≥ 1 (``core.reconstruction.footprint_fit.count_weight``), so
+    the Gram of a set is that of the *union* of its photos' bins: a photo that repeats another
+    adds nothing. :meth:`grow` keeps a set's union and Gram and scores each candidate's new
+    bins on top of it.
+
+    Parameters
     ----------
-    photo : ndarray (3, n_cand, M, M)
-        Σ count·cw²·aaᵀ over the candidate's bins at or above the footprint.
-    fp_row : ndarray (3, n_td, M)
-        Per θd, the solid-angle mean of each table over the sub-footprint bins.
-    fp_weight : ndarray (n_td,)
-        The footprint equation's weight (``Layout.group_weight``).
-    table : ndarray (3, M, M)
-        Σ cw²·aaᵀ over every valid bin: the cosine-weighted error's quadratic form.
+    corpus : Corpus
+    cov : Coverage
+        The candidates.
+    layout : Layout
+    loo : ndarray of int
+        The materials each score leaves out in turn.
+    options : Options
     """
 
-    photo: np.ndarray
-    fp_row: np.ndarray
-    fp_weight: np.ndarray
-    table: np.ndarray
-
-
-def grams(
-    corpus,
-    cov: Coverage,
-    layout: Layout,
-    options: Options,
-    *,
-    progress: Progress | None = None,
-) -> Grams:
-    """:class:`Grams` of a corpus for the candidate photos of ``cov`` (one pass per channel)."""
-    M = len(corpus)
-    n_cand = len(cov)
-    photo = np.zeros((3, n_cand, M, M))
-    fp_row = np.zeros((3, layout.grid.n_td, M))
-    table = np.zeros((3, M, M))
-    fp_weight = np.array(
-        [layout.group_weight(d, options.footprint_weight) for d in range(layout.grid.n_td)]
-    )
-    counts = cov.counts.tocsr()
-    for c in range(3):
-        A = channel_tables(corpus, c, layout.valid)
-        for s in range(0, A.shape[1], 1 << 16):
-            B = A[:, s : s + (1 << 16)].astype(np.float64) * layout.cw[s : s + (1 << 16)]
-            table[c] += B @ B.T
-        for d, g in enumerate(layout.groups):
-            if g.size:
-                fp_row[c, d] = A[:, g].astype(np.float64) @ layout.group_w[d]
-        for p in range(n_cand):
-            cols = counts.indices[counts.indptr[p] : counts.indptr[p + 1]]
-            n = counts.data[counts.indptr[p] : counts.indptr[p + 1]].astype(np.float64)
-            keep = ~layout.sub[cols]
-            cols, n = cols[keep], n[keep]
-            if cols.size:
-                B = A[:, cols].astype(np.float64)
-                photo[c, p] = (B * (n * layout.cw[cols] ** 2)) @ B.T
-            if progress is not None:
-                progress(c * n_cand + p + 1, 3 * n_cand, "corpus Gram matrices")
-    return Grams(photo, fp_row, fp_weight, table)
-
-
-class Scorer:
-    """The leave-one-out score of sets of candidate photos (the global fit's error)."""
-
-    def __init__(self, g: Grams, fp_td: np.ndarray, loo: np.ndarray, options: Options) -> None:
-        self.g = g
-        self.fp_td = np.asarray(fp_td, dtype=np.int64)
-        self.loo = np.asarray(loo, dtype=np.intp)
+    def __init__(self, corpus, cov: Coverage, layout: Layout, loo, options: Options) -> None:
+        self.layout = layout
         self.options = options
-        self.M = g.table.shape[1]
+        self.loo = np.asarray(loo, dtype=np.intp)
+        self.M = len(corpus)
+        self.fp_td = np.asarray(cov.footprint_theta_d, dtype=np.int64)
+        counts = cov.counts.tocsr()
+        self.cols = []
+        for p in range(counts.shape[0]):
+            c = counts.indices[counts.indptr[p] : counts.indptr[p + 1]]
+            self.cols.append(c[~layout.sub[c]])
+        self.A = [channel_tables(corpus, c, layout.valid) for c in range(3)]
+        self.w = layout.cw**2
+        self.table = np.zeros((3, self.M, self.M))
+        self.fp_row = np.zeros((3, layout.grid.n_td, self.M))
+        for c, A in enumerate(self.A):
+            for s in range(0, A.shape[1], 1 << 16):
+                B = A[:, s : s + (1 << 16)].astype(np.float64) * layout.cw[s : s + (1 << 16)]
+                self.table[c] += B @ B.T
+            for d, g in enumerate(layout.groups):
+                if g.size:
+                    self.fp_row[c, d] = A[:, g].astype(np.float64) @ layout.group_w[d]
+        self.fp_weight = np.array(
+            [layout.group_weight(d, options.footprint_weight) for d in range(layout.grid.n_td)]
+        )
         self.evaluations = 0
 
-    def gram(self, rows: Sequence[int]) -> np.ndarray:
-        """(3, M, M): the fit's Gram for photos ``rows`` (their bins and footprints)."""
-        rows = list(rows)
-        G = self.g.photo[:, rows].sum(axis=1) if rows else np.zeros_like(self.g.table)
-        for d in {int(self.fp_td[r]) for r in rows if self.fp_td[r] >= 0}:
-            r = self.g.fp_row[:, d]
-            G = G + self.g.fp_weight[d] * r[:, :, None] * r[:, None, :]
+    def bins_gram(self, cols: np.ndarray) -> np.ndarray:
+        """(3, M, M): Σ cw²·aaᵀ over columns ``cols``."""
+        G = np.zeros((3, self.M, self.M))
+        if cols.size:
+            for c, A in enumerate(self.A):
+                B = A[:, cols].astype(np.float64)
+                G[c] = (B * self.w[cols]) @ B.T
+        return G
+
+    def fp_gram(self, d: int) -> np.ndarray:
+        r = self.fp_row[:, d]
+        return self.fp_weight[d] * r[:, :, None] * r[:, None, :]
+
+    def union(self, rows: Sequence[int]) -> tuple[np.ndarray, np.ndarray, set[int]]:
+        """(seen mask over the valid bins, the Gram of the union, its footprint θd)."""
+        seen = np.zeros(self.layout.valid.size, dtype=bool)
+        for r in rows:
+            seen[self.cols[r]] = True
+        G = self.bins_gram(np.flatnonzero(seen))
+        fps = {int(self.fp_td[r]) for r in rows if self.fp_td[r] >= 0}
+        for d in fps:
+            G = G + self.fp_gram(d)
+        return seen, G, fps
+
+    def added(self, seen: np.ndarray, fps: set[int], p: int) -> np.ndarray:
+        """What candidate ``p`` adds to a union: its unseen bins' Gram and a new footprint."""
+        cols = self.cols[p]
+        G = self.bins_gram(cols[~seen[cols]])
+        d = int(self.fp_td[p])
+        if d >= 0 and d not in fps:
+            G = G + self.fp_gram(d)
         return G
 
     def errors(self, G: np.ndarray) -> np.ndarray:
         """Per leave-one-out material, the global fit's cosine-weighted RMS over the table."""
         out = np.empty(self.loo.size)
-        T = self.g.table
+        T = self.table
         allm = np.arange(self.M)
         for i, m in enumerate(self.loo):
             o = allm[allm != m]
@@ -161,37 +168,44 @@ class Scorer:
         self.evaluations += 1
         return out
 
-    def score(self, rows: Sequence[int]) -> float:
+    def score_gram(self, G: np.ndarray) -> float:
         """Mean over the leave-one-out materials of the error (each capped at :data:`ERROR_CAP`)."""
-        return float(np.mean(np.minimum(self.errors(self.gram(rows)), ERROR_CAP)))
+        return float(np.mean(np.minimum(self.errors(G), ERROR_CAP)))
+
+    def score(self, rows: Sequence[int]) -> float:
+        return self.score_gram(self.union(rows)[1])
 
 
 def greedy(
     scorer: Scorer,
     k_max: int,
     *,
-    candidates: np.ndarray | None = None,
     progress: Progress | None = None,
 ) -> tuple[list[int], list[float]]:
     """Add the best candidate ``k_max`` times; the order and the score after each step."""
-    n = scorer.g.photo.shape[1]
-    pool = np.arange(n) if candidates is None else np.asarray(candidates)
+    n = len(scorer.cols)
     chosen: list[int] = []
     scores: list[float] = []
+    seen, G, fps = scorer.union([])
     for step in range(k_max):
-        best, best_s = -1, math.inf
-        for j, p in enumerate(pool):
+        best, best_s, best_add = -1, math.inf, None
+        for p in range(n):
             if p in chosen:
                 continue
-            s = scorer.score([*chosen, int(p)])
+            add = scorer.added(seen, fps, p)
+            s = scorer.score_gram(G + add)
             if s < best_s - 1e-12:
-                best, best_s = int(p), s
+                best, best_s, best_add = p, s, add
             if progress is not None:
-                progress(step * pool.size + j + 1, k_max * pool.size, f"greedy photo {step + 1}")
+                progress(step * n + p + 1, k_max * n, f"greedy photo {step + 1}")
         if best < 0:
             break
         chosen.append(best)
         scores.append(best_s)
+        G = G + best_add
+        seen[scorer.cols[best]] = True
+        if scorer.fp_td[best] >= 0:
+            fps.add(int(scorer.fp_td[best]))
     return chosen, scores
 
 
@@ -210,14 +224,15 @@ def exchange(
     for _ in range(max(passes, 0)):
         improved = False
         for i in range(len(rows)):
+            rest = rows[:i] + rows[i + 1 :]
+            seen, G, fps = scorer.union(rest)
             near = np.flatnonzero(np.abs(angles_deg - angles_deg[rows[i]]) <= window_deg + 1e-9)
             for p in near:
                 if int(p) in rows:
                     continue
-                trial = [*rows[:i], int(p), *rows[i + 1 :]]
-                s = scorer.score(trial)
+                s = scorer.score_gram(G + scorer.added(seen, fps, int(p)))
                 if s < current - 1e-9:
-                    rows, current, improved = trial, s, True
+                    rows[i], current, improved = int(p), s, True
             if progress is not None:
                 progress(i + 1, len(rows), f"exchange ({len(rows)} photos)")
         if not improved:
@@ -286,7 +301,7 @@ def predict(
             s = s[total[s] > 0]
             if s.size:
                 B = A[:, s].astype(np.float64)
-                Gd[d] = (B * (total[s] * layout.cw[s] ** 2)) @ B.T
+                Gd[d] = (B * (count_weight(total[s]) * layout.cw[s] ** 2)) @ B.T
         Gf = np.zeros((n_td, M, M))
         for d in fp_d:
             if layout.groups[d].size and options.footprint_weight > 0:

@@ -6,9 +6,10 @@ the BRDF averaged over its footprint, so the bins with θh below the footprint
 (``footprint_theta_h``, about 1/D radians for a sphere D binned pixels across) hold *footprint
 means*, not bin values. This method (``footprint-fit``) fits the corpus's tables to both:
 
-- every seen bin at or above the footprint, a row weighted by its sample count (the inverse
-  variance of a mean of that many samples), in the cosine-weighted domain f·cos θi·cos θo
-  (what a renderer sees, the metric it is scored in);
+- every seen bin at or above the footprint, a row weighted by its sample count n as
+  n/(n + n₀) (:data:`COUNT_HALF`: the inverse variance of the bin's mean when the model's misfit
+  dominates the noise), in the cosine-weighted domain f·cos θi·cos θo (what a renderer sees,
+  the metric it is scored in);
 - for each θd whose sub-footprint bins hold values, **one footprint equation**: the
   solid-angle mean of the model over the sub-footprint bins of that θd (θh from 0 to the
   footprint, the last bin by the part of it below) equals the count-weighted mean of what the
@@ -59,6 +60,12 @@ LOCAL_RIDGE = 1e-4
 WINDOW_DEG = 4.0
 #: Weight of a footprint equation relative to the sub-footprint bins it stands for.
 FOOTPRINT_WEIGHT = 1.0
+#: Samples at which a bin's weight is half its most: the weight is n/(n + n₀). With the model's
+#: misfit (the truth is not a combination of corpus tables: ~5–20 %) far above the noise of one
+#: sample (~2 %), the inverse variance (σ_model² + σ_noise²/n)⁻¹ ∝ n/(n + σ_noise²/σ_model²)
+#: saturates from the first sample; n₀ = (2 %/9 %)² ≈ 0.05. So a bin seen twice counts little
+#: more than once, and a photo repeating another adds almost nothing.
+COUNT_HALF = 0.05
 #: Plan meta keys this method reads.
 META_FOOTPRINT = "footprint_theta_h_deg"
 
@@ -315,6 +322,12 @@ def solve(
     return a_global, out[0], out[1]
 
 
+def count_weight(n: np.ndarray) -> np.ndarray:
+    """A bin's weight from its samples: n/(n + :data:`COUNT_HALF`), 0 for none."""
+    n = np.asarray(n, dtype=np.float64)
+    return np.where(n > 0, n / (n + COUNT_HALF), 0.0)
+
+
 def prior_scale(mean_rows: np.ndarray, y: np.ndarray, w: np.ndarray) -> float:
     """The non-negative scale s with s·(corpus mean) closest to the rows (1 when nothing says)."""
     den = float(np.sum(w * mean_rows * mean_rows))
@@ -408,7 +421,7 @@ def fit_channel(
         s = layout.slices[d]
         s = s[have[s]]
         if s.size:
-            w = n[s] * cw[s] ** 2
+            w = count_weight(n[s]) * cw[s] ** 2
             A = tables[:, s].astype(np.float64)
             Gd[d] = (A * w) @ A.T
             hd[d] = A @ (w * yv[s])

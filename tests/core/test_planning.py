@@ -265,9 +265,8 @@ def test_the_score_is_the_leave_one_out_fit(corpora, sim):
     cov = coverage(bench, GRID, [40.0, 100.0], theta_fp=theta)
     opts = footprint_fit.Options(footprint_theta_h=theta, window_deg=0.0)
     layout = footprint_fit.Layout(GRID, theta)
-    g = select.grams(corpus, cov, layout, opts)
-    scorer = select.Scorer(g, cov.footprint_theta_d, np.array([2]), opts)
-    score = scorer.errors(scorer.gram([0, 1]))[0]
+    scorer = select.Scorer(corpus, cov, layout, np.array([2]), opts)
+    score = scorer.errors(scorer.union([0, 1])[1])[0]
     # The same by building the table: material 2 measured ideally, fitted from the rest.
     p = PhotoPlan.from_coverage(
         "p", cov, [0, 1], meta={"footprint_theta_h_deg": math.degrees(theta)}
@@ -282,4 +281,8 @@ def test_the_score_is_the_leave_one_out_fit(corpora, sim):
         identity = "subset"
 
     est = footprint_fit.fit(measured, Subset(), counts=counts, options=opts)
-    assert cosine_weighted_rms(est, truth) == pytest.approx(score, rel=1e-3)
+    # The fit weighs a bin n/(n + 0.05), the score 1: the same to within that.
+    assert cosine_weighted_rms(est, truth) == pytest.approx(score, rel=0.02)
+    # A repeated photo adds nothing to the score's rows.
+    seen, G, fps = scorer.union([0])
+    assert np.allclose(scorer.added(seen, fps, 0), 0.0)
