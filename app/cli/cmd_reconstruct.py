@@ -31,9 +31,10 @@ def register(sub):
     p.add_argument(
         "--method",
         choices=sorted(METHODS),
-        help="reconstruction (default: the plan's method; pullpush for a plan made for none)",
+        help="reconstruction (default: the plan's method, e.g. footprint-fit for a photo plan; "
+        "pullpush for a plan made for none)",
     )
-    p.add_argument("--corpus", metavar="DIR", help="corpus folder (lincomb, pca)")
+    p.add_argument("--corpus", metavar="DIR", help="corpus folder (lincomb, pca, footprint-fit)")
     p.add_argument("--plan", help="another plan on the session's grid (default the session's)")
     p.add_argument("--plans", metavar="DIR", help="plan folder for --plan")
     p.add_argument("--out", required=True, metavar="F", help="MERL .binary file to write")
