@@ -24,6 +24,7 @@ from core.acquisition.session import Session
 from core.brdf import TabulatedBrdf
 from core.grid import Grid
 from core.materials.models.registry import parse_spec
+from core.plans import ARM_ANGLES
 from core.reconstruction.reconstruct import sample
 from core.tabulate import tabulate
 from devices.clock import FakeClock
@@ -420,3 +421,31 @@ def test_the_scan_page_names_a_material_for_a_simulated_camera_only(window, tmp_
     window.state.rig_source = str(tmp_path / "lab.toml")  # a rig with a real camera
     page.material.setText("ggx(roughness=0.1)")
     assert page._material() is None  # the runner would refuse a material for it
+
+
+def test_plan_page_lists_photo_plans_first_with_their_predicted_error(window, tmp_path):
+    folder = tmp_path / "plans"
+    folder.mkdir()
+    rng = np.random.default_rng(2)
+    bins = rng.choice(SMALL.size, 200, replace=False)
+    plans.Plan("cwb", "cwb", SMALL, bins).save(folder / "cwb.npz")
+    for k, err in ((20, 0.051), (3, 0.083)):
+        plans.Plan(
+            f"photos-{k}",
+            "footprint-fit",
+            SMALL,
+            bins,
+            data={ARM_ANGLES: np.linspace(20, 150, k)},
+            meta={
+                "kind": "photos",
+                "rig": "sim",
+                "predicted": {"cosine_weighted_rms": {"median": err}},
+            },
+        ).save(folder / f"photos-{k}.npz")
+    page = window.pages["plan"]
+    page.refresh()
+    keys = page.keys()
+    assert keys[2:] == [str(folder / f) for f in ("photos-3.npz", "photos-20.npz", "cwb.npz")]
+    assert page.list.item(2).text() == (
+        "photos-3 — 3 photos on rig sim, predicted error 8.3 % (cosine-weighted)"
+    )

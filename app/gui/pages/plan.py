@@ -22,7 +22,8 @@ from PySide6.QtWidgets import (
 
 from core import plans
 from core.grid import Grid
-from core.plans import Plan
+from core.planning.photo_plan import is_photo_plan
+from core.plans import ARM_ANGLES, Plan
 
 from ..arm_polar import ArmPolar, format_duration, schedule_for
 from ..images import SlicePane, theta_h_ticks
@@ -53,6 +54,21 @@ def method_label(method: str) -> str:
 
 def is_ours(method: str) -> bool:
     return method in OUR_METHODS or method not in KNOWN_METHODS
+
+
+def photo_count(plan: Plan) -> int:
+    """How many photos a photo plan takes (0 for a bin plan)."""
+    return int(np.size(plan.data.get(ARM_ANGLES, ()))) if is_photo_plan(plan) else 0
+
+
+def plan_label(plan: Plan) -> str:
+    """The list's line for a plan: a photo plan's photos, rig and predicted error first."""
+    if not is_photo_plan(plan):
+        return f"{plan.name} — {method_label(plan.method)}, {plan.n_samples:,} samples"
+    cw = plan.meta.get("predicted", {}).get("cosine_weighted_rms", {}).get("median")
+    predicted = f", predicted error {100 * cw:.1f} % (cosine-weighted)" if cw is not None else ""
+    rig = plan.meta.get("rig", "?")
+    return f"{plan.name} — {photo_count(plan)} photos on rig {rig}{predicted}"
 
 
 def plan_stats(plan: Plan) -> dict[str, Any]:
@@ -172,8 +188,10 @@ class PlanPage(Page):
                 continue
             found.append((path, p))
         ours = [(path, p) for path, p in found if is_ours(p.method)]
+        # Photo plans first: on a sphere rig a photo is the unit of cost (fewest first).
+        found.sort(key=lambda f: (not is_photo_plan(f[1]), photo_count(f[1]), f[1].name))
         for path, p in found:
-            self._add(str(path), f"{p.name} — {method_label(p.method)}, {p.n_samples:,} samples")
+            self._add(str(path), plan_label(p))
         if ours:
             self.set_header(
                 "Pick a plan. <b>Our few-sample method</b> is listed: "
