@@ -201,49 +201,47 @@ def open_scan(
     clock: Clock | None = None,
     log: Callable[[str], None] | None = None,
     progress: Callable[[str, int, int], None] | None = None,
+    on_link: Callable[[RigLink], None] | None = None,
 ) -> ScanRun:
     """Check the request, connect the rig, calibrate, plan, create or open the session.
 
     Parameters
     ----------
     rig : str, Path or RigLink
-        ``"sim"`` (simulators in-process), a rig ``.toml`` file, or an already connected
-        :class:`RigLink` (the GUI's), which the run stops but does not close.
+        ``"sim"`` (simulators in-process), a rig ``.toml`` file, or a connected
+        :class:`RigLink` (the GUI's: stopped, not closed).
     plan : str, Path, Plan or None
         See :func:`core.plans.resolve_plan`; resuming, None (the session's) or the session's.
     session_dir : path
         A new (absent or empty) folder, or an existing session with ``resume=True``.
     material : str, keyword-only
-        The simulated camera's sample: a MERL ``.binary`` path or an analytic spec such as
-        ``"ggx(roughness=0.2,fresnel=gold)"``. Default: the rig's (resuming, the session's).
+        The simulated camera's sample: a MERL ``.binary`` path or an analytic spec
+        (``"ggx(roughness=0.2)"``); default the rig's (resuming, the session's).
     resume : bool, keyword-only
-        Go on with an unfinished session. Required for any existing session.
-    plans_folder : path, keyword-only
-    grid : Grid, keyword-only
-        Grid of the built-in dense plan.
+        Go on with an unfinished session (required for any existing one).
+    plans_folder, grid : keyword-only
+        The plan folder; the grid of the built-in dense plan.
     exposures : sequence of float, "auto" or "ladder", keyword-only
-        The bracket; default (None, or :data:`LADDER`) the rig's ladder; resuming, the
-        session's (a bracket asked for must be it). ``"auto"`` meters every arm angle
-        (:func:`core.acquisition.scan.scan`) and is recorded in the session (a resume meters
-        too); the calibration and the time estimate then use the ladder.
+        The bracket; default (None, or :data:`LADDER`) the rig's ladder; resuming, the session's
+        (a bracket asked for must be it). ``"auto"`` meters every arm angle and is recorded in
+        the session; the calibration and the time estimate then use the ladder.
     min_samples, min_gain : int, keyword-only
-        See :func:`app.scan_estimate.schedule_scan`.
+        As :func:`app.scan_estimate.schedule_scan` takes them.
     calibration : RigCalibration or path, keyword-only
-        Reuse this rig calibration (a ``calibration.json`` of ``brdflab calibrate``, or
-        another session of the same rig; another rig's is refused): nothing is re-measured.
-        Default: calibrate the rig first. Resuming keeps the session's own.
+        Reuse this rig's calibration (``brdflab calibrate``'s file, or another session's);
+        default: calibrate first. Resuming keeps the session's own.
     clock : Clock, keyword-only
         For the drivers and simulators (a FakeClock: simulated motion takes no time).
-    log : callable, keyword-only
-        Receives a line for each setup step. It may raise to abort the setup (the GUI's
-        worker does): devices are closed and nothing is left behind.
-    progress : callable(what, done, total), keyword-only
-        Progress of the long setup steps; raising from it aborts as from ``log``.
+    log, progress : callable, keyword-only
+        A line for each setup step, and ``(what, done, total)`` of the long ones; raising from
+        either aborts the setup (the GUI's worker does): devices closed, nothing left behind.
+    on_link : callable(RigLink), keyword-only
+        Gets the rig's link before it connects: a stop from another thread (the GUI's Abort)
+        then reaches the axes the setup moves.
 
     Raises
     ------
-    SessionStateError, PlanMismatchError, ConfigError, FormatError, DeviceError
-    """
+    SessionStateError, PlanMismatchError, ConfigError, FormatError, DeviceError"""
     say = log or (lambda _line: None)
     req = _check_request(
         plan,
@@ -258,6 +256,8 @@ def open_scan(
         calibration=calibration,
     )
     link, owns, config = _link(rig, req.material, clock)
+    if on_link is not None:
+        on_link(link)
     try:
         if config is not None:
             _check_against_rig(req, config)

@@ -24,7 +24,7 @@ from core.acquisition.session import Session, measured_table
 from core.plans import Plan
 from core.progress import Progress
 
-from ..rig_link import RigLink
+from ..rig_link import RigLink, stop_axes
 from ..scan_runner import ScanRun, open_scan
 from .images import hdr_rgb8
 
@@ -109,6 +109,8 @@ class CoreScan:
         self.clock = clock
         self.plans_folder = plans_folder
         self._run: ScanRun | None = None
+        #: The rig's link once the runner has one (before the setup moves anything).
+        self._link: RigLink | None = None
         name = self.rig.source if isinstance(self.rig, RigLink) else str(self.rig)
         where = f", session {self.session}" if self.session else ""
         what = "resume" if resume else "scan"
@@ -118,9 +120,11 @@ class CoreScan:
         )
 
     def stop(self) -> None:
-        """Stop the rig's axes (an abort callback; any thread)."""
+        """Stop the rig's axes (an abort callback; any thread), during the setup too."""
         if self._run is not None:
             self._run.stop()
+        elif self._link is not None:
+            stop_axes(self._link.axes)
 
     def events(self, worker: Any) -> Iterator[ScanEvent]:
         """Set up, then translate core.acquisition.scan's events; the run closes however this
@@ -141,6 +145,7 @@ class CoreScan:
             clock=self.clock,
             log=lambda line: _checked(worker, ScanEvent("log", line)),
             progress=lambda what, done, total: _setup_progress(worker, what, done, total),
+            on_link=lambda link: setattr(self, "_link", link),
             **extra,
         )
         with self._run as run:

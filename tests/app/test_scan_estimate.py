@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from app.gui.arm_polar import schedule_for
+from app.gui.scan_source import scan_source
 from app.scan_estimate import schedule_scan
 from app.scan_runner import open_scan
 from core import plans
@@ -50,3 +51,27 @@ def test_a_photo_plan_beyond_the_turntable_limits_is_refused(tmp_path):
         match=r"arm angle 175.0°, outside rig sim-small's turntable limits \[-170, 170\]",
     ):
         schedule_scan(load_rig("sim-small"), plan)
+
+
+def test_the_gui_source_can_stop_the_axes_while_the_runner_sets_up(tmp_path):
+    """The Scan page's Abort during the setup (the calibration moves the arm and the stage)
+    reaches the axes of a rig the runner connected itself."""
+    seen = []
+    src = scan_source(tiny_plan(), rig="sim-small", session=tmp_path / "s", clock=FakeClock())
+
+    class Axis:
+        def stop(self):
+            seen.append("stop")
+
+    src.stop()  # nothing connected yet: nothing to stop, no error
+    src._link = type("Link", (), {"axes": {"turntable": Axis(), "stage": Axis()}})()
+    src.stop()
+    assert seen == ["stop", "stop"]
+    # The runner hands its link over before connecting it.
+    got = []
+    cal = dataclasses.replace(nominal_calibration(), rig="sim-small")
+    with open_scan(
+        "sim-small", tiny_plan(), tmp_path / "t", clock=FakeClock(), calibration=cal,
+        on_link=got.append,
+    ) as run:  # fmt: skip
+        assert got == [run.link]
