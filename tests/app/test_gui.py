@@ -357,6 +357,8 @@ def test_reopening_a_session_and_reconstructing_it(window, qtbot, tmp_path, plan
     kept.unlink()
     window.state.set_measured(TabulatedBrdf(window.state.measured.values.copy(), name="other"))
     before = page.result
+    # The first run ends (its worker done, the button enabled again) before the second starts.
+    qtbot.waitUntil(lambda: page.worker.done and page.run_button.isEnabled(), timeout=WAIT_MS)
     page.run_button.click()
     qtbot.waitUntil(lambda: page.result is not before, timeout=WAIT_MS)
     assert page.header_state == "done" and "Kept in the session" not in page.header.text()
