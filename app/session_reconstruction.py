@@ -25,7 +25,6 @@ from core.brdf import TabulatedBrdf
 from core.errors import ConfigError
 from core.output.export import provenance_path
 from core.plans import Plan
-from core.reconstruction.footprint_fit import NAME as FOOTPRINT_FIT
 from core.reconstruction.reconstruct import reconstruct
 
 from . import missing_bins
@@ -96,9 +95,9 @@ def reconstruct_session(
     n_bins = int(np.sum(np.any(np.isfinite(measured.values), axis=0)))
     if n_bins == 0:
         raise ConfigError(f"{session.folder}: no measured bins yet (scan first)")
-    options = {}
-    if method == FOOTPRINT_FIT:  # it weights each bin by its samples
-        options["counts"] = np.bincount(session.all_samples().bins, minlength=session.grid.size)
+    # Methods that weigh a bin by its samples (footprint-fit, pull-push) take them; the rest
+    # ignore them.
+    options = {"counts": np.bincount(session.all_samples().bins, minlength=session.grid.size)}
     started = time.perf_counter()
     result = reconstruct(method, measured, plan=plan, corpus=corpus, **options)
     seconds = time.perf_counter() - started

@@ -49,7 +49,7 @@ from core.errors import ConfigError
 from core.grid import Grid
 from core.metrics import cosine_weights
 from core.plans import Plan
-from core.reconstruction.reconstruct import method
+from core.reconstruction.reconstruct import method, sample_counts
 
 NAME = "footprint-fit"
 #: Relative ridge of the global fit (towards the scaled corpus mean), times trace(G)/M.
@@ -340,35 +340,6 @@ def prior_scale(mean_rows: np.ndarray, y: np.ndarray, w: np.ndarray) -> float:
 # -- from a measured table ------------------------------------------------------------------------
 
 
-def _counts(measured: TabulatedBrdf, counts: Any, plan: Plan | None) -> np.ndarray:
-    """Samples per (channel, valid or not) bin, shape (3, grid.size), ≥ 1 where measured."""
-    grid = measured.grid
-    finite = np.isfinite(measured.values).reshape(3, -1)
-    if counts is None and plan is not None and "photo_counts" in plan.data:
-        counts = np.zeros(grid.size)
-        b = np.asarray(plan.data.get("photo_bins", []), dtype=np.int64)
-        c = np.asarray(plan.data["photo_counts"], dtype=np.float64)
-        if b.shape == c.shape and (b.size == 0 or (b.min() >= 0 and b.max() < grid.size)):
-            np.add.at(counts, b, c)
-        else:
-            counts = None
-    if counts is None:
-        n = np.ones((3, grid.size))
-    else:
-        n = np.asarray(counts, dtype=np.float64)
-        if n.shape == grid.shape or n.shape == (grid.size,):
-            n = np.broadcast_to(n.reshape(1, -1), (3, grid.size))
-        elif n.shape in ((3, *grid.shape), (3, grid.size)):
-            n = n.reshape(3, -1)
-        else:
-            raise ConfigError(
-                f"counts of shape {n.shape} do not fit the {grid} grid "
-                f"(expected {grid.shape} or (3, {', '.join(map(str, grid.shape))}))"
-            )
-        n = np.where(np.isfinite(n) & (n >= 1), n, 1.0)
-    return np.where(finite, n, 0.0)
-
-
 def _channel_tables(corpus: Any, channel: int, valid: np.ndarray) -> np.ndarray:
     """Channel ``channel`` of every corpus table at the valid bins, (M, n) float32."""
     values = corpus.values
@@ -498,7 +469,7 @@ def fit(
         raise ConfigError(f"the corpus is on a {corpus.grid} grid, the measurement on {grid}")
     options = options or Options.of_plan(plan)
     layout = Layout(grid, options.footprint_theta_h)
-    n_all = _counts(measured, counts, plan)
+    n_all = sample_counts(measured, counts, plan)
     values = measured.values.reshape(3, -1)
     out = np.full((3, grid.size), np.nan)
     info = []

@@ -25,6 +25,10 @@ Method = Callable[..., TabulatedBrdf]
 METHODS: dict[str, Method] = {}
 #: Methods that combine corpus tables, and so need a corpus.
 CORPUS_METHODS = ("lincomb", "pca", "footprint-fit")
+#: Samples at which pull-push trusts a measured bin fully: fewer give it weight n/FULL_COUNT,
+#: so the pyramid blends a bin one or two pixels fell in (a photo's ragged edge, noisy and
+#: off-centre in its bin) with its neighbours instead of pinning the table to it.
+FULL_COUNT = 4
 
 
 def method(name: str) -> Callable[[Method], Method]:
@@ -107,10 +111,58 @@ def sample(
     return TabulatedBrdf(values, name=truth.name, meta={"plan": plan.name, "noise": noise})
 
 
+def sample_counts(measured: TabulatedBrdf, counts: Any, plan: Plan | None) -> np.ndarray:
+    """Samples per bin and channel, (3, grid.size) float64: ≥ 1 where measured, 0 elsewhere.
+
+    Parameters
+    ----------
+    measured : TabulatedBrdf
+        NaN where not measured.
+    counts : array or None
+        Samples per bin, ``grid.shape``/``(grid.size,)`` or per channel ``(3, *grid.shape)``/
+        ``(3, grid.size)``; None: a photo plan's expected counts (``photo_bins``,
+        ``photo_counts``), else 1 per measured bin. Counts below 1 at a measured bin count 1.
+    plan : Plan or None
+
+    Raises
+    ------
+    ConfigError
+        ``counts`` of a shape that does not fit the grid.
+    """
+    grid = measured.grid
+    finite = np.isfinite(measured.values).reshape(3, -1)
+    if counts is None and plan is not None and "photo_counts" in plan.data:
+        counts = np.zeros(grid.size)
+        b = np.asarray(plan.data.get("photo_bins", []), dtype=np.int64)
+        c = np.asarray(plan.data["photo_counts"], dtype=np.float64)
+        if b.shape == c.shape and (b.size == 0 or (b.min() >= 0 and b.max() < grid.size)):
+            np.add.at(counts, b, c)
+        else:
+            counts = None
+    if counts is None:
+        n = np.ones((3, grid.size))
+    else:
+        n = np.asarray(counts, dtype=np.float64)
+        if n.shape == grid.shape or n.shape == (grid.size,):
+            n = np.broadcast_to(n.reshape(1, -1), (3, grid.size))
+        elif n.shape in ((3, *grid.shape), (3, grid.size)):
+            n = n.reshape(3, -1)
+        else:
+            raise ConfigError(
+                f"counts of shape {n.shape} do not fit the {grid} grid "
+                f"(expected {grid.shape} or (3, {', '.join(map(str, grid.shape))}))"
+            )
+        n = np.where(np.isfinite(n) & (n >= 1), n, 1.0)
+    return np.where(finite, n, 0.0)
+
+
 @method("pullpush")
 def pullpush_method(
     measured: TabulatedBrdf,
     *,
+    plan: Plan | None = None,
+    counts: Any = None,
+    full_count: float = FULL_COUNT,
     domain: str = "log-offset",
     eps: float = 0.01,
     extrapolate: bool = True,
@@ -122,6 +174,14 @@ def pullpush_method(
     Parameters
     ----------
     measured : TabulatedBrdf
+    plan : Plan, keyword-only
+        Its expected counts stand in for ``counts`` when a photo plan has them.
+    counts : array or None, keyword-only
+        Samples per bin (:func:`sample_counts`); None: a photo plan's expected counts, else
+        every measured bin fully trusted.
+    full_count : float, keyword-only
+        A bin of n samples has weight min(1, n/``full_count``) (:data:`FULL_COUNT`; 1: every
+        measured bin fully).
     domain : {"log-offset", "linear", "cosine", "log"}, keyword-only
         Where to interpolate; the result is mapped back. ``log-offset`` (default):
         ln(f + ε) with ε = ``eps`` × the channel's median measured value, which
@@ -136,12 +196,17 @@ def pullpush_method(
     Bins that are physically invalid carry no information and get weight 0; φd wraps.
     """
     grid = measured.grid
-    w = np.isfinite(measured.values) & grid.valid
+    if not full_count >= 1:
+        raise ConfigError(f"full_count must be at least 1, got {full_count}")
+    n = sample_counts(measured, counts, plan).reshape(3, *grid.shape)
+    w = (n > 0) & grid.valid
     if not w.any():
         raise ConfigError("nothing measured to interpolate")
     if empty := [name for c, name in enumerate("RGB") if not w[c].any()]:
         raise ConfigError(f"nothing measured in channel {', '.join(empty)}: pull-push needs some")
     opts = {"extrapolate": extrapolate, "passes": passes}
+    counted = counts is not None or (plan is not None and "photo_counts" in plan.data)
+    weight = np.where(w, np.minimum(n / float(full_count if counted else 1), 1.0), 0.0)
     if domain == "log-offset":
         if not eps > 0:
             raise ConfigError(f"eps must be > 0, got {eps}")
@@ -149,14 +214,14 @@ def pullpush_method(
         med = np.array([np.median(f[c][w[c]]) if w[c].any() else 0.0 for c in range(3)])
         off = np.where(med > 0, eps * med, 1e-6).reshape(3, 1, 1, 1)
         logf = np.where(w, np.log(f + off), 0.0)
-        if (w == w[:1]).all():  # the usual case: one pyramid pass fills all channels
-            filled = pull_push(logf, w[0].astype(float), **opts)
+        if (weight == weight[:1]).all():  # the usual case: one pyramid pass fills all channels
+            filled = pull_push(logf, weight[0], **opts)
         else:
-            filled = np.stack([pull_push(logf[c], w[c].astype(float), **opts) for c in range(3)])
+            filled = np.stack([pull_push(logf[c], weight[c], **opts) for c in range(3)])
         out = np.maximum(np.exp(filled) - off, 0.0)
         return TabulatedBrdf(np.where(grid.valid, out, np.nan), name=measured.name)
     mapped = to_domain(measured.values, grid, domain)
     out = np.empty(mapped.shape)
     for c in range(3):
-        out[c] = pull_push(np.where(w[c], mapped[c], 0.0), w[c].astype(float), **opts)
+        out[c] = pull_push(np.where(w[c], mapped[c], 0.0), weight[c], **opts)
     return TabulatedBrdf(from_domain(out, grid, domain), name=measured.name)

@@ -79,6 +79,35 @@ def test_pullpush_refuses_empty_channels_instead_of_inventing_them():
         reconstruct("pullpush", TabulatedBrdf(np.full_like(values, np.nan), name="m"))
 
 
+def test_pullpush_weighs_a_bin_by_its_samples():
+    """A bin one pixel fell in is blended with its neighbours; a well-sampled one is kept."""
+    smooth = np.where(SMALL.valid, 0.3, np.nan) * np.ones((3, 1, 1, 1))
+    rng = np.random.default_rng(11)
+    keep = SMALL.valid & (rng.random(SMALL.shape) < 0.5)
+    i, j, k = np.argwhere(keep)[len(np.argwhere(keep)) // 2]
+    measured = np.where(keep, smooth, np.nan)
+    measured[:, i, j, k] = 3.0  # an outlier
+    counts = np.where(keep, 9, 0)
+    m = TabulatedBrdf(measured, name="m")
+    for n_outlier, kept in ((9, True), (1, False)):
+        counts[i, j, k] = n_outlier
+        out = reconstruct("pullpush", m, counts=counts).values
+        if kept:  # trusted fully: interpolated through
+            np.testing.assert_allclose(out[:, i, j, k], 3.0, rtol=1e-6)
+        else:  # a quarter trusted: pulled most of the way towards its neighbours
+            assert np.all(out[:, i, j, k] < 1.5)
+            assert np.all(out[:, i, j, k] > 0.3)
+        others = keep.copy()
+        others[i, j, k] = False
+        np.testing.assert_allclose(out[:, others], 0.3, rtol=1e-6)  # 9 samples: kept
+    # Without counts every measured bin is trusted, as before.
+    np.testing.assert_allclose(reconstruct("pullpush", m).values[:, i, j, k], 3.0, rtol=1e-6)
+    with pytest.raises(ConfigError, match="counts of shape"):
+        reconstruct("pullpush", m, counts=np.ones(7))
+    with pytest.raises(ConfigError, match="full_count"):
+        reconstruct("pullpush", m, counts=counts, full_count=0.5)
+
+
 def test_sampling_noise_must_not_be_negative():
     truth = TabulatedBrdf(np.where(SMALL.valid, 0.5, np.nan) * np.ones((3, 1, 1, 1)), name="t")
     with pytest.raises(ConfigError, match="noise"):
