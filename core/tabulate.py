@@ -102,3 +102,41 @@ def extend_to_reachable(values: np.ndarray, grid: Grid) -> np.ndarray:
     """
     known = grid.valid & np.all(np.isfinite(values), axis=0)
     return np.where(grid.reachable, fill_up_theta_d(values, known), np.nan)
+
+
+def _next(values: np.ndarray, axis: int, wrap: bool) -> np.ndarray:
+    """``values`` shifted by one bin up ``axis`` (from the end): the last bin repeats, or wraps."""
+    if wrap:
+        return np.roll(values, -1, axis=axis)
+    head = np.take(values, np.arange(1, values.shape[axis]), axis=axis)
+    return np.concatenate([head, np.take(values, [-1], axis=axis)], axis=axis)
+
+
+def cell_means(values: np.ndarray) -> np.ndarray:
+    """The mean over each bin of the field a table's trilinear lookup draws.
+
+    A table's value sits at its bin's lower edge (``core.grid``), and between those positions a
+    renderer interpolates (:meth:`core.brdf.TabulatedBrdf.eval_trilinear`: θh in its square-root
+    index space, φd wrapping). Pixels that fall evenly over a bin see that field averaged over
+    the bin: the mean of the bin's eight corners, its own value and its upper neighbours' (the
+    last θh and θd bins their own; unmeasured corners left out, as the lookup leaves them out).
+    That, not the lower-edge value, is what a photo measures of a continuous BRDF.
+
+    Parameters
+    ----------
+    values : ndarray, shape (..., n_th, n_td, n_pd)
+        NaN where unmeasured.
+
+    Returns
+    -------
+    ndarray, same shape, float64
+        NaN where no corner is measured.
+    """
+    v = np.asarray(values, dtype=np.float64)
+    total = np.where(np.isfinite(v), v, 0.0)
+    count = np.isfinite(v).astype(np.float64)
+    for axis, wrap in ((-3, False), (-2, False), (-1, True)):
+        total = total + _next(total, axis, wrap)
+        count = count + _next(count, axis, wrap)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(count > 0, total / count, np.nan)

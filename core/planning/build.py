@@ -72,6 +72,7 @@ def build_photo_plans(
     predict_materials: int | None = None,
     min_samples: int = 1,
     choose_fit: bool = True,
+    compare_spread: bool = True,
     corpus_meta: dict | None = None,
     progress: select.Progress | None = None,
     log=None,
@@ -108,6 +109,9 @@ def build_photo_plans(
     choose_fit : bool, keyword-only
         Choose the reconstruction's ``peak_window_deg`` and ``footprint_weight`` among
         :data:`FIT_CHOICES` by the leave-one-out error of the largest plan (else ``fit``'s).
+    compare_spread : bool, keyword-only
+        Hold each K's greedy choice against K arm angles spread evenly over the candidates
+        (:func:`against_spread`) and keep the better.
     corpus_meta : dict, keyword-only
         Recorded as is (folder, identity).
     progress : callable(done, total, what), keyword-only
@@ -185,6 +189,10 @@ def build_photo_plans(
                 progress=progress,
             )
             how = "greedy+exchange"
+        greedy_rows = rows
+        rows, how, spread = against_spread(
+            corpus, cov, rows, how, layout, options, grazing, say, compare=compare_spread
+        )
         chosen, chosen_by = options, None
         if choose_fit:
             chosen, chosen_by = choose(corpus, cov, rows, layout, options, grazing, say)
@@ -220,6 +228,8 @@ def build_photo_plans(
                 "step_deg": step_deg,
                 "loo_materials": int(loo.size),
                 "exchange_window_deg": exchange_window_deg if exchange_passes > 0 else None,
+                "greedy_arm_angles_deg": [float(cov.angles_deg[r]) for r in greedy_rows],
+                "against_spread": spread,
             },
             "predicted": predicted,
         }
@@ -234,6 +244,45 @@ def build_photo_plans(
             f"(mean {100 * cw['mean']:.2f} %) over {predicted['materials']} materials"
         )
     return plans
+
+
+def spread_rows(angles_deg: np.ndarray, k: int) -> list[int]:
+    """``k`` candidate rows whose arm angles lie evenly from the first candidate to the last."""
+    targets = np.linspace(angles_deg.min(), angles_deg.max(), k) if k > 1 else [angles_deg.mean()]
+    rows: list[int] = []
+    for t in targets:
+        order = np.argsort(np.abs(angles_deg - t), kind="stable")
+        rows.append(int(next(r for r in order if r not in rows)))
+    return rows
+
+
+def against_spread(corpus, cov, rows, how, layout, options, grazing, say, *, compare=True):
+    """The greedy rows or K angles spread evenly (θd ≈ half the angle: evenly in θd), whichever
+    the whole method's leave-one-out error over :data:`CHOICE_MATERIALS` materials prefers.
+
+    The selection's score is the global fit's, which the local fits in θd do not share: it
+    gathers photos where the global fit gains most (pairs a degree apart, the grazing end),
+    where the local fits want every θd near a photo. Measured on the paper's four materials from
+    20 ideal photos on ``--rig sim``, spreading took the cosine-weighted median from 9.8 to
+    7.4 % (``docs/photo-plans.md``).
+    """
+    if not compare or len(rows) < 3:
+        return rows, how, None
+    t = time.monotonic()
+    mats = select.pick_materials(len(corpus), CHOICE_MATERIALS)
+    spread = spread_rows(cov.angles_deg, len(rows))
+    errs = []
+    for r in (rows, spread):
+        p = select.predict(corpus, cov, r, layout, options, materials=mats, grazing_deg=grazing)
+        errs.append(p["cosine_weighted_rms"]["mean"])
+    keep = spread if errs[1] < errs[0] else rows
+    say(
+        f"  {len(rows)} photos: {how} {100 * errs[0]:.2f} %, spread evenly {100 * errs[1]:.2f} % "
+        f"(mean leave-one-out over {mats.size} materials, {time.monotonic() - t:.1f} s): "
+        f"{'spread' if keep is spread else how} kept"
+    )
+    info = {"materials": int(mats.size), how: errs[0], "spread": errs[1]}
+    return keep, ("spread" if keep is spread else how), info
 
 
 def choose(corpus, cov, rows, layout, options, grazing, say):

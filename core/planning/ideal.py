@@ -1,13 +1,19 @@
 """The ideal of a photo plan: what its photos would measure of a known BRDF, had the rig no
 error but the noise of its samples.
 
+- The pixels that fall over a bin see the BRDF averaged over it, and between its tabulation
+  positions (the bins' lower edges) a BRDF table is the field its trilinear lookup draws: so
+  what a photo sees of a bin is that field's mean over the bin (:func:`core.tabulate.cell_means`),
+  not the value at its lower edge. On the simulated rig, which renders a table that way, the
+  measured bins of gold-paint sit +6.6 % (median) above their lower-edge values at θd 70–79°,
+  where the Fresnel rise is steep (``docs/photo-plans.md``).
 - Every bin the photos see at or above the footprint (:mod:`core.planning.footprint`) with at
-  least ``min_samples`` samples gets the truth's value times (1 + σₙ·ε), ε standard normal per
+  least ``min_samples`` samples gets that mean times (1 + σₙ·ε), ε standard normal per
   bin and channel, σₙ = ``noise``·t(n)/√n: the noise of the 25 %-trimmed mean of n samples of
   relative noise ``noise`` each (t = 1 below 4 samples, where the trim drops nothing, else
   1.1 — the midmean's asymptotic efficiency on Gaussian samples is ~0.83).
 - Below the footprint the pixels see the peak averaged: for each θd a photo's mirror point
-  lies at, every valid sub-footprint bin of that θd holds the truth's solid-angle mean over
+  lies at, every valid sub-footprint bin of that θd holds the field's solid-angle mean over
   θh below the footprint (the last bin by its part below), with the noise of one pixel per
   photo that sees it (σ/√photos), one draw for the group. The bins' own values are not used.
 - Everything else is NaN (unmeasured).
@@ -26,6 +32,7 @@ from core.brdf import TabulatedBrdf
 from core.errors import ConfigError
 from core.planning.photo_plan import PhotoPlan
 from core.reconstruction.footprint_fit import footprint_bins, footprint_solid_angle
+from core.tabulate import cell_means
 
 #: Per-sample relative noise of ``evaluate`` with a photo plan when ``--noise`` is not given.
 DEFAULT_NOISE = 0.02
@@ -82,7 +89,8 @@ def ideal(
     n = plan.total_counts().astype(np.float64)
     valid = grid.valid.ravel()
     i_th, i_td, _ = grid.unravel(np.arange(grid.size))
-    truth_flat = truth.values.reshape(3, -1)
+    truth_flat = np.where(np.isfinite(truth.values), cell_means(truth.values), np.nan)
+    truth_flat = truth_flat.reshape(3, -1)
     take = valid & (n >= max(least, 1)) & (i_th >= n_fp)
     values = np.full((3, grid.size), np.nan)
     counts = np.zeros(grid.size)

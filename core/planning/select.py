@@ -4,9 +4,10 @@ The reconstruction a plan is made for (``core.reconstruction.footprint_fit``) is
 non-negative least-squares fit of the corpus tables, so everything it does with a set S of
 photos is in Gram matrices of the tables over the rows S gives: the seen bins (weight
 cos²·n/(n + n₀), nearly cos² from one sample on) and one footprint equation per θd the photos'
-mirror points cover. A corpus material m is itself a
-table, so the fit of m from the *other* materials' tables, and its error over the whole table,
-are blocks of the same matrices: no table is ever built while choosing.
+mirror points cover. A corpus material m is itself a table, so the fit of m from the *other*
+materials' tables, and its error over the whole table, are blocks of the same matrices: no table
+is ever built while choosing. The rows are what a photo sees of each table (its cell means, with
+the fit's ``cell_mean_rows``), the error is over the tables themselves.
 
 - :func:`greedy` adds, K times, the candidate arm angle whose photo lowers the mean
   leave-one-out cosine-weighted error of the fit most (over ``loo`` corpus materials: each is
@@ -34,6 +35,7 @@ from core.planning.photo_plan import Coverage
 from core.reconstruction.footprint_fit import (
     Layout,
     Options,
+    channel_tables,
     count_weight,
     estimate,
     nnls_gram,
@@ -48,15 +50,6 @@ LOO_MATERIALS = 16
 EXCHANGE_WINDOW_DEG = 10.0
 #: A material's error counts at most this much in the score (a hopeless one does not steer).
 ERROR_CAP = 1.0
-
-
-def channel_tables(corpus, channel: int, valid: np.ndarray) -> np.ndarray:
-    """(M, n_valid) float32: channel ``channel`` of every material at the valid bins."""
-    values = corpus.values
-    out = np.empty((values.shape[0], valid.size), dtype=np.float32)
-    for m in range(values.shape[0]):
-        out[m] = np.asarray(values[m, channel]).reshape(-1)[valid]
-    return out
 
 
 def pick_materials(n_materials: int, n: int | None) -> np.ndarray:
@@ -97,14 +90,19 @@ class Scorer:
         for p in range(counts.shape[0]):
             c = counts.indices[counts.indptr[p] : counts.indptr[p + 1]]
             self.cols.append(c[~layout.sub[c]])
-        self.A = [channel_tables(corpus, c, layout.valid) for c in range(3)]
+        # The rows see what a measurement sees of each table (its cell means, with the fit's
+        # cell_mean_rows); the error is the tables' own.
+        rows = options.cell_mean_rows
+        self.A = [channel_tables(corpus, c, layout.valid, cell_mean=rows) for c in range(3)]
         self.w = layout.cw**2
         self.table = np.zeros((3, self.M, self.M))
         self.fp_row = np.zeros((3, layout.grid.n_td, self.M))
         for c, A in enumerate(self.A):
-            for s in range(0, A.shape[1], 1 << 16):
-                B = A[:, s : s + (1 << 16)].astype(np.float64) * layout.cw[s : s + (1 << 16)]
+            own = channel_tables(corpus, c, layout.valid) if rows else A
+            for s in range(0, own.shape[1], 1 << 16):
+                B = own[:, s : s + (1 << 16)].astype(np.float64) * layout.cw[s : s + (1 << 16)]
                 self.table[c] += B @ B.T
+            del own
             for d, g in enumerate(layout.groups):
                 if g.size:
                     self.fp_row[c, d] = A[:, g].astype(np.float64) @ layout.group_w[d]
@@ -295,17 +293,20 @@ def predict(
     allm = np.arange(M)
     for c in range(3):
         A = channel_tables(corpus, c, layout.valid)
+        seen = (
+            channel_tables(corpus, c, layout.valid, cell_mean=True) if options.cell_mean_rows else A
+        )
         Gd = np.zeros((n_td, M, M))
         for d in range(n_td):
             s = layout.slices[d]
             s = s[total[s] > 0]
             if s.size:
-                B = A[:, s].astype(np.float64)
+                B = seen[:, s].astype(np.float64)
                 Gd[d] = (B * (count_weight(total[s]) * layout.cw[s] ** 2)) @ B.T
         Gf = np.zeros((n_td, M, M))
         for d in fp_d:
             if layout.groups[d].size and options.footprint_weight > 0:
-                r = A[:, layout.groups[d]].astype(np.float64) @ layout.group_w[d]
+                r = seen[:, layout.groups[d]].astype(np.float64) @ layout.group_w[d]
                 Gf[d] = layout.group_weight(d, options.footprint_weight) * np.outer(r, r)
         for i, m in enumerate(mats):
             o = allm[allm != m]

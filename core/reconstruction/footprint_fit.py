@@ -50,6 +50,7 @@ from core.grid import Grid
 from core.metrics import cosine_weights
 from core.plans import Plan
 from core.reconstruction.reconstruct import method, sample_counts
+from core.tabulate import cell_means
 
 NAME = "footprint-fit"
 #: Relative ridge of the global fit (towards the scaled corpus mean), times trace(G)/M.
@@ -87,6 +88,10 @@ class Options:
         equations too); 0 or less (the default): the global fit there.
     global_ridge, local_ridge : float
         Relative ridges (> 0).
+    cell_mean_rows : bool
+        Fit the measured bins to each table's mean over the bin (:func:`core.tabulate.cell_means`,
+        what pixels falling over the bin see of a continuous BRDF), not to its lower-edge value;
+        the estimate is made of the lower-edge values either way.
     """
 
     footprint_theta_h: float = 0.0
@@ -95,6 +100,7 @@ class Options:
     peak_window_deg: float = 0.0
     global_ridge: float = GLOBAL_RIDGE
     local_ridge: float = LOCAL_RIDGE
+    cell_mean_rows: bool = True
 
     def __post_init__(self) -> None:
         for name in ("footprint_theta_h", "footprint_weight"):
@@ -117,6 +123,7 @@ class Options:
             "peak_window_deg": self.peak_window_deg,
             "global_ridge": self.global_ridge,
             "local_ridge": self.local_ridge,
+            "cell_mean_rows": self.cell_mean_rows,
         }
 
     @classmethod
@@ -131,6 +138,8 @@ class Options:
             for key in ("global_ridge", "local_ridge"):
                 if isinstance(fit.get(key), int | float) and fit[key] > 0:
                     kw[key] = float(fit[key])
+            if isinstance(fit.get("cell_mean_rows"), bool):
+                kw["cell_mean_rows"] = fit["cell_mean_rows"]
         kw.update({k: v for k, v in overrides.items() if v is not None})
         return cls(**kw)
 
@@ -340,12 +349,26 @@ def prior_scale(mean_rows: np.ndarray, y: np.ndarray, w: np.ndarray) -> float:
 # -- from a measured table ------------------------------------------------------------------------
 
 
-def _channel_tables(corpus: Any, channel: int, valid: np.ndarray) -> np.ndarray:
-    """Channel ``channel`` of every corpus table at the valid bins, (M, n) float32."""
+def channel_tables(
+    corpus: Any, channel: int, valid: np.ndarray, *, cell_mean: bool = False
+) -> np.ndarray:
+    """Channel ``channel`` of every corpus table at the valid bins, (M, n) float32.
+
+    With ``cell_mean``, each table's :func:`core.tabulate.cell_means` instead: what the pixels
+    falling over a bin see of it (the rows of the fit).
+    """
     values = corpus.values
     out = np.empty((values.shape[0], valid.size), dtype=np.float32)
+    inside = None
     for m in range(values.shape[0]):  # one material at a time: memory = the output
-        out[m] = np.asarray(values[m, channel]).reshape(-1)[valid]
+        t = np.asarray(values[m, channel])
+        if cell_mean:
+            if inside is None:
+                inside = np.zeros(t.size, dtype=bool)
+                inside[valid] = True
+                inside = inside.reshape(t.shape)
+            t = cell_means(np.where(inside, t, np.nan))
+        out[m] = t.reshape(-1)[valid]
     return out
 
 
@@ -355,19 +378,24 @@ def fit_channel(
     n: np.ndarray,
     layout: Layout,
     options: Options,
+    *,
+    seen: np.ndarray | None = None,
 ) -> tuple[np.ndarray, dict]:
     """One channel's estimate at every valid bin from its measured values.
 
     Parameters
     ----------
     tables : ndarray (M, n_valid)
-        The corpus tables (this channel) at the valid bins.
+        The corpus tables (this channel) at the valid bins: what the estimate is made of.
     y : ndarray (n_valid,)
         Measured values, NaN where not measured.
     n : ndarray (n_valid,)
         Samples per bin (0 where not measured).
     layout : Layout
     options : Options
+    seen : ndarray (M, n_valid), keyword-only
+        What a measurement sees of each table, the fit's rows (:func:`channel_tables` with
+        ``cell_mean``); default ``tables``.
 
     Returns
     -------
@@ -375,6 +403,7 @@ def fit_channel(
     info : dict
         ``rows`` (bins fitted), ``footprints`` (θd with a footprint equation).
     """
+    rows_of = tables if seen is None else seen
     M = tables.shape[0]
     cw = layout.cw
     have = np.isfinite(y) & (n > 0)
@@ -384,7 +413,7 @@ def fit_channel(
     hd = np.zeros((n_td, M))
     Gf = np.zeros((n_td, M, M))
     hf = np.zeros((n_td, M))
-    mean_table = tables.mean(axis=0, dtype=np.float64)
+    mean_table = rows_of.mean(axis=0, dtype=np.float64)
     # For the prior's scale: rows and footprint means of the corpus mean.
     pm, py, pw = [], [], []
     rows = footprints = 0
@@ -393,7 +422,7 @@ def fit_channel(
         s = s[have[s]]
         if s.size:
             w = count_weight(n[s]) * cw[s] ** 2
-            A = tables[:, s].astype(np.float64)
+            A = rows_of[:, s].astype(np.float64)
             Gd[d] = (A * w) @ A.T
             hd[d] = A @ (w * yv[s])
             rows += s.size
@@ -405,7 +434,7 @@ def fit_channel(
             seen = g[have[g]]
             if seen.size:
                 mu = float(np.sum(n[seen] * yv[seen]) / np.sum(n[seen]))
-                r = tables[:, g].astype(np.float64) @ layout.group_w[d]
+                r = rows_of[:, g].astype(np.float64) @ layout.group_w[d]
                 wg = layout.group_weight(d, options.footprint_weight)
                 Gf[d] = wg * np.outer(r, r)
                 hf[d] = wg * r * mu
@@ -474,9 +503,14 @@ def fit(
     out = np.full((3, grid.size), np.nan)
     info = []
     for c in range(3):
-        tables = _channel_tables(corpus, c, layout.valid)
+        tables = channel_tables(corpus, c, layout.valid)
+        seen = (
+            channel_tables(corpus, c, layout.valid, cell_mean=True)
+            if options.cell_mean_rows
+            else None
+        )
         y = values[c, layout.valid]
-        est, i = fit_channel(tables, y, n_all[c, layout.valid], layout, options)
+        est, i = fit_channel(tables, y, n_all[c, layout.valid], layout, options, seen=seen)
         out[c, layout.valid] = est
         info.append(i)
     meta = {

@@ -8,9 +8,9 @@ import pytest
 from core import merl
 from core.brdf import TabulatedBrdf
 from core.coords import from_half_diff
-from core.grid import MERL_GRID
+from core.grid import MERL_GRID, Grid
 from core.materials.models.registry import make
-from core.tabulate import tabulate
+from core.tabulate import cell_means, tabulate
 
 from .lookup_sets import assert_reads_the_readers_bins
 
@@ -98,3 +98,25 @@ def test_synthesised_lambertian_reads_albedo_over_pi_at_every_valid_pair(tmp_pat
     finite = table.values[np.isfinite(table.values)]
     assert (finite == albedo / np.pi).all()
     assert np.array_equal(table.measured(), MERL_GRID.reachable)
+
+
+def test_cell_means_are_the_trilinear_field_averaged_over_each_bin():
+    grid = Grid(8, 8, 16)
+    rng = np.random.default_rng(21)
+    values = rng.uniform(0.5, 2.0, (3, *grid.shape))
+    values[:, 4, 4, 4] = np.nan  # an unmeasured corner is left out, as the lookup leaves it out
+    table = TabulatedBrdf(values)
+    means = cell_means(values)
+    n = 40_000
+    for i, j, k in ((2, 3, 5), (5, 1, 15)):  # (5, 1, 15): φd wraps to bin 0
+        u, v, w = (x + rng.random(n) for x in (i, j, k))
+        th = (u / grid.n_th) ** 2 * np.pi / 2  # θh in its square-root index space
+        mc = table.eval_angles_trilinear(th, v / grid.n_td * np.pi / 2, w / grid.n_pd * np.pi)
+        np.testing.assert_allclose(means[:, i, j, k], mc.mean(axis=0), rtol=5e-3)
+    # A bin with an unmeasured corner: the mean of the other seven.
+    corners = values[:, 3:5, 3:5, 3:5].reshape(3, -1)
+    np.testing.assert_allclose(means[:, 3, 3, 3], np.nanmean(corners, axis=1))
+    last = cell_means(np.ones((1, 2, 2, 4)) * np.arange(2)[None, :, None, None])
+    np.testing.assert_allclose(last[0, 1], 1.0)  # the last θh bin: its own value above it
+    np.testing.assert_allclose(last[0, 0], 0.5)
+    assert np.all(np.isnan(cell_means(np.full((1, 2, 2, 2), np.nan))))

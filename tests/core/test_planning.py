@@ -15,13 +15,13 @@ from core.materials import corpus as corpus_mod
 from core.materials.models.registry import parse_spec
 from core.metrics import cosine_weighted_rms
 from core.planning import select
-from core.planning.build import build_photo_plans, candidates
+from core.planning.build import build_photo_plans, candidates, spread_rows
 from core.planning.footprint import footprint_theta_h, sphere_diameter_px
 from core.planning.ideal import ideal, trimmed_noise
 from core.planning.photo_plan import PhotoPlan, check_photo_counts, coverage, on_rig
 from core.reconstruction import footprint_fit
 from core.reconstruction.reconstruct import reconstruct
-from core.tabulate import tabulate
+from core.tabulate import cell_means, tabulate
 from devices.config import load_rig
 
 from ..conftest import REPO
@@ -105,7 +105,11 @@ def test_a_photo_plan_round_trips_through_its_file(photo_plans, tmp_path):
         "log_rmse",
     }
     assert back.meta["footprint_bins"] == 2 and back.meta["min_samples"] == 1
-    assert back.meta["selection"]["how"] == "greedy+exchange"
+    # Greedy and exchange, or the angles spread evenly if the whole method prefers them.
+    sel = back.meta["selection"]
+    vs = sel["against_spread"]
+    assert sel["how"] == ("spread" if vs["spread"] < vs["greedy+exchange"] else "greedy+exchange")
+    assert len(sel["greedy_arm_angles_deg"]) == 3
     # A bin plan is not a photo plan; a photo plan missing its photos is a FormatError.
     with pytest.raises(FormatError):
         PhotoPlan.from_plan(plans.dense(GRID))
@@ -141,6 +145,7 @@ def test_ideal_puts_footprint_means_below_the_footprint(photo_plans, corpora):
     p = photo_plans[3]
     measured, counts = ideal(truth, p, noise=0.0)
     v = measured.values
+    seen_field = cell_means(truth.values)
     n_fp = p.meta["footprint_bins"]
     for d in p.footprint_theta_d[p.footprint_theta_d >= 0]:
         block = v[:, :n_fp, d]
@@ -148,13 +153,15 @@ def test_ideal_puts_footprint_means_below_the_footprint(photo_plans, corpora):
         # One value per channel over the group: the solid-angle mean, not the bin values.
         assert np.allclose(block[:, ok], block[:, ok][:, :1])
         w = footprint_fit.footprint_solid_angle(GRID, p.footprint_theta_h())[:n_fp]
-        t = truth.values[:, :n_fp, d]
+        t = seen_field[:, :n_fp, d]
         ww = np.where(ok, w[:, None], 0.0)
         assert np.allclose(block[:, ok][:, 0], (t * ww).sum(axis=(1, 2)) / ww.sum())
     seen = counts.reshape(GRID.shape) > 0
     above = seen.copy()
     above[:n_fp] = False
-    assert np.allclose(v[:, above], truth.values[:, above])
+    # Above it, what the pixels falling over each bin see: the bin's mean, not its lower edge.
+    assert np.allclose(v[:, above], seen_field[:, above])
+    assert not np.allclose(v[:, above], truth.values[:, above], rtol=1e-3)
     assert np.all(np.isnan(v[:, ~seen]))
     # Noise shrinks with the samples, ×1.1 from 4 on (the trim).
     assert trimmed_noise(0.02, np.array([1, 4, 100])) == pytest.approx([0.02, 0.011, 0.0022])
@@ -286,3 +293,30 @@ def test_the_score_is_the_leave_one_out_fit(corpora, sim):
     # A repeated photo adds nothing to the score's rows.
     seen, _, fps = scorer.union([0])
     assert np.allclose(scorer.added(seen, fps, 0), 0.0)
+
+
+def test_the_fit_models_what_the_pixels_see_of_each_bin(corpora, photo_plans):
+    """A corpus material seen as its bins' means is recovered at its bins' lower edges."""
+    corpus, _ = corpora
+    member = corpus.brdf(corpus.names[2])
+    p = photo_plans[3]
+    seen = p.total_counts().reshape(GRID.shape) > 0
+    seen[: p.meta["footprint_bins"]] = False
+    means = cell_means(member.values)
+    measured = TabulatedBrdf(np.where(seen, means, np.nan), name="m")
+    counts = np.where(seen, 50, 0)
+    plan = p.to_plan()
+    errors = {}
+    for rows in (True, False):
+        opts = footprint_fit.Options(footprint_weight=0.0, cell_mean_rows=rows)
+        est = footprint_fit.fit(measured, corpus, counts=counts, plan=plan, options=opts)
+        errors[rows] = cosine_weighted_rms(est, member)
+    assert errors[True] < 1e-3  # in the corpus's span, modelled as measured: exact
+    assert errors[False] > 10 * errors[True]  # fitted as if the means were lower-edge values
+
+
+def test_spread_rows_lie_evenly_over_the_candidates():
+    angles = np.arange(5.0, 156.0, 1.0)
+    rows = spread_rows(angles, 4)
+    assert angles[rows].tolist() == [5.0, 55.0, 105.0, 155.0]
+    assert len(set(spread_rows(angles[:3], 3))) == 3  # as many as candidates: each once
