@@ -7,7 +7,7 @@ BIN    := $(VENV)/bin
 OUT    ?= out
 SHARED := ../shared/data/merl_nbrdf.zip
 
-.PHONY: setup run run-cli gui-demo screenshots test lint format bench bundle bundle-check clean
+.PHONY: setup run run-cli measure gui-demo screenshots test lint format bench bundle bundle-check clean
 
 $(BIN)/brdflab: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -25,7 +25,8 @@ run: setup
 	  $(BIN)/brdflab gui --rig sim; \
 	else \
 	  echo "== No display (DISPLAY and WAYLAND_DISPLAY unset): the GUI's self-demonstration, offscreen"; \
-	  $(MAKE) --no-print-directory gui-demo && $(MAKE) --no-print-directory run-cli; \
+	  $(MAKE) --no-print-directory gui-demo && $(MAKE) --no-print-directory run-cli && \
+	  $(MAKE) --no-print-directory measure; \
 	fi
 
 # The GUI clicking through a simulated session offscreen: screenshots and the session in $(OUT)/.
@@ -85,6 +86,43 @@ run-cli: setup
 	$(BIN)/brdflab compare $(OUT)/scanned.binary $(OUT)/scanned-truth.binary
 	$(BIN)/brdflab render $(OUT)/scanned.binary --view sphere --out $(OUT)/scanned-sphere.png
 	@echo "Results in $(OUT)/ (the GUI: make run on a machine with a screen, or $(BIN)/brdflab gui --rig sim)"
+
+# The main job at MERL resolution, as a lab runs it: a corpus of 96 MERL materials (the paper's
+# four test materials held out), a 20-photo plan chosen for the lab camera of --rig sim
+# (2448x2048), one rig calibration, a scan of gold-paint (the simulated camera renders it; raws
+# through rawpy, HDR, every bin of every photo), its reconstruction with the plan's method, and
+# beside it the plan's ideal (the truth sampled as those photos see it). About 8 minutes on two
+# cores; the corpus and the plan are kept in $(OUT)/ for the next run.
+MEASURE_PHOTOS ?= 20
+MEASURE_MATERIAL ?= gold-paint
+measure: setup
+	@if [ ! -f $(SHARED) ]; then echo "measure needs $(SHARED) (the MERL materials)"; exit 1; fi
+	@mkdir -p $(OUT)
+	@echo "== A corpus of the MERL materials at MERL resolution (90x90x180), the paper's four held out"
+	@if [ -f $(OUT)/corpus-merl/corpus.json ]; then echo "(kept from the last run: $(OUT)/corpus-merl)"; \
+	  else $(BIN)/brdflab corpus build --source nbrdf:$(SHARED) --paper-holdout --out $(OUT)/corpus-merl; fi
+	@echo "== A $(MEASURE_PHOTOS)-photo plan for the lab camera of --rig sim (arm angles chosen by leave-one-material-out)"
+	@if [ -f $(OUT)/plans-merl/photos-$(MEASURE_PHOTOS).npz ]; then echo "(kept from the last run: $(OUT)/plans-merl)"; \
+	  else $(BIN)/brdflab analyze --corpus $(OUT)/corpus-merl --out $(OUT)/plans-merl --rig sim \
+	    --photos $(MEASURE_PHOTOS) --loo-materials 8 --exchange-passes 0 --predict-materials 16; fi
+	$(BIN)/brdflab plan show photos-$(MEASURE_PHOTOS) --plans $(OUT)/plans-merl
+	$(BIN)/brdflab import-nbrdf $(SHARED) --name $(MEASURE_MATERIAL) --out $(OUT)/$(MEASURE_MATERIAL).binary
+	@echo "== One rig calibration (sphere, arm, radiometry), reused by the scan as a lab would"
+	$(BIN)/brdflab calibrate --rig sim --instant --out $(OUT)/calibration-sim.json --work $(OUT)/calibration-sim
+	@echo "== The scan: $(MEASURE_MATERIAL) on the simulated lab rig at the plan's arm angles"
+	rm -rf $(OUT)/session-merl
+	$(BIN)/brdflab scan --rig sim --instant --plan $(OUT)/plans-merl/photos-$(MEASURE_PHOTOS).npz \
+	  --material $(OUT)/$(MEASURE_MATERIAL).binary --calibration $(OUT)/calibration-sim.json --session $(OUT)/session-merl
+	$(BIN)/brdflab reconstruct $(OUT)/session-merl --corpus $(OUT)/corpus-merl --out $(OUT)/$(MEASURE_MATERIAL)-measured.binary
+	@echo "== The plan's ideal: the truth sampled as its photos see it, reconstructed the same way"
+	$(BIN)/brdflab evaluate --truth $(OUT)/$(MEASURE_MATERIAL).binary --plan $(OUT)/plans-merl/photos-$(MEASURE_PHOTOS).npz \
+	  --rig sim --corpus $(OUT)/corpus-merl --out $(OUT)/$(MEASURE_MATERIAL)-ideal.binary
+	@echo "== Measured against the truth (cos-weighted RMS: what a renderer sees), then the ideal"
+	$(BIN)/brdflab compare $(OUT)/$(MEASURE_MATERIAL)-measured.binary $(OUT)/$(MEASURE_MATERIAL).binary
+	$(BIN)/brdflab compare $(OUT)/$(MEASURE_MATERIAL)-ideal.binary $(OUT)/$(MEASURE_MATERIAL).binary
+	$(BIN)/brdflab render $(OUT)/$(MEASURE_MATERIAL)-measured.binary --view sphere --out $(OUT)/$(MEASURE_MATERIAL)-measured-sphere.png
+	$(BIN)/brdflab render $(OUT)/$(MEASURE_MATERIAL).binary --view sphere --out $(OUT)/$(MEASURE_MATERIAL)-truth-sphere.png
+	@echo "Measured at MERL resolution: $(OUT)/$(MEASURE_MATERIAL)-measured.binary (lit spheres: $(OUT)/$(MEASURE_MATERIAL)-*-sphere.png)"
 
 lint: setup
 	$(BIN)/ruff check .

@@ -3,8 +3,16 @@
 from __future__ import annotations
 
 import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 from app.cli.main import main
+
+from ..conftest import REPO
 
 
 def run_json(capsys, args):
@@ -28,3 +36,23 @@ def scan_args(plan, session, *more):
         "--instant",
         *more,
     ]
+
+
+def kill_after_photos(args, session: Path, photos: int = 1) -> None:
+    """Run ``brdflab *args`` in a process and kill -9 it once ``photos`` journal lines exist."""
+    cmd = [sys.executable, "-m", "app.cli.main", *args]
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    proc = subprocess.Popen(
+        cmd, cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
+    journal = session / "journal.jsonl"
+    try:
+        deadline = time.monotonic() + 60
+        while not (journal.is_file() and journal.read_bytes().count(b"\n") >= photos):
+            assert proc.poll() is None, "the scan ended before it could be killed"
+            assert time.monotonic() < deadline, f"no {photos} journal line(s) within 60 s"
+            time.sleep(0.01)
+        os.kill(proc.pid, signal.SIGKILL)
+    finally:
+        proc.wait(timeout=30)
+    assert proc.returncode == -signal.SIGKILL

@@ -7,8 +7,10 @@ import pytest
 
 from app.cli.main import main
 from core import merl, plans
+from core.acquisition.session import Session
+from core.metrics import relative_rms
 
-from .cli_run import run_json, scan_args
+from .cli_run import kill_after_photos, run_json, scan_args
 from .test_cli_bad_input import one_line_error
 
 GRID = "16x16x32"
@@ -126,3 +128,26 @@ def test_a_scan_of_a_photo_plan_reconstructs_with_the_plans_method(
     assert res["method"] == "footprint-fit"
     est = merl.load(out)
     assert np.all(np.isfinite(est.values[:, est.grid.valid]))
+
+
+def test_kill_9_mid_scan_of_a_photo_plan_then_resume_gives_the_same_result(
+    plan_dir, corpus_dir, truth, tmp_path, capsys
+):
+    plan = plan_dir / "photos-3.npz"
+    material = ["--material", str(truth)]
+    whole, killed = tmp_path / "whole", tmp_path / "killed"
+    code, _, err = run_json(capsys, [*scan_args(plan, whole), *material])
+    assert code == 0, err
+    kill_after_photos([*scan_args(plan, killed), *material], killed, photos=1)
+    assert 1 <= len(Session.open(killed).journal()) < 3  # as the kill left it
+    code, _, err = run_json(capsys, [*scan_args(plan, killed), *material, "--resume"])
+    assert code == 0, err
+    tables = []
+    for session in (whole, killed):
+        out = tmp_path / f"{session.name}.binary"
+        args = ["reconstruct", str(session), "--corpus", str(corpus_dir), "--out", str(out)]
+        code, _, err = run_json(capsys, args)
+        assert code == 0, err
+        tables.append(merl.load(out))
+    assert relative_rms(tables[1], tables[0]) < 0.05
+    assert relative_rms(tables[1], merl.load(truth)) < 2 * relative_rms(tables[0], merl.load(truth))

@@ -43,7 +43,7 @@ from ..live_rig import (
     turntable_keys,
 )
 from . import sim_plan
-from .cli_run import run_json, scan_args
+from .cli_run import kill_after_photos, run_json, scan_args
 
 GRID = sim_plan.GRID
 MATERIAL = "ggx(roughness=0.2,fresnel=gold)"  # the sim rig's default sample
@@ -167,22 +167,7 @@ def test_ctrl_c_pauses_and_resume_gives_the_same_bins(
 
 def test_kill_9_then_resume_finishes_a_consistent_session(scanned, tiny_plan, tmp_path):
     folder = tmp_path / "killed"
-    cmd = [sys.executable, "-m", "app.cli.main", *scan_args(tiny_plan, folder)]
-    env = {**os.environ, "PYTHONPATH": str(REPO)}
-    proc = subprocess.Popen(
-        cmd, cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
-    )
-    journal = folder / "journal.jsonl"
-    try:
-        deadline = time.monotonic() + 60
-        while not (journal.is_file() and journal.read_bytes().count(b"\n") >= 1):
-            assert proc.poll() is None, "the scan ended before it could be killed"
-            assert time.monotonic() < deadline, "no journal line within 60 s"
-            time.sleep(0.01)
-        os.kill(proc.pid, signal.SIGKILL)
-    finally:
-        proc.wait(timeout=30)
-    assert proc.returncode == -signal.SIGKILL
+    kill_after_photos(scan_args(tiny_plan, folder), folder)
     s = Session.open(folder)
     assert s.state == "scanning" and 1 <= len(s.journal()) < 5  # as the kill left it
     assert main(scan_args(tiny_plan, folder, "--resume")) == 0
