@@ -7,13 +7,8 @@ bins, sessions on disk.
 
 from __future__ import annotations
 
-import os
 import shlex
-import signal
-import subprocess
-import sys
 import threading
-import time
 from types import SimpleNamespace
 
 import numpy as np
@@ -32,7 +27,6 @@ from devices.config import load_rig
 from devices.sim.stage import StageSimulator
 from devices.sim.turntable import TurntableSimulator
 
-from ..conftest import REPO
 from ..live_rig import (
     FastClock,
     FaultyTurntable,
