@@ -164,7 +164,8 @@ def build_photo_plans(
     )
     t = time.monotonic()
     loo = select.pick_materials(len(corpus), loo_materials)
-    scorer = select.Scorer(corpus, cov, layout, loo, options)
+    tables = select.Tables(corpus, layout, cell_mean_rows=options.cell_mean_rows)
+    scorer = select.Scorer(corpus, cov, layout, loo, options, tables=tables)
     say(f"tables of {len(corpus)} materials ({time.monotonic() - t:.1f} s)")
     t = time.monotonic()
     order, greedy_scores = select.greedy(scorer, ks[-1], progress=progress)
@@ -191,11 +192,11 @@ def build_photo_plans(
             how = "greedy+exchange"
         greedy_rows = rows
         rows, how, spread = against_spread(
-            corpus, cov, rows, how, layout, options, grazing, say, compare=compare_spread
+            corpus, cov, rows, how, layout, options, grazing, say, tables, compare=compare_spread
         )
         chosen, chosen_by = options, None
         if choose_fit:
-            chosen, chosen_by = choose(corpus, cov, rows, layout, options, grazing, say)
+            chosen, chosen_by = choose(corpus, cov, rows, layout, options, grazing, say, tables)
         predicted = select.predict(
             corpus,
             cov,
@@ -204,6 +205,7 @@ def build_photo_plans(
             chosen,
             materials=select.pick_materials(len(corpus), predict_materials),
             grazing_deg=grazing,
+            tables=tables,
             progress=progress,
         )
         meta = {
@@ -256,7 +258,7 @@ def spread_rows(angles_deg: np.ndarray, k: int) -> list[int]:
     return rows
 
 
-def against_spread(corpus, cov, rows, how, layout, options, grazing, say, *, compare=True):
+def against_spread(corpus, cov, rows, how, layout, options, grazing, say, tables, *, compare=True):
     """The greedy rows or K angles spread evenly (θd ≈ half the angle: evenly in θd), whichever
     the whole method's leave-one-out error over :data:`CHOICE_MATERIALS` materials prefers.
 
@@ -273,7 +275,9 @@ def against_spread(corpus, cov, rows, how, layout, options, grazing, say, *, com
     spread = spread_rows(cov.angles_deg, len(rows))
     errs = []
     for r in (rows, spread):
-        p = select.predict(corpus, cov, r, layout, options, materials=mats, grazing_deg=grazing)
+        p = select.predict(
+            corpus, cov, r, layout, options, materials=mats, grazing_deg=grazing, tables=tables
+        )
         errs.append(p["cosine_weighted_rms"]["mean"])
     keep = spread if errs[1] < errs[0] else rows
     say(
@@ -285,14 +289,16 @@ def against_spread(corpus, cov, rows, how, layout, options, grazing, say, *, com
     return keep, ("spread" if keep is spread else how), info
 
 
-def choose(corpus, cov, rows, layout, options, grazing, say):
+def choose(corpus, cov, rows, layout, options, grazing, say, tables):
     """The settings of :data:`FIT_CHOICES` with the least mean leave-one-out error for ``rows``."""
     t = time.monotonic()
     mats = select.pick_materials(len(corpus), CHOICE_MATERIALS)
     trials = []
     for peak, weight in FIT_CHOICES:
         o = dataclasses.replace(options, peak_window_deg=peak, footprint_weight=weight)
-        p = select.predict(corpus, cov, rows, layout, o, materials=mats, grazing_deg=grazing)
+        p = select.predict(
+            corpus, cov, rows, layout, o, materials=mats, grazing_deg=grazing, tables=tables
+        )
         trials.append((p["cosine_weighted_rms"]["mean"], peak, weight))
     best = min(trials)
     say(

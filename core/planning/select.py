@@ -59,6 +59,33 @@ def pick_materials(n_materials: int, n: int | None) -> np.ndarray:
     return np.unique(np.linspace(0, n_materials - 1, n).round().astype(np.intp))
 
 
+class Tables:
+    """The corpus tables at the valid bins, per channel, made once for every score and prediction.
+
+    Attributes
+    ----------
+    own : list of ndarray (M, n_valid) float32
+        The tables themselves (what an estimate is made of, and scored against).
+    seen : list of ndarray (M, n_valid) float32
+        What a photo sees of them, the fit's rows: their cell means with ``cell_mean_rows``,
+        else ``own``.
+    cell_mean_rows : bool
+    """
+
+    def __init__(self, corpus, layout: Layout, *, cell_mean_rows: bool) -> None:
+        self.cell_mean_rows = cell_mean_rows
+        self.own = [channel_tables(corpus, c, layout.valid) for c in range(3)]
+        self.seen = (
+            [channel_tables(corpus, c, layout.valid, cell_mean=True) for c in range(3)]
+            if cell_mean_rows
+            else self.own
+        )
+
+    def check(self, options: Options) -> None:
+        if options.cell_mean_rows != self.cell_mean_rows:
+            raise ValueError("these tables were made for the other cell_mean_rows")
+
+
 class Scorer:
     """The leave-one-out score of sets of candidate photos: the global fit's error.
 
@@ -77,9 +104,20 @@ class Scorer:
     loo : ndarray of int
         The materials each score leaves out in turn.
     options : Options
+    tables : Tables, keyword-only
+        Made here when not given.
     """
 
-    def __init__(self, corpus, cov: Coverage, layout: Layout, loo, options: Options) -> None:
+    def __init__(
+        self,
+        corpus,
+        cov: Coverage,
+        layout: Layout,
+        loo,
+        options: Options,
+        *,
+        tables: Tables | None = None,
+    ) -> None:
         self.layout = layout
         self.options = options
         self.loo = np.asarray(loo, dtype=np.intp)
@@ -92,17 +130,17 @@ class Scorer:
             self.cols.append(c[~layout.sub[c]])
         # The rows see what a measurement sees of each table (its cell means, with the fit's
         # cell_mean_rows); the error is the tables' own.
-        rows = options.cell_mean_rows
-        self.A = [channel_tables(corpus, c, layout.valid, cell_mean=rows) for c in range(3)]
+        tables = tables or Tables(corpus, layout, cell_mean_rows=options.cell_mean_rows)
+        tables.check(options)
+        self.A = tables.seen
         self.w = layout.cw**2
         self.table = np.zeros((3, self.M, self.M))
         self.fp_row = np.zeros((3, layout.grid.n_td, self.M))
         for c, A in enumerate(self.A):
-            own = channel_tables(corpus, c, layout.valid) if rows else A
+            own = tables.own[c]
             for s in range(0, own.shape[1], 1 << 16):
                 B = own[:, s : s + (1 << 16)].astype(np.float64) * layout.cw[s : s + (1 << 16)]
                 self.table[c] += B @ B.T
-            del own
             for d, g in enumerate(layout.groups):
                 if g.size:
                     self.fp_row[c, d] = A[:, g].astype(np.float64) @ layout.group_w[d]
@@ -267,6 +305,7 @@ def predict(
     *,
     materials: np.ndarray | None = None,
     grazing_deg: float,
+    tables: Tables | None = None,
     progress: Progress | None = None,
 ) -> dict:
     """Each material fitted by the whole method from the others, from the rows ``rows`` give.
@@ -292,10 +331,16 @@ def predict(
     n_valid = layout.valid.size
     allm = np.arange(M)
     for c in range(3):
-        A = channel_tables(corpus, c, layout.valid)
-        seen = (
-            channel_tables(corpus, c, layout.valid, cell_mean=True) if options.cell_mean_rows else A
-        )
+        if tables is None:
+            A = channel_tables(corpus, c, layout.valid)
+            seen = (
+                channel_tables(corpus, c, layout.valid, cell_mean=True)
+                if options.cell_mean_rows
+                else A
+            )
+        else:
+            tables.check(options)
+            A, seen = tables.own[c], tables.seen[c]
         Gd = np.zeros((n_td, M, M))
         for d in range(n_td):
             s = layout.slices[d]

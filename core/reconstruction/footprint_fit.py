@@ -316,6 +316,8 @@ def solve(
             out.append(None)
             continue
         a = np.empty((n_td, a_global.size))
+        q = a_global.size
+        flat = np.ascontiguousarray(grams).reshape(n_td, q * q)  # one copy, not one a slice
         for t in range(n_td):
             # The peak's local fit only within two windows of a footprint equation: farther,
             # nothing local speaks for the peak's shape, and the global fit does better.
@@ -326,7 +328,7 @@ def solve(
                 a[t] = a_global
                 continue
             k = _window(td_deg, t, sigma, data)
-            a[t] = nnls_gram(np.tensordot(k, grams, 1), k @ rhs, options.local_ridge, a_global)
+            a[t] = nnls_gram((k @ flat).reshape(q, q), k @ rhs, options.local_ridge, a_global)
         out.append(a)
     return a_global, out[0], out[1]
 
