@@ -35,10 +35,12 @@ from core.reconstruction.footprint_fit import footprint_bins as n_footprint_bins
 #: Spacing of the candidate arm angles, degrees.
 STEP_DEG = 1.0
 #: The reconstruction settings a plan chooses among (``peak_window_deg``,
-#: ``footprint_weight``), by the leave-one-out error of the whole method: below the footprint
-#: the global fit suits a camera that resolves little of the peak (the simulated rig), a local
-#: fit one that resolves most of it (a lab camera; ``docs/photo-plans.md``).
-FIT_CHOICES = ((0.0, 1.0), (2.0, 1.0), (0.0, 0.3), (2.0, 0.3))
+#: ``footprint_weight``), by the leave-one-out error of the whole method. Below the footprint
+#: the global fit, or local fits in θd of growing width: the wider window also carries the
+#: peak's rise beyond the last photo's θd into the grazing strip, where metals hold most of
+#: their cosine-weighted energy at θh ≈ 0 (``docs/photo-plans.md``). A footprint weight of 0.3
+#: beat 1 at every K measured, so the choice is over the window alone.
+FIT_CHOICES = ((0.0, 0.3), (2.0, 0.3), (4.0, 0.3), (8.0, 0.3))
 #: Materials the choice among :data:`FIT_CHOICES` is scored on.
 CHOICE_MATERIALS = 12
 

@@ -64,7 +64,7 @@ class Tables:
 
     Attributes
     ----------
-    own : list of ndarray (M, n_valid) float32
+    own : list of ndarray (M, n_valid) float32, column-major
         The tables themselves (what an estimate is made of, and scored against).
     seen : list of ndarray (M, n_valid) float32
         What a photo sees of them, the fit's rows: their cell means with ``cell_mean_rows``,
@@ -74,7 +74,8 @@ class Tables:
 
     def __init__(self, corpus, layout: Layout, *, cell_mean_rows: bool) -> None:
         self.cell_mean_rows = cell_mean_rows
-        self.own = [channel_tables(corpus, c, layout.valid) for c in range(3)]
+        # Column-major: an estimate takes each θd slice's columns, 96 contiguous floats each.
+        self.own = [np.asfortranarray(channel_tables(corpus, c, layout.valid)) for c in range(3)]
         self.seen = (
             [channel_tables(corpus, c, layout.valid, cell_mean=True) for c in range(3)]
             if cell_mean_rows
@@ -332,7 +333,7 @@ def predict(
     allm = np.arange(M)
     for c in range(3):
         if tables is None:
-            A = channel_tables(corpus, c, layout.valid)
+            A = np.asfortranarray(channel_tables(corpus, c, layout.valid))
             seen = (
                 channel_tables(corpus, c, layout.valid, cell_mean=True)
                 if options.cell_mean_rows
