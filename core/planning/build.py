@@ -196,6 +196,8 @@ def build_photo_plans(
         rows, how, spread = against_spread(
             corpus, cov, rows, how, layout, options, grazing, say, tables, compare=compare_spread
         )
+        if how == "spread":  # the selection's score of what was kept
+            score = scorer.score(rows)
         chosen, chosen_by = options, None
         if choose_fit:
             chosen, chosen_by = choose(corpus, cov, rows, layout, options, grazing, say, tables)
