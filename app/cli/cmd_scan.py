@@ -20,11 +20,13 @@ from core.acquisition.scan import Binned, Moved
 from core.errors import ConfigError
 from core.grid import parse_grid
 from core.progress import Progress
+from core.reconstruction.reconstruct import CORPUS_METHODS
 from devices.config import is_simulated
 from devices.errors import DeviceError
 
 from ..rig_link import stop_note
 from ..scan_runner import AUTO_EXPOSURES, LADDER, open_scan
+from .cmd_reconstruct import default_method
 
 
 def register(sub):
@@ -199,9 +201,11 @@ def run(args, out) -> dict:
         f"({summary.get('plan_bins_measured', 0):,} of the plan's {summary.get('plan_bins', 0):,}) "
         f"in {summary['seconds']:.1f} s"
     )
+    method = default_method(s.plan)  # what reconstruct does without --method
+    corpus = " --corpus DIR" if method in CORPUS_METHODS else ""
     out.say(
-        f"  reconstruct: brdflab reconstruct {shlex.quote(str(s.folder))} --method pullpush "
-        "--out F.binary"
+        f"  reconstruct: brdflab reconstruct {shlex.quote(str(s.folder))}{corpus} --out F.binary"
+        f"  ({method}, the plan's method)"
     )
     return summary
 

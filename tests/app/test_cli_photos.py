@@ -119,8 +119,12 @@ def test_a_scan_of_a_photo_plan_reconstructs_with_the_plans_method(
     plan_dir, corpus_dir, tmp_path, capsys
 ):
     session = tmp_path / "s"
-    code, _, err = run_json(capsys, scan_args(plan_dir / "photos-1.npz", session))
-    assert code == 0, err
+    capsys.readouterr()
+    assert main(scan_args(plan_dir / "photos-1.npz", session)) == 0
+    said = capsys.readouterr()
+    # The closing hint is the command that reconstructs with the plan's method.
+    hint = f"brdflab reconstruct {session} --corpus DIR --out F.binary  (footprint-fit"
+    assert hint in said.out + said.err
     out = tmp_path / "rec.binary"
     args = ["reconstruct", str(session), "--corpus", str(corpus_dir), "--out", str(out)]
     code, res, err = run_json(capsys, args)
