@@ -121,6 +121,7 @@ def cell_means(values: np.ndarray) -> np.ndarray:
     the bin: the mean of the bin's eight corners, its own value and its upper neighbours' (the
     last θh and θd bins their own; unmeasured corners left out, as the lookup leaves them out).
     That, not the lower-edge value, is what a photo measures of a continuous BRDF.
+    :func:`field_at` is the same where the pixels do not fall evenly.
 
     Parameters
     ----------
@@ -135,8 +136,79 @@ def cell_means(values: np.ndarray) -> np.ndarray:
     v = np.asarray(values, dtype=np.float64)
     total = np.where(np.isfinite(v), v, 0.0)
     count = np.isfinite(v).astype(np.float64)
-    for axis, wrap in ((-3, False), (-2, False), (-1, True)):
+    for axis, wrap in ((-3, False), (-2, False), (-1, True)):  # pairwise sums: eight corners
         total = total + _next(total, axis, wrap)
         count = count + _next(count, axis, wrap)
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(count > 0, total / count, np.nan)
+
+
+def field_at(values: np.ndarray, offsets: np.ndarray | None) -> np.ndarray:
+    """The trilinear field of a table at a position within each bin.
+
+    Parameters
+    ----------
+    values : ndarray, shape (..., n_th, n_td, n_pd)
+        NaN where unmeasured (left out, the other corners' weights renormalised).
+    offsets : ndarray, shape (3, n_th, n_td, n_pd), or None
+        Per bin, the position within it along θh (square-root index space), θd and φd, in
+        [0, 1] of a bin; NaN means 0.5. None: 0.5 everywhere (what :func:`cell_means` gives,
+        faster). The field
+        at the mean position of a bin's samples is, to first order, the mean of what they see.
+
+    Returns
+    -------
+    ndarray, same shape as ``values``, float64
+    """
+    v = np.asarray(values, dtype=np.float64)
+    total = np.zeros(v.shape)
+    weight = np.zeros(v.shape)
+    # Corner by corner: each axis either the bin itself (weight 1 − t) or the next (t).
+    corners = [(v, np.ones(v.shape[-3:]))]
+    for axis, wrap in ((0, False), (1, False), (2, True)):
+        t = 0.5 if offsets is None else np.where(np.isfinite(offsets[axis]), offsets[axis], 0.5)
+        nxt = []
+        for c, w in corners:
+            nxt.append((c, w * (1.0 - t)))
+            nxt.append((_next(c, axis - 3, wrap), w * t))
+        corners = nxt
+    for c, w in corners:
+        ok = np.isfinite(c)
+        total += np.where(ok, c, 0.0) * w
+        weight += ok * w
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(weight > 0, total / weight, np.nan)
+
+
+def corner_weights(
+    grid: Grid, bins: np.ndarray, offsets: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """The eight corners of :func:`field_at` for flat ``bins``: their flat indices and weights.
+
+    Returns
+    -------
+    index : ndarray, shape (8, len(bins)), int64
+    weight : ndarray, shape (8, len(bins)), float64
+        Summing to 1 per bin; renormalise over the corners that hold a value.
+    """
+    bins = np.asarray(bins, dtype=np.int64)
+    i, j, k = grid.unravel(bins)
+    n = (grid.n_th, grid.n_td, grid.n_pd)
+    if offsets is None:
+        t = [np.full(bins.size, 0.5)] * 3
+    else:
+        o = np.asarray(offsets).reshape(3, -1)[:, bins].astype(np.float64)
+        t = [np.where(np.isfinite(o[a]), o[a], 0.5) for a in range(3)]
+    index, weight = [], []
+    for di in (0, 1):
+        for dj in (0, 1):
+            for dk in (0, 1):
+                ii = np.minimum(i + di, n[0] - 1)
+                jj = np.minimum(j + dj, n[1] - 1)
+                kk = (k + dk) % n[2]
+                index.append((ii * n[1] + jj) * n[2] + kk)
+                w = 1.0
+                for d, tt in zip((di, dj, dk), t, strict=True):
+                    w = w * (tt if d else 1.0 - tt)
+                weight.append(w)
+    return np.stack(index), np.stack(weight)

@@ -398,3 +398,68 @@ def reach(
     seen[bins[total >= min_samples]] = True
     inside = grid.theta_d_below(math.degrees(math.acos(options.min_cos)))
     return seen.reshape(grid.shape) & inside[None, :, None] & grid.valid
+
+
+def bin_positions(
+    bench: Bench,
+    grid: Grid,
+    angles_deg: Sequence[float],
+    *,
+    options: BinningOptions | None = None,
+) -> np.ndarray:
+    """Where within its bin, on average, each bin's pixels lie over photos at ``angles_deg``.
+
+    A photo's θd spans only a couple of degrees across the sphere, so a bin near the edge of that
+    span is seen on one side: at θd 60–79° the photos-20 plan of ``--rig sim`` puts its pixels at
+    0.85 of a bin on average, not 0.5. Where the BRDF is steep (towards grazing, towards the
+    peak) their mean is then well off the bin's cell mean: +2.4 % at θd 60–70°, +7.6 % at
+    75–79° for gold-paint; the field at the pixels' mean position leaves +0.0 % and +1.3 %
+    (``docs/photo-plans.md``). The pixels are the binned camera's with cos θi and cos θo above
+    ``min_cos`` (the light's housing is not masked: a few pixels more than the scan bins).
+
+    Parameters
+    ----------
+    bench : Bench
+        Full-resolution geometry (the scan's: calibrated when the session is).
+    grid : Grid
+    angles_deg : sequence of float
+    options : BinningOptions, keyword-only
+
+    Returns
+    -------
+    ndarray, shape (3, n_th, n_td, n_pd), float32
+        The mean offset in [0, 1) along θh (square-root index space), θd and φd; NaN where no
+        pixel falls (:func:`core.tabulate.field_at` takes it as the bin's centre).
+    """
+    from core.acquisition.bench import local_directions, sphere_pixels
+    from core.coords import half_diff
+
+    options = options or BinningOptions()
+    cam = binned_camera(bench.camera)
+    hits = sphere_pixels(cam, bench.sphere)
+    sums = np.zeros((3, grid.size))
+    n = np.zeros(grid.size)
+    scale = np.array([grid.n_th, grid.n_td, grid.n_pd], dtype=np.float64)
+    for a in angles_deg:
+        wi, wo = local_directions(
+            hits.points, hits.normals, bench.arm.light_position(float(a)), cam.centre
+        )
+        ok = (wi[:, 2] > options.min_cos) & (wo[:, 2] > options.min_cos)
+        if not ok.any():
+            continue
+        th, _, td, pd = half_diff(wi[ok], wo[ok])
+        x = np.stack(
+            [
+                np.sqrt(np.clip(th, 0.0, math.pi / 2) / (math.pi / 2)) * scale[0],
+                np.clip(td, 0.0, math.pi / 2) / (math.pi / 2) * scale[1],
+                np.mod(pd, math.pi) / math.pi * scale[2],
+            ]
+        )
+        i = np.minimum(np.floor(x), scale[:, None] - 1).astype(np.int64)
+        flat = (i[0] * grid.n_td + i[1]) * grid.n_pd + i[2]
+        n += np.bincount(flat, minlength=grid.size)
+        for axis in range(3):
+            sums[axis] += np.bincount(flat, weights=x[axis] - i[axis], minlength=grid.size)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = np.where(n > 0, sums / n, np.nan)
+    return out.reshape(3, *grid.shape).astype(np.float32)

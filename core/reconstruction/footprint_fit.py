@@ -50,7 +50,7 @@ from core.grid import Grid
 from core.metrics import cosine_weights
 from core.plans import Plan
 from core.reconstruction.reconstruct import method, sample_counts
-from core.tabulate import cell_means
+from core.tabulate import cell_means, corner_weights
 
 NAME = "footprint-fit"
 #: Relative ridge of the global fit (towards the scaled corpus mean), times trace(G)/M.
@@ -374,6 +374,35 @@ def channel_tables(
     return out
 
 
+def tables_at(
+    corpus: Any,
+    channel: int,
+    tables: np.ndarray,
+    layout: Layout,
+    columns: np.ndarray,
+    positions: np.ndarray,
+) -> np.ndarray:
+    """``tables`` with ``columns`` replaced by each table's field at the bins' sample positions.
+
+    :func:`core.tabulate.field_at` at the valid columns ``columns`` only (the fit's rows): the
+    mean of what pixels lying at ``positions`` within those bins see (shape (3, *grid.shape),
+    :func:`core.acquisition.arm_angles.bin_positions`; NaN: the bin's centre).
+    """
+    grid = layout.grid
+    index, weight = corner_weights(grid, layout.valid[columns], positions)
+    usable = grid.valid.reshape(-1)[index]
+    out = np.array(tables, dtype=np.float32, copy=True)
+    for m in range(out.shape[0]):
+        v = np.asarray(corpus.values[m, channel]).reshape(-1)[index]
+        ok = usable & np.isfinite(v)
+        w = np.where(ok, weight, 0.0)
+        total = w.sum(axis=0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            f = np.where(total > 0, (w * np.where(ok, v, 0.0)).sum(axis=0) / total, np.nan)
+        out[m, columns] = np.where(np.isfinite(f), f, out[m, columns])
+    return out
+
+
 def fit_channel(
     tables: np.ndarray,
     y: np.ndarray,
@@ -477,6 +506,7 @@ def fit(
     counts: Any = None,
     plan: Plan | None = None,
     options: Options | None = None,
+    positions: np.ndarray | None = None,
 ) -> TabulatedBrdf:
     """:func:`fit_channel` for the three channels; see the module notes.
 
@@ -492,6 +522,10 @@ def fit(
     plan : Plan, keyword-only
     options : Options, keyword-only
         Default: the plan's footprint and the module constants.
+    positions : ndarray (3, *grid.shape), keyword-only
+        Where within each bin its samples lie on average
+        (:func:`core.acquisition.arm_angles.bin_positions`); with ``cell_mean_rows`` the rows are
+        the tables' field there (:func:`tables_at`), not their cell means.
     """
     grid = measured.grid
     if corpus is None:
@@ -506,12 +540,13 @@ def fit(
     info = []
     for c in range(3):
         tables = channel_tables(corpus, c, layout.valid)
-        seen = (
-            channel_tables(corpus, c, layout.valid, cell_mean=True)
-            if options.cell_mean_rows
-            else None
-        )
         y = values[c, layout.valid]
+        seen = None
+        if options.cell_mean_rows and positions is None:
+            seen = channel_tables(corpus, c, layout.valid, cell_mean=True)
+        elif options.cell_mean_rows:  # the rows: measured bins and the footprint groups
+            rows = np.flatnonzero((np.isfinite(y) & ~layout.sub) | layout.sub)
+            seen = tables_at(corpus, c, tables, layout, rows, positions)
         est, i = fit_channel(tables, y, n_all[c, layout.valid], layout, options, seen=seen)
         out[c, layout.valid] = est
         info.append(i)
@@ -536,6 +571,7 @@ def footprint_fit_method(
     footprint_weight: float | None = None,
     window_deg: float | None = None,
     peak_window_deg: float | None = None,
+    positions: np.ndarray | None = None,
     **_: Any,
 ) -> TabulatedBrdf:
     """The ``footprint-fit`` method: :func:`fit` with the plan's footprint and settings.
@@ -551,4 +587,4 @@ def footprint_fit_method(
         window_deg=window_deg,
         peak_window_deg=peak_window_deg,
     )
-    return fit(measured, corpus, counts=counts, plan=plan, options=opts)
+    return fit(measured, corpus, counts=counts, plan=plan, options=opts, positions=positions)

@@ -10,7 +10,7 @@ from core.brdf import TabulatedBrdf
 from core.coords import from_half_diff
 from core.grid import MERL_GRID, Grid
 from core.materials.models.registry import make
-from core.tabulate import cell_means, tabulate
+from core.tabulate import cell_means, corner_weights, field_at, tabulate
 
 from .lookup_sets import assert_reads_the_readers_bins
 
@@ -120,3 +120,27 @@ def test_cell_means_are_the_trilinear_field_averaged_over_each_bin():
     np.testing.assert_allclose(last[0, 1], 1.0)  # the last θh bin: its own value above it
     np.testing.assert_allclose(last[0, 0], 0.5)
     assert np.all(np.isnan(cell_means(np.full((1, 2, 2, 2), np.nan))))
+
+
+def test_the_field_at_a_position_within_each_bin():
+    rng = np.random.default_rng(5)
+    values = rng.uniform(0.5, 2.0, (3, 6, 5, 8))
+    values[:, 2, 2, 2] = np.nan
+    known = np.isfinite(values)
+    at_edge = field_at(values, np.zeros((3, 6, 5, 8)))
+    np.testing.assert_array_equal(at_edge[known], values[known])  # 0: the lower edge itself
+    np.testing.assert_allclose(field_at(values, None), cell_means(values))
+    offsets = rng.random((3, 6, 5, 8))
+    offsets[1, 0, 0, 0] = np.nan  # NaN: the bin's centre
+    field = field_at(values, offsets)
+    grid = Grid(6, 5, 8)
+    bins = np.arange(grid.size)
+    index, weight = corner_weights(grid, bins, offsets)
+    np.testing.assert_allclose(weight.sum(axis=0), 1.0)
+    flat = values.reshape(3, -1)[:, index]  # (3, 8, n)
+    w = np.where(np.isfinite(flat), weight, 0.0)
+    direct = np.nansum(flat * w, axis=1) / w.sum(axis=1)
+    np.testing.assert_allclose(direct, field.reshape(3, -1))
+    centre = offsets.copy()
+    centre[1, 0, 0, 0] = 0.5
+    np.testing.assert_allclose(field[:, 0, 0, 0], field_at(values, centre)[:, 0, 0, 0])

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from core import plans
+from core.acquisition.arm_angles import bin_positions
 from core.brdf import TabulatedBrdf
 from core.errors import ConfigError, FormatError
 from core.grid import Grid
@@ -21,7 +22,7 @@ from core.planning.ideal import ideal, trimmed_noise
 from core.planning.photo_plan import PhotoPlan, check_photo_counts, coverage, on_rig
 from core.reconstruction import footprint_fit
 from core.reconstruction.reconstruct import reconstruct
-from core.tabulate import cell_means, tabulate
+from core.tabulate import cell_means, field_at, tabulate
 from devices.config import load_rig
 
 from ..conftest import REPO
@@ -320,3 +321,31 @@ def test_spread_rows_lie_evenly_over_the_candidates():
     rows = spread_rows(angles, 4)
     assert angles[rows].tolist() == [5.0, 55.0, 105.0, 155.0]
     assert len(set(spread_rows(angles[:3], 3))) == 3  # as many as candidates: each once
+
+
+def test_bin_positions_say_where_in_its_bin_a_bins_pixels_lie(sim, corpora, photo_plans):
+    bench, _ = sim
+    p = photo_plans[3]
+    pos = bin_positions(bench, GRID, p.angles_deg)
+    seen = p.total_counts().reshape(GRID.shape) > 0
+    assert np.all(np.isfinite(pos[:, seen]))  # every bin a photo sees has its pixels' mean
+    finite = np.isfinite(pos)
+    assert np.all((pos[finite] >= 0) & (pos[finite] < 1))
+    # A photo's θd spans a few bins: its pixels do not lie evenly over them.
+    assert np.nanstd(pos[1]) > 0.05
+    # A corpus member seen at those positions is recovered, where cell-mean rows are off.
+    corpus, _ = corpora
+    member = corpus.brdf(corpus.names[2])
+    seen[: p.meta["footprint_bins"]] = False
+    measured = TabulatedBrdf(np.where(seen, field_at(member.values, pos), np.nan), name="m")
+    opts = footprint_fit.Options(footprint_weight=0.0)
+    errors = [
+        cosine_weighted_rms(
+            footprint_fit.fit(
+                measured, corpus, counts=np.where(seen, 50, 0), options=opts, positions=at
+            ),
+            member,
+        )
+        for at in (pos, None)
+    ]
+    assert errors[0] < 1e-3 < errors[1]
