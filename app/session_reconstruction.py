@@ -19,12 +19,14 @@ from typing import Any
 import numpy as np
 
 from core import merl
+from core.acquisition.arm_angles import bin_positions
 from core.acquisition.session import Session, measured_table
 from core.atomic import atomic_write
 from core.brdf import TabulatedBrdf
 from core.errors import ConfigError
 from core.output.export import provenance_path
 from core.plans import Plan
+from core.reconstruction.footprint_fit import NAME as FOOTPRINT_FIT
 from core.reconstruction.reconstruct import reconstruct
 
 from . import missing_bins
@@ -98,6 +100,11 @@ def reconstruct_session(
     # Methods that weigh a bin by its samples (footprint-fit, pull-push) take them; the rest
     # ignore them.
     options = {"counts": np.bincount(session.all_samples().bins, minlength=session.grid.size)}
+    if method == FOOTPRINT_FIT:  # its rows are the tables' field where the pixels lay
+        angles = [session.angles_deg[i] for i in sorted(session.finished())]
+        options["positions"] = bin_positions(
+            session.bench, session.grid, angles, options=session.options
+        )
     started = time.perf_counter()
     result = reconstruct(method, measured, plan=plan, corpus=corpus, **options)
     seconds = time.perf_counter() - started

@@ -17,12 +17,13 @@ import time
 import numpy as np
 
 from core import merl, metrics, plans
+from core.acquisition.arm_angles import bin_positions
 from core.acquisition.binning import BinningOptions
 from core.errors import ConfigError
 from core.planning import ideal as photo_ideal
 from core.planning.photo_plan import PhotoPlan, is_photo_plan, on_rig
 from core.reconstruction.reconstruct import METHODS, load_methods, reconstruct, sample
-from devices.config import load_rig
+from devices.config import is_simulated, load_rig
 
 from .. import missing_bins
 from . import corpus_arg
@@ -128,24 +129,34 @@ def run_photos(args, out, truth, plan) -> dict:
         raise ConfigError(f"plan {plan.name} is on a {plan.grid} grid, the truth on {truth.grid}")
     photos = PhotoPlan.from_plan(plan)
     binning = BinningOptions()
+    bench = None
     if args.rig:
         config = load_rig(args.rig)
         turntable = config.geometry.limits["turntable"]
+        bench = config.geometry.bench()
         photos = on_rig(
             photos,
-            config.geometry.bench(),
+            bench,
             rig=config.name,
             limits_deg=(turntable.low, turntable.high),
             options=binning,
         )
+    elif is_simulated(str(photos.meta.get("rig"))):  # a shipped rig: its bench is known
+        bench = load_rig(photos.meta["rig"]).geometry.bench()
+    # Where within its bins each photo's pixels lie, when the rig is known: what they see.
+    positions = (
+        None
+        if bench is None
+        else bin_positions(bench, truth.grid, photos.angles_deg, options=binning)
+    )
     name = _method(args, plan)
     noise = photo_ideal.DEFAULT_NOISE if args.noise is None else args.noise
     c = corpus_arg.load_for(name, args.corpus, plan)
     measured, counts = photo_ideal.ideal(
-        truth, photos, noise=noise, rng=np.random.default_rng(args.seed)
+        truth, photos, noise=noise, rng=np.random.default_rng(args.seed), positions=positions
     )
     used = photos.to_plan()
-    options = {"counts": counts} if name == "footprint-fit" else {}
+    options = {"counts": counts, "positions": positions} if name == "footprint-fit" else {}
     started = time.perf_counter()
     estimate = reconstruct(name, measured, plan=used, corpus=c, **options)
     seconds = time.perf_counter() - started
@@ -181,5 +192,6 @@ def run_photos(args, out, truth, plan) -> dict:
         "seconds": round(seconds, 3),
         "out": args.out,
         "grazing_deg": grazing,
+        "pixel_positions": positions is not None,
         **scores,
     }

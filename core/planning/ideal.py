@@ -32,7 +32,7 @@ from core.brdf import TabulatedBrdf
 from core.errors import ConfigError
 from core.planning.photo_plan import PhotoPlan
 from core.reconstruction.footprint_fit import footprint_bins, footprint_solid_angle
-from core.tabulate import cell_means
+from core.tabulate import cell_means, field_at
 
 #: Per-sample relative noise of ``evaluate`` with a photo plan when ``--noise`` is not given.
 DEFAULT_NOISE = 0.02
@@ -54,6 +54,7 @@ def ideal(
     noise: float = DEFAULT_NOISE,
     rng: np.random.Generator | None = None,
     min_samples: int | None = None,
+    positions: np.ndarray | None = None,
 ) -> tuple[TabulatedBrdf, np.ndarray]:
     """What ``plan``'s photos measure of ``truth`` (see the module notes).
 
@@ -68,6 +69,10 @@ def ideal(
         Needed when ``noise > 0``.
     min_samples : int, keyword-only
         Least samples a bin needs to count as measured (default the plan's).
+    positions : ndarray (3, *grid.shape), keyword-only
+        Where within each bin the photos' pixels lie
+        (:func:`core.acquisition.arm_angles.bin_positions`): each bin then holds the truth's
+        field there (:func:`core.tabulate.field_at`); None: its cell mean.
 
     Returns
     -------
@@ -89,7 +94,8 @@ def ideal(
     n = plan.total_counts().astype(np.float64)
     valid = grid.valid.ravel()
     i_th, i_td, _ = grid.unravel(np.arange(grid.size))
-    truth_flat = np.where(np.isfinite(truth.values), cell_means(truth.values), np.nan)
+    field = cell_means(truth.values) if positions is None else field_at(truth.values, positions)
+    truth_flat = np.where(np.isfinite(truth.values), field, np.nan)
     truth_flat = truth_flat.reshape(3, -1)
     take = valid & (n >= max(least, 1)) & (i_th >= n_fp)
     values = np.full((3, grid.size), np.nan)

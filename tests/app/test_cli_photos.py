@@ -84,6 +84,7 @@ def test_evaluate_a_photo_plan_on_the_sim_rig(plan_dir, corpus_dir, truth, tmp_p
     for key in ("cosine_weighted_rms", "relative_rms", "relative_rms_below_grazing", "log_rmse"):
         assert np.isfinite(res[key]), key
     assert res["cosine_weighted_rms"] < 1.0
+    assert res["pixel_positions"]  # the rig is known: the truth sampled where the pixels lie
     est = merl.load(out)
     assert np.all(np.isfinite(est.values[:, est.grid.valid]))
     # Pull-push from the same ideal, and a method that needs a corpus without one.
