@@ -91,7 +91,7 @@ run-cli: setup
 # four test materials held out), a 20-photo plan chosen for the lab camera of --rig sim
 # (2448x2048), one rig calibration, a scan of gold-paint (the simulated camera renders it; raws
 # through rawpy, HDR, every bin of every photo), its reconstruction with the plan's method, and
-# beside it the plan's ideal (the truth sampled as those photos see it). About 8 minutes on two
+# beside it the plan's ideal (the truth sampled as those photos see it). About 12 minutes on two
 # cores; the corpus and the plan are kept in $(OUT)/ for the next run.
 MEASURE_PHOTOS ?= 20
 MEASURE_MATERIAL ?= gold-paint
