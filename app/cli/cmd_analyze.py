@@ -24,6 +24,8 @@ from core.reconstruction import cwb_solve, lincomb
 from core.reconstruction.cwb import DOMAINS, analyze, residual_mean
 from devices.config import load_rig
 
+from ..scan_estimate import MIN_SAMPLES
+
 
 def register(sub):
     p = sub.add_parser(
@@ -73,8 +75,8 @@ def register(sub):
         "--min-samples",
         type=int,
         default=None,
-        help="with --rig: samples a bin needs (bin plans: 4; photo plans: 1, every bin a pixel "
-        "falls in, weighted by its count)",
+        help=f"with --rig: samples a bin needs (bin plans: {MIN_SAMPLES}; photo plans: 1, "
+        "every bin a pixel falls in, weighted by its count)",
     )
     p.add_argument(
         "--photos",
@@ -118,8 +120,8 @@ def register(sub):
 def run(args, out) -> dict:
     if args.photos is not None:
         return run_photos(args, out)
-    if args.min_samples is None:
-        args.min_samples = 4
+    if args.min_samples is None:  # a bin plan's reach: what the scan plans for
+        args.min_samples = MIN_SAMPLES
     c = corpora.load(args.corpus)
     if args.lincomb_n < 0:
         raise ConfigError(

@@ -25,6 +25,7 @@ from devices.config import is_simulated
 from devices.errors import DeviceError
 
 from ..rig_link import stop_note
+from ..scan_estimate import MIN_SAMPLES
 from ..scan_runner import AUTO_EXPOSURES, LADDER, open_scan
 from .cmd_reconstruct import default_method
 
@@ -52,7 +53,12 @@ def register(sub):
     p.add_argument("--resume", action="store_true", help="go on with an unfinished session")
     p.add_argument("--plans", metavar="DIR", help="plan folder")
     p.add_argument("--grid", help="grid of the built-in dense plan, e.g. 16x16x32")
-    p.add_argument("--min-samples", type=int, default=4, help="samples per bin to plan for")
+    p.add_argument(
+        "--min-samples",
+        type=int,
+        default=MIN_SAMPLES,
+        help=f"samples per bin to plan for ({MIN_SAMPLES})",
+    )
     p.add_argument(
         "--min-gain",
         type=int,
