@@ -101,6 +101,13 @@ class Grid:
         """φd (radians, any sign in [-π, π]) → bin index, folded by reciprocity."""
         return _clamped_floor(self._phi_d_arg(phi_d), self.n_pd)
 
+    def index_args(
+        self, theta_h: np.ndarray, theta_d: np.ndarray, phi_d: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(θh, θd, φd) → the continuous indices :meth:`index` floors: a bin's index plus the
+        position within it."""
+        return self._theta_h_arg(theta_h), self._theta_d_arg(theta_d), self._phi_d_arg(phi_d)
+
     # The index functions' arguments before the floor, in the reference reader's arithmetic.
 
     def _theta_h_arg(self, theta_h: np.ndarray) -> np.ndarray:
@@ -141,7 +148,7 @@ class Grid:
             np.atleast_2d(np.asarray(wo, dtype=np.float64)),
         )
         th, _, td, pd = half_diff(wi, wo)
-        args = self._theta_h_arg(th), self._theta_d_arg(td), self._phi_d_arg(pd)
+        args = self.index_args(th, td, pd)
         flat = self.flat_index(
             *(_clamped_floor(a, n) for a, n in zip(args, self.shape, strict=True))
         )

@@ -153,47 +153,43 @@ def field_at(values: np.ndarray, offsets: np.ndarray | None) -> np.ndarray:
     offsets : ndarray, shape (3, n_th, n_td, n_pd), or None
         Per bin, the position within it along θh (square-root index space), θd and φd, in
         [0, 1] of a bin; NaN means 0.5. None: 0.5 everywhere (what :func:`cell_means` gives,
-        faster). The field
-        at the mean position of a bin's samples is, to first order, the mean of what they see.
+        faster). The field at the mean position of a bin's samples is, to first order, the
+        mean of what they see.
 
     Returns
     -------
     ndarray, same shape as ``values``, float64
     """
     v = np.asarray(values, dtype=np.float64)
-    total = np.zeros(v.shape)
-    weight = np.zeros(v.shape)
-    # Corner by corner: each axis either the bin itself (weight 1 − t) or the next (t).
-    corners = [(v, np.ones(v.shape[-3:]))]
-    for axis, wrap in ((0, False), (1, False), (2, True)):
-        t = 0.5 if offsets is None else np.where(np.isfinite(offsets[axis]), offsets[axis], 0.5)
-        nxt = []
-        for c, w in corners:
-            nxt.append((c, w * (1.0 - t)))
-            nxt.append((_next(c, axis - 3, wrap), w * t))
-        corners = nxt
-    for c, w in corners:
-        ok = np.isfinite(c)
-        total += np.where(ok, c, 0.0) * w
-        weight += ok * w
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(weight > 0, total / weight, np.nan)
+    shape = v.shape[-3:]
+    index, weight = corner_weights(shape, np.arange(int(np.prod(shape))), offsets)
+    return blend_corners(v.reshape(*v.shape[:-3], -1), index, weight).reshape(v.shape)
 
 
 def corner_weights(
-    grid: Grid, bins: np.ndarray, offsets: np.ndarray | None
+    shape: tuple[int, int, int], bins: np.ndarray, offsets: np.ndarray | None
 ) -> tuple[np.ndarray, np.ndarray]:
     """The eight corners of :func:`field_at` for flat ``bins``: their flat indices and weights.
 
+    Parameters
+    ----------
+    shape : (n_th, n_td, n_pd)
+    bins : ndarray of int, (n,)
+        Flat indices within one channel.
+    offsets : ndarray (3, *shape) or None
+        As :func:`field_at`'s.
+
     Returns
     -------
-    index : ndarray, shape (8, len(bins)), int64
-    weight : ndarray, shape (8, len(bins)), float64
-        Summing to 1 per bin; renormalise over the corners that hold a value.
+    index : ndarray, shape (8, n), int64
+        Each axis either the bin itself or the next one up (the last θh and θd bins their own,
+        φd wrapping).
+    weight : ndarray, shape (8, n), float64
+        Summing to 1 per bin (:func:`blend_corners` renormalises over those that hold a value).
     """
     bins = np.asarray(bins, dtype=np.int64)
-    i, j, k = grid.unravel(bins)
-    n = (grid.n_th, grid.n_td, grid.n_pd)
+    n_th, n_td, n_pd = shape
+    i, j, k = np.unravel_index(bins, shape)
     if offsets is None:
         t = [np.full(bins.size, 0.5)] * 3
     else:
@@ -203,12 +199,43 @@ def corner_weights(
     for di in (0, 1):
         for dj in (0, 1):
             for dk in (0, 1):
-                ii = np.minimum(i + di, n[0] - 1)
-                jj = np.minimum(j + dj, n[1] - 1)
-                kk = (k + dk) % n[2]
-                index.append((ii * n[1] + jj) * n[2] + kk)
+                ii = np.minimum(i + di, n_th - 1)
+                jj = np.minimum(j + dj, n_td - 1)
+                kk = (k + dk) % n_pd
+                index.append((ii * n_td + jj) * n_pd + kk)
                 w = 1.0
                 for d, tt in zip((di, dj, dk), t, strict=True):
                     w = w * (tt if d else 1.0 - tt)
                 weight.append(w)
     return np.stack(index), np.stack(weight)
+
+
+def blend_corners(
+    flat_values: np.ndarray,
+    index: np.ndarray,
+    weight: np.ndarray,
+    usable: np.ndarray | None = None,
+) -> np.ndarray:
+    """Σ weight·value over :func:`corner_weights`'s corners that hold a value, renormalised.
+
+    Parameters
+    ----------
+    flat_values : ndarray, shape (..., size)
+        One channel block (or several) flattened; NaN where unmeasured.
+    index, weight : ndarray, shape (8, n)
+    usable : ndarray of bool, shape (size,), optional
+        Bins that may serve as corners (e.g. the grid's valid ones); default every finite one.
+
+    Returns
+    -------
+    ndarray, shape (..., n), float64
+        NaN where no corner holds a value.
+    """
+    v = np.asarray(flat_values, dtype=np.float64)[..., index]  # (..., 8, n)
+    ok = np.isfinite(v)
+    if usable is not None:
+        ok &= np.asarray(usable)[index]
+    w = np.where(ok, weight, 0.0)
+    total = w.sum(axis=-2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(total > 0, (w * np.where(ok, v, 0.0)).sum(axis=-2) / total, np.nan)

@@ -28,9 +28,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import sparse
 
-from core.acquisition.bench import Bench
+from core.acquisition.bench import Bench, local_directions, sphere_pixels
 from core.acquisition.binning import BinningOptions, SphereGeometry, map_pixels
 from core.acquisition.hdr import binned_camera
+from core.coords import half_diff
 from core.errors import ConfigError
 from core.grid import Grid
 from core.plans import Plan, dense
@@ -431,15 +432,11 @@ def bin_positions(
         The mean offset in [0, 1) along θh (square-root index space), θd and φd; NaN where no
         pixel falls (:func:`core.tabulate.field_at` takes it as the bin's centre).
     """
-    from core.acquisition.bench import local_directions, sphere_pixels
-    from core.coords import half_diff
-
     options = options or BinningOptions()
     cam = binned_camera(bench.camera)
     hits = sphere_pixels(cam, bench.sphere)
     sums = np.zeros((3, grid.size))
     n = np.zeros(grid.size)
-    scale = np.array([grid.n_th, grid.n_td, grid.n_pd], dtype=np.float64)
     for a in angles_deg:
         wi, wo = local_directions(
             hits.points, hits.normals, bench.arm.light_position(float(a)), cam.centre
@@ -447,19 +444,13 @@ def bin_positions(
         ok = (wi[:, 2] > options.min_cos) & (wo[:, 2] > options.min_cos)
         if not ok.any():
             continue
-        th, _, td, pd = half_diff(wi[ok], wo[ok])
-        x = np.stack(
-            [
-                np.sqrt(np.clip(th, 0.0, math.pi / 2) / (math.pi / 2)) * scale[0],
-                np.clip(td, 0.0, math.pi / 2) / (math.pi / 2) * scale[1],
-                np.mod(pd, math.pi) / math.pi * scale[2],
-            ]
-        )
-        i = np.minimum(np.floor(x), scale[:, None] - 1).astype(np.int64)
-        flat = (i[0] * grid.n_td + i[1]) * grid.n_pd + i[2]
+        angles = half_diff(wi[ok], wo[ok])
+        angles = angles[0], angles[2], angles[3]  # θh, θd, φd
+        index = grid.index(*angles)
+        flat = grid.flat_index(*index)
         n += np.bincount(flat, minlength=grid.size)
-        for axis in range(3):
-            sums[axis] += np.bincount(flat, weights=x[axis] - i[axis], minlength=grid.size)
+        for axis, (x, i) in enumerate(zip(grid.index_args(*angles), index, strict=True)):
+            sums[axis] += np.bincount(flat, weights=x - i, minlength=grid.size)
     with np.errstate(invalid="ignore", divide="ignore"):
         out = np.where(n > 0, sums / n, np.nan)
     return out.reshape(3, *grid.shape).astype(np.float32)

@@ -283,14 +283,13 @@ def against_spread(corpus, cov, rows, how, layout, options, grazing, say, tables
             corpus, cov, r, layout, options, materials=mats, grazing_deg=grazing, tables=tables
         )
         errs.append(p["cosine_weighted_rms"]["mean"])
-    keep = spread if errs[1] < errs[0] else rows
+    kept, kept_how = (spread, "spread") if errs[1] < errs[0] else (rows, how)
     say(
         f"  {len(rows)} photos: {how} {100 * errs[0]:.2f} %, spread evenly {100 * errs[1]:.2f} % "
         f"(mean leave-one-out over {mats.size} materials, {time.monotonic() - t:.1f} s): "
-        f"{'spread' if keep is spread else how} kept"
+        f"{kept_how} kept"
     )
-    info = {"materials": int(mats.size), how: errs[0], "spread": errs[1]}
-    return keep, ("spread" if keep is spread else how), info
+    return kept, kept_how, {"materials": int(mats.size), how: errs[0], "spread": errs[1]}
 
 
 def choose(corpus, cov, rows, layout, options, grazing, say, tables):

@@ -311,6 +311,9 @@ def predict(
 ) -> dict:
     """Each material fitted by the whole method from the others, from the rows ``rows`` give.
 
+    ``tables`` (:class:`Tables`, made here when not given) lets several predictions share the
+    corpus tables.
+
     Returns
     -------
     dict
@@ -331,17 +334,10 @@ def predict(
     parts = np.zeros((mats.size, 7))
     n_valid = layout.valid.size
     allm = np.arange(M)
+    tables = tables or Tables(corpus, layout, cell_mean_rows=options.cell_mean_rows)
+    tables.check(options)
     for c in range(3):
-        if tables is None:
-            A = np.asfortranarray(channel_tables(corpus, c, layout.valid))
-            seen = (
-                channel_tables(corpus, c, layout.valid, cell_mean=True)
-                if options.cell_mean_rows
-                else A
-            )
-        else:
-            tables.check(options)
-            A, seen = tables.own[c], tables.seen[c]
+        A, seen = tables.own[c], tables.seen[c]
         Gd = np.zeros((n_td, M, M))
         for d in range(n_td):
             s = layout.slices[d]

@@ -50,7 +50,7 @@ from core.grid import Grid
 from core.metrics import cosine_weights
 from core.plans import Plan
 from core.reconstruction.reconstruct import method, sample_counts
-from core.tabulate import cell_means, corner_weights
+from core.tabulate import blend_corners, cell_means, corner_weights
 
 NAME = "footprint-fit"
 #: Relative ridge of the global fit (towards the scaled corpus mean), times trace(G)/M.
@@ -389,16 +389,12 @@ def tables_at(
     :func:`core.acquisition.arm_angles.bin_positions`; NaN: the bin's centre).
     """
     grid = layout.grid
-    index, weight = corner_weights(grid, layout.valid[columns], positions)
-    usable = grid.valid.reshape(-1)[index]
+    index, weight = corner_weights(grid.shape, layout.valid[columns], positions)
+    usable = grid.valid.reshape(-1)
     out = np.array(tables, dtype=np.float32, copy=True)
     for m in range(out.shape[0]):
-        v = np.asarray(corpus.values[m, channel]).reshape(-1)[index]
-        ok = usable & np.isfinite(v)
-        w = np.where(ok, weight, 0.0)
-        total = w.sum(axis=0)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            f = np.where(total > 0, (w * np.where(ok, v, 0.0)).sum(axis=0) / total, np.nan)
+        full = np.asarray(corpus.values[m, channel]).reshape(-1)
+        f = blend_corners(full, index, weight, usable)
         out[m, columns] = np.where(np.isfinite(f), f, out[m, columns])
     return out
 

@@ -135,7 +135,7 @@ def test_the_field_at_a_position_within_each_bin():
     field = field_at(values, offsets)
     grid = Grid(6, 5, 8)
     bins = np.arange(grid.size)
-    index, weight = corner_weights(grid, bins, offsets)
+    index, weight = corner_weights(grid.shape, bins, offsets)
     np.testing.assert_allclose(weight.sum(axis=0), 1.0)
     flat = values.reshape(3, -1)[:, index]  # (3, 8, n)
     w = np.where(np.isfinite(flat), weight, 0.0)
