@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from core import merl
-from core.acquisition.arm_angles import bin_positions
+from core.acquisition.pixel_view import BAYER, what_pixels_see
 from core.acquisition.session import Session, measured_table
 from core.atomic import atomic_write
 from core.brdf import TabulatedBrdf
@@ -58,6 +58,13 @@ class SessionReconstruction:
     provenance: dict[str, Any]
     measured_bins: int
     seconds: float
+
+
+def session_cfa(session: Session) -> str | None:
+    """The Bayer pattern of the session's camera when its rig file names it (``bayer``)."""
+    camera = session.info.get("rig", {}).get("roles", {}).get("camera", {})
+    cfa = camera.get("bayer") if isinstance(camera, dict) else None
+    return cfa if cfa in BAYER else None
 
 
 def reconstruct_session(
@@ -100,10 +107,10 @@ def reconstruct_session(
     # Methods that weigh a bin by its samples (footprint-fit, pull-push) take them; the rest
     # ignore them.
     options = {"counts": np.bincount(session.all_samples().bins, minlength=session.grid.size)}
-    if method == FOOTPRINT_FIT:  # its rows are the tables' field where the pixels lay
+    if method == FOOTPRINT_FIT:  # its rows are what the pixels saw of each table
         angles = [session.angles_deg[i] for i in sorted(session.finished())]
-        options["positions"] = bin_positions(
-            session.bench, session.grid, angles, options=session.options
+        options |= what_pixels_see(
+            session.bench, session.grid, angles, options=session.options, cfa=session_cfa(session)
         )
     started = time.perf_counter()
     result = reconstruct(method, measured, plan=plan, corpus=corpus, **options)

@@ -93,32 +93,16 @@ class TabulatedBrdf:
         self, theta_h: np.ndarray, theta_d: np.ndarray, phi_d: np.ndarray
     ) -> np.ndarray:
         """Trilinear lookup by angles (radians, shape (N,)); returns (N, 3)."""
-        g = self.grid
-        u = np.sqrt(np.clip(theta_h, 0.0, np.pi / 2) / (np.pi / 2)) * g.n_th
-        v = np.clip(theta_d, 0.0, np.pi / 2) / (np.pi / 2) * g.n_td
-        w = np.mod(phi_d, np.pi) / np.pi * g.n_pd
-        corners = []
-        for coord, n, wrap in ((u, g.n_th, False), (v, g.n_td, False), (w, g.n_pd, True)):
-            i0 = np.floor(coord).astype(np.intp)
-            t = coord - i0
-            if wrap:
-                i0, i1 = i0 % n, (i0 + 1) % n
-            else:
-                i0 = np.clip(i0, 0, n - 1)
-                i1 = np.minimum(i0 + 1, n - 1)
-                t = np.where(i0 == n - 1, 0.0, t)
-            corners.append(((i0, 1.0 - t), (i1, t)))
+        index, corner_weight = self.grid.trilinear_corners(theta_h, theta_d, phi_d)
         flat_values = self.values.reshape(3, -1)
-        total = np.zeros((3, u.size))
-        weight = np.zeros(u.size)
-        for ia, wa in corners[0]:
-            for ib, wb in corners[1]:
-                for ic, wc in corners[2]:
-                    val = flat_values[:, g.flat_index(ia, ib, ic)]
-                    ok = np.all(np.isfinite(val), axis=0)
-                    wgt = np.where(ok, wa * wb * wc, 0.0)
-                    total += np.where(ok, val, 0.0) * wgt
-                    weight += wgt
+        total = np.zeros((3, index.shape[1]))
+        weight = np.zeros(index.shape[1])
+        for idx, wgt in zip(index, corner_weight, strict=True):
+            val = flat_values[:, idx]
+            ok = np.all(np.isfinite(val), axis=0)
+            wgt = np.where(ok, wgt, 0.0)
+            total += np.where(ok, val, 0.0) * wgt
+            weight += wgt
         with np.errstate(invalid="ignore", divide="ignore"):
             out = total / weight
         out[:, weight <= 0] = np.nan

@@ -168,6 +168,48 @@ class Grid:
             flat[near] = self.flat_index(*self.index(th, td, pd))
         return flat
 
+    def trilinear_corners(
+        self, theta_h: np.ndarray, theta_d: np.ndarray, phi_d: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The eight tabulation positions a trilinear lookup at these angles blends.
+
+        Positions are the bins' lower edges; θh is interpolated in its square-root index
+        space, θd and θh clamp at their last bin, φd wraps with period π (reciprocity).
+
+        Parameters
+        ----------
+        theta_h, theta_d, phi_d : ndarray, shape (N,)
+            Radians.
+
+        Returns
+        -------
+        index : ndarray, shape (8, N), int64
+            Flat indices within one channel block.
+        weight : ndarray, shape (8, N), float64
+            Summing to 1 per point.
+        """
+        u = np.sqrt(np.clip(theta_h, 0.0, HALF_PI) / HALF_PI) * self.n_th
+        v = np.clip(theta_d, 0.0, HALF_PI) / HALF_PI * self.n_td
+        w = np.mod(phi_d, np.pi) / np.pi * self.n_pd
+        axes = []
+        for coord, n, wrap in ((u, self.n_th, False), (v, self.n_td, False), (w, self.n_pd, True)):
+            i0 = np.floor(coord).astype(np.int64)
+            t = coord - i0
+            if wrap:
+                i0, i1 = i0 % n, (i0 + 1) % n
+            else:
+                i0 = np.clip(i0, 0, n - 1)
+                i1 = np.minimum(i0 + 1, n - 1)
+                t = np.where(i0 == n - 1, 0.0, t)
+            axes.append(((i0, 1.0 - t), (i1, t)))
+        index, weight = [], []
+        for ia, wa in axes[0]:
+            for ib, wb in axes[1]:
+                for ic, wc in axes[2]:
+                    index.append(self.flat_index(ia, ib, ic))
+                    weight.append(wa * wb * wc)
+        return np.stack(index), np.stack(weight)
+
     def flat_index(self, i_th: np.ndarray, i_td: np.ndarray, i_pd: np.ndarray) -> np.ndarray:
         """Index within one channel block: ``i_pd + n_pd·(i_td + n_td·i_th)``."""
         return np.asarray(i_pd) + self.n_pd * (np.asarray(i_td) + self.n_td * np.asarray(i_th))

@@ -152,7 +152,8 @@ def field_at(values: np.ndarray, offsets: np.ndarray | None) -> np.ndarray:
         NaN where unmeasured (left out, the other corners' weights renormalised).
     offsets : ndarray, shape (3, n_th, n_td, n_pd), or None
         Per bin, the position within it along θh (square-root index space), θd and φd, in
-        [0, 1] of a bin; NaN means 0.5. None: 0.5 everywhere (what :func:`cell_means` gives,
+        [0, 1] of a bin; NaN means 0.5. Shape (C, 3, n_th, n_td, n_pd): per channel of
+        ``values`` (C, n_th, n_td, n_pd). None: 0.5 everywhere (what :func:`cell_means` gives,
         faster). The field at the mean position of a bin's samples is, to first order, the
         mean of what they see.
 
@@ -161,6 +162,8 @@ def field_at(values: np.ndarray, offsets: np.ndarray | None) -> np.ndarray:
     ndarray, same shape as ``values``, float64
     """
     v = np.asarray(values, dtype=np.float64)
+    if offsets is not None and np.ndim(offsets) == 5:  # per channel
+        return np.stack([field_at(v[c], offsets[c]) for c in range(v.shape[0])])
     shape = v.shape[-3:]
     index, weight = corner_weights(shape, np.arange(int(np.prod(shape))), offsets)
     return blend_corners(v.reshape(*v.shape[:-3], -1), index, weight).reshape(v.shape)

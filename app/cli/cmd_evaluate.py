@@ -17,8 +17,8 @@ import time
 import numpy as np
 
 from core import merl, metrics, plans
-from core.acquisition.arm_angles import bin_positions
 from core.acquisition.binning import BinningOptions
+from core.acquisition.pixel_view import BAYER, what_pixels_see
 from core.errors import ConfigError
 from core.planning import ideal as photo_ideal
 from core.planning.photo_plan import PhotoPlan, is_photo_plan, on_rig
@@ -129,7 +129,7 @@ def run_photos(args, out, truth, plan) -> dict:
         raise ConfigError(f"plan {plan.name} is on a {plan.grid} grid, the truth on {truth.grid}")
     photos = PhotoPlan.from_plan(plan)
     binning = BinningOptions()
-    bench = None
+    bench, config = None, None
     if args.rig:
         config = load_rig(args.rig)
         turntable = config.geometry.limits["turntable"]
@@ -142,21 +142,27 @@ def run_photos(args, out, truth, plan) -> dict:
             options=binning,
         )
     elif is_simulated(str(photos.meta.get("rig"))):  # a shipped rig: its bench is known
-        bench = load_rig(photos.meta["rig"]).geometry.bench()
-    # Where within its bins each photo's pixels lie, when the rig is known: what they see.
-    positions = (
-        None
-        if bench is None
-        else bin_positions(bench, truth.grid, photos.angles_deg, options=binning)
-    )
+        config = load_rig(photos.meta["rig"])
+        bench = config.geometry.bench()
+    # What each photo's pixels see of their bins, when the rig is known.
+    pixels: dict = {}
+    if bench is not None and config is not None:
+        cfa = config.roles["camera"].settings.get("bayer") if "camera" in config.roles else None
+        pixels = what_pixels_see(
+            bench,
+            truth.grid,
+            photos.angles_deg,
+            options=binning,
+            cfa=cfa if cfa in BAYER else None,
+        )
     name = _method(args, plan)
     noise = photo_ideal.DEFAULT_NOISE if args.noise is None else args.noise
     c = corpus_arg.load_for(name, args.corpus, plan)
     measured, counts = photo_ideal.ideal(
-        truth, photos, noise=noise, rng=np.random.default_rng(args.seed), positions=positions
+        truth, photos, noise=noise, rng=np.random.default_rng(args.seed), **pixels
     )
     used = photos.to_plan()
-    options = {"counts": counts, "positions": positions} if name == "footprint-fit" else {}
+    options = {"counts": counts, **pixels} if name == "footprint-fit" else {}
     started = time.perf_counter()
     estimate = reconstruct(name, measured, plan=used, corpus=c, **options)
     seconds = time.perf_counter() - started
@@ -192,6 +198,6 @@ def run_photos(args, out, truth, plan) -> dict:
         "seconds": round(seconds, 3),
         "out": args.out,
         "grazing_deg": grazing,
-        "pixel_positions": positions is not None,
+        "pixel_positions": bool(pixels),
         **scores,
     }

@@ -28,10 +28,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import sparse
 
-from core.acquisition.bench import Bench, local_directions, sphere_pixels
+from core.acquisition.bench import Bench
 from core.acquisition.binning import BinningOptions, SphereGeometry, map_pixels
 from core.acquisition.hdr import binned_camera
-from core.coords import half_diff
 from core.errors import ConfigError
 from core.grid import Grid
 from core.plans import Plan, dense
@@ -399,58 +398,3 @@ def reach(
     seen[bins[total >= min_samples]] = True
     inside = grid.theta_d_below(math.degrees(math.acos(options.min_cos)))
     return seen.reshape(grid.shape) & inside[None, :, None] & grid.valid
-
-
-def bin_positions(
-    bench: Bench,
-    grid: Grid,
-    angles_deg: Sequence[float],
-    *,
-    options: BinningOptions | None = None,
-) -> np.ndarray:
-    """Where within its bin, on average, each bin's pixels lie over photos at ``angles_deg``.
-
-    A photo's θd spans only a couple of degrees across the sphere, so a bin near the edge of that
-    span is seen on one side: at θd 60–79° the photos-20 plan of ``--rig sim`` puts its pixels at
-    0.85 of a bin on average, not 0.5. Where the BRDF is steep (towards grazing, towards the
-    peak) their mean is then well off the bin's cell mean: +2.4 % at θd 60–70°, +7.6 % at
-    75–79° for gold-paint; the field at the pixels' mean position leaves +0.0 % and +1.3 %
-    (``docs/photo-plans.md``). The pixels are the binned camera's with cos θi and cos θo above
-    ``min_cos`` (the light's housing is not masked: a few pixels more than the scan bins).
-
-    Parameters
-    ----------
-    bench : Bench
-        Full-resolution geometry (the scan's: calibrated when the session is).
-    grid : Grid
-    angles_deg : sequence of float
-    options : BinningOptions, keyword-only
-
-    Returns
-    -------
-    ndarray, shape (3, n_th, n_td, n_pd), float32
-        The mean offset in [0, 1) along θh (square-root index space), θd and φd; NaN where no
-        pixel falls (:func:`core.tabulate.field_at` takes it as the bin's centre).
-    """
-    options = options or BinningOptions()
-    cam = binned_camera(bench.camera)
-    hits = sphere_pixels(cam, bench.sphere)
-    sums = np.zeros((3, grid.size))
-    n = np.zeros(grid.size)
-    for a in angles_deg:
-        wi, wo = local_directions(
-            hits.points, hits.normals, bench.arm.light_position(float(a)), cam.centre
-        )
-        ok = (wi[:, 2] > options.min_cos) & (wo[:, 2] > options.min_cos)
-        if not ok.any():
-            continue
-        angles = half_diff(wi[ok], wo[ok])
-        angles = angles[0], angles[2], angles[3]  # θh, θd, φd
-        index = grid.index(*angles)
-        flat = grid.flat_index(*index)
-        n += np.bincount(flat, minlength=grid.size)
-        for axis, (x, i) in enumerate(zip(grid.index_args(*angles), index, strict=True)):
-            sums[axis] += np.bincount(flat, weights=x - i, minlength=grid.size)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        out = np.where(n > 0, sums / n, np.nan)
-    return out.reshape(3, *grid.shape).astype(np.float32)

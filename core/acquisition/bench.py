@@ -328,21 +328,48 @@ def sphere_pixels(camera: PinholeCamera, sphere: Sphere, *, margin: int = 2) -> 
     ValueError
         If the camera centre is inside the sphere.
     """
+    pixels = _candidate_pixels(camera, sphere, margin)
+    hit, points, normals = ray_hits(camera, sphere, pixels.astype(float))
+    return SpherePixels(pixels[hit], points, normals)
+
+
+def ray_hits(
+    camera: PinholeCamera, sphere: Sphere, uv: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Ray–sphere intersection at any image positions (e.g. points within a pixel).
+
+    Parameters
+    ----------
+    camera : PinholeCamera
+    sphere : Sphere
+    uv : ndarray, shape (N, 2), float
+        Image coordinates ``(col, row)``, pixel centres at integers.
+
+    Returns
+    -------
+    hit : ndarray of bool, shape (N,)
+    points, normals : ndarray, shape (hit.sum(), 3)
+        The nearest hit (world mm) and the outward unit normal there, for the rays that hit.
+
+    Raises
+    ------
+    ValueError
+        If the camera centre is inside the sphere.
+    """
     origin = camera.centre
     oc = origin - sphere.centre
     c_term = oc @ oc - sphere.radius**2
     if c_term <= 0:
         raise ValueError("the camera centre is inside the sphere")
-    pixels = _candidate_pixels(camera, sphere, margin)
-    d = camera.rays(pixels.astype(float))
+    d = camera.rays(np.asarray(uv, dtype=float).reshape(-1, 2))
     b = d @ oc
     disc = b * b - c_term
-    t = -b - np.sqrt(np.where(disc >= 0, disc, np.nan))
+    with np.errstate(invalid="ignore"):
+        t = -b - np.sqrt(np.where(disc >= 0, disc, np.nan))
     hit = (disc >= 0) & (t > 0)
-    pixels, d, t = pixels[hit], d[hit], t[hit]
-    points = origin + d * t[:, None]
+    points = origin + d[hit] * t[hit, None]
     normals = (points - sphere.centre) / sphere.radius
-    return SpherePixels(pixels, points, _normalize_rows(normals))
+    return hit, points, _normalize_rows(normals)
 
 
 def _candidate_pixels(camera: PinholeCamera, sphere: Sphere, margin: int) -> np.ndarray:

@@ -18,6 +18,7 @@ from core.acquisition.bench import (
     SpherePixels,
     light_terms,
     local_directions,
+    ray_hits,
     sphere_pixels,
 )
 
@@ -87,6 +88,61 @@ def render_sphere(
         f = np.asarray(brdf(wi[lit], wo[lit]), dtype=float)
         radiance[lit] = np.nan_to_num(f, nan=0.0) * terms.irradiance[lit, None]
     return SphereRender(hits.pixels, radiance, terms.irradiance, wi, wo)
+
+
+def subpixel_offsets(samples: int) -> np.ndarray:
+    """Offsets (dx, dy) of a ``samples`` × ``samples`` stratified grid within a pixel, (S², 2)."""
+    if samples < 1:
+        raise ValueError(f"samples must be at least 1, got {samples}")
+    t = (np.arange(samples) + 0.5) / samples - 0.5
+    dx, dy = np.meshgrid(t, t)
+    return np.stack([dx.ravel(), dy.ravel()], axis=1)
+
+
+def pixel_means(
+    camera: PinholeCamera,
+    sphere: Sphere,
+    light_position: np.ndarray,
+    brdf: BrdfFunction,
+    pixels: np.ndarray,
+    *,
+    samples: int,
+    intensity: float = 1.0,
+) -> np.ndarray:
+    """Radiance averaged over the area of each pixel, as a photosite integrates it.
+
+    Near the specular peak the BRDF changes by a large factor across one pixel, so the value
+    at its centre is not what the pixel collects. ``samples`` × ``samples`` stratified rays
+    per pixel; a ray that misses the sphere or sees it unlit adds zero.
+
+    Parameters
+    ----------
+    camera, sphere, light_position, brdf
+        As :func:`render_sphere`.
+    pixels : ndarray, shape (N, 2), int
+        ``(col, row)``.
+    samples : int, keyword-only
+        Rays per pixel along each axis (1: the centre only).
+    intensity : float, keyword-only
+
+    Returns
+    -------
+    ndarray, shape (N, 3)
+    """
+    offsets = subpixel_offsets(samples)
+    k = len(offsets)
+    uv = (np.asarray(pixels, dtype=float)[:, None, :] + offsets[None]).reshape(-1, 2)
+    hit, points, normals = ray_hits(camera, sphere, uv)
+    radiance = np.zeros((uv.shape[0], 3))
+    wi, wo = local_directions(points, normals, light_position, camera.centre)
+    terms = light_terms(points, normals, light_position, intensity=intensity)
+    lit = (terms.irradiance > 0) & (wo[:, 2] > 0)
+    inner = np.zeros((int(hit.sum()), 3))
+    if lit.any():
+        f = np.asarray(brdf(wi[lit], wo[lit]), dtype=float)
+        inner[lit] = np.nan_to_num(f, nan=0.0) * terms.irradiance[lit, None]
+    radiance[hit] = inner
+    return radiance.reshape(-1, k, 3).mean(axis=1)
 
 
 def to_image(pixels: np.ndarray, values: np.ndarray, *, width: int, height: int) -> np.ndarray:

@@ -16,6 +16,10 @@ error but the noise of its samples.
   lies at, every valid sub-footprint bin of that θd holds the field's solid-angle mean over
   θh below the footprint (the last bin by its part below), with the noise of one pixel per
   photo that sees it (σ/√photos), one draw for the group. The bins' own values are not used.
+- With a :class:`core.acquisition.pixel_view.PeakView` of the plan's photos, the bins near
+  the peak it holds get instead what the pixels there see of the truth (the field averaged over
+  each pixel's area, :meth:`~core.acquisition.pixel_view.PeakView.apply`), with the noise of
+  their pixel counts; below the footprint only those bins are measured, as on the rig.
 - Everything else is NaN (unmeasured).
 
 The counts returned (samples per bin, 1 at footprint bins) are the weights the reconstruction
@@ -25,6 +29,7 @@ takes (``core.reconstruction.footprint_fit``).
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -55,6 +60,7 @@ def ideal(
     rng: np.random.Generator | None = None,
     min_samples: int | None = None,
     positions: np.ndarray | None = None,
+    peak: Any = None,
 ) -> tuple[TabulatedBrdf, np.ndarray]:
     """What ``plan``'s photos measure of ``truth`` (see the module notes).
 
@@ -71,8 +77,11 @@ def ideal(
         Least samples a bin needs to count as measured (default the plan's).
     positions : ndarray (3, *grid.shape), keyword-only
         Where within each bin the photos' pixels lie
-        (:func:`core.acquisition.arm_angles.bin_positions`): each bin then holds the truth's
+        (:func:`core.acquisition.pixel_view.bin_positions`): each bin then holds the truth's
         field there (:func:`core.tabulate.field_at`); None: its cell mean.
+    peak : PeakView, keyword-only
+        What the photos' pixels near the peak see (:func:`core.acquisition.pixel_view.peak_view`);
+        None: footprint means below the footprint, as above.
 
     Returns
     -------
@@ -106,7 +115,18 @@ def ideal(
         v = v * (1.0 + trimmed_noise(noise, n[idx]) * rng.standard_normal(v.shape))
     values[:, idx] = v
     counts[idx] = n[idx]
-    if n_fp:
+    if peak is not None and peak.bins.size:
+        # near the peak, what the pixels saw of each bin they fell in, and nothing else
+        near = i_th < peak.theta_h_bins
+        values[:, near] = np.nan
+        counts[near] = 0.0
+        flat = truth.values.reshape(3, -1)
+        v = np.stack([peak.apply(flat[c], c) for c in range(3)])
+        if noise > 0:
+            v = v * (1.0 + trimmed_noise(noise, peak.pixels) * rng.standard_normal(v.shape))
+        values[:, peak.bins] = v
+        counts[peak.bins] = peak.pixels
+    elif n_fp:
         sa = footprint_solid_angle(grid, theta_fp)
         photos = plan.footprint_theta_d[plan.footprint_theta_d >= 0]
         for d, k in zip(*np.unique(photos, return_counts=True), strict=True):

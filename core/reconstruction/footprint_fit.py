@@ -224,6 +224,14 @@ class Layout:
             self.group_w.append(w / w.sum() if g.size else w)
         self.td_deg = np.degrees(grid.theta_d_edges()[:-1] + 0.5 * math.pi / 2 / grid.n_td)
 
+    def columns(self, bins: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The columns of flat grid ``bins`` (ascending), and which of them are valid."""
+        cols = np.searchsorted(self.valid, bins)
+        inside = (cols < self.valid.size) & (
+            self.valid[np.minimum(cols, self.valid.size - 1)] == bins
+        )
+        return cols[inside], inside
+
     def group_weight(self, d: int, footprint_weight: float) -> float:
         """Weight of θd ``d``'s footprint equation: its bins' number times their mean cw²."""
         g = self.groups[d]
@@ -386,7 +394,7 @@ def tables_at(
 
     :func:`core.tabulate.field_at` at the valid columns ``columns`` only (the fit's rows): the
     mean of what pixels lying at ``positions`` within those bins see (shape (3, *grid.shape),
-    :func:`core.acquisition.arm_angles.bin_positions`; NaN: the bin's centre).
+    :func:`core.acquisition.pixel_view.bin_positions`; NaN: the bin's centre).
     """
     grid = layout.grid
     index, weight = corner_weights(grid.shape, layout.valid[columns], positions)
@@ -399,6 +407,35 @@ def tables_at(
     return out
 
 
+def with_peak_view(
+    corpus: Any, channel: int, seen: np.ndarray, layout: Layout, peak: Any
+) -> np.ndarray:
+    """``seen`` with the columns of ``peak``'s bins replaced by what the pixels see there.
+
+    ``peak`` is a :class:`core.acquisition.pixel_view.PeakView`: per bin near the peak, the
+    table's field averaged over the area of each pixel that fell in it.
+    """
+    cols, inside = layout.columns(peak.bins)
+    out = np.array(seen, dtype=np.float32, copy=True)
+    for m in range(out.shape[0]):
+        full = np.asarray(corpus.values[m, channel]).reshape(-1)
+        f = peak.apply(full, channel)[inside]
+        out[m, cols] = np.where(np.isfinite(f), f, out[m, cols])
+    return out
+
+
+def peak_share(peak: Any, channel: int, layout: Layout) -> np.ndarray:
+    """Per valid column, the part of ``peak``'s row for it on bins below the footprint."""
+    grid = layout.grid
+    below = np.zeros(grid.size)
+    below[: layout.n_fp * grid.n_td * grid.n_pd] = 1.0  # θh is the slowest axis
+    share_of_bin = peak.rows[channel] @ below
+    out = np.zeros(layout.valid.size)
+    cols, inside = layout.columns(peak.bins)
+    out[cols] = share_of_bin[inside]
+    return out
+
+
 def fit_channel(
     tables: np.ndarray,
     y: np.ndarray,
@@ -407,6 +444,7 @@ def fit_channel(
     options: Options,
     *,
     seen: np.ndarray | None = None,
+    peak_share: np.ndarray | None = None,
 ) -> tuple[np.ndarray, dict]:
     """One channel's estimate at every valid bin from its measured values.
 
@@ -423,6 +461,12 @@ def fit_channel(
     seen : ndarray (M, n_valid), keyword-only
         What a measurement sees of each table, the fit's rows (:func:`channel_tables` with
         ``cell_mean``); default ``tables``.
+    peak_share : ndarray (n_valid,), keyword-only
+        ``seen`` models what the pixels near the peak saw bin by bin (:func:`with_peak_view`),
+        and this is the part of each bin's row that falls below the footprint (0 elsewhere):
+        the bins whose pixels integrate the peak. They then stand for the footprint, each a row
+        of its own sharing its θd's footprint weight in proportion, instead of one equation for
+        the mean of the sub-footprint bins.
 
     Returns
     -------
@@ -459,7 +503,20 @@ def fit_channel(
         g = layout.groups[d]
         if options.footprint_weight > 0 and g.size:
             seen = g[have[g]]
-            if seen.size:
+            if peak_share is not None:
+                cols = np.concatenate([g, layout.slices[d]])
+                cols = cols[have[cols] & (peak_share[cols] > 0)]
+                if cols.size:
+                    share = peak_share[cols] / peak_share[cols].sum()
+                    wr = layout.group_weight(d, options.footprint_weight) * share
+                    A = rows_of[:, cols].astype(np.float64)
+                    Gf[d] = (A * wr) @ A.T
+                    hf[d] = A @ (wr * yv[cols])
+                    footprints += 1
+                    pm.append(mean_table[cols])
+                    py.append(yv[cols])
+                    pw.append(wr)
+            elif seen.size:
                 mu = float(np.sum(n[seen] * yv[seen]) / np.sum(n[seen]))
                 r = rows_of[:, g].astype(np.float64) @ layout.group_w[d]
                 wg = layout.group_weight(d, options.footprint_weight)
@@ -503,6 +560,7 @@ def fit(
     plan: Plan | None = None,
     options: Options | None = None,
     positions: np.ndarray | None = None,
+    peak: Any = None,
 ) -> TabulatedBrdf:
     """:func:`fit_channel` for the three channels; see the module notes.
 
@@ -518,10 +576,14 @@ def fit(
     plan : Plan, keyword-only
     options : Options, keyword-only
         Default: the plan's footprint and the module constants.
-    positions : ndarray (3, *grid.shape), keyword-only
+    positions : ndarray (3, *grid.shape) or (3 channels, 3, *grid.shape), keyword-only
         Where within each bin its samples lie on average
-        (:func:`core.acquisition.arm_angles.bin_positions`); with ``cell_mean_rows`` the rows are
+        (:func:`core.acquisition.pixel_view.bin_positions`); with ``cell_mean_rows`` the rows are
         the tables' field there (:func:`tables_at`), not their cell means.
+    peak : PeakView, keyword-only
+        What the pixels near the peak saw of each bin
+        (:func:`core.acquisition.pixel_view.peak_view`): the rows there
+        (:func:`with_peak_view`), and each measured bin below the footprint a row of its own.
     """
     grid = measured.grid
     if corpus is None:
@@ -542,8 +604,15 @@ def fit(
             seen = channel_tables(corpus, c, layout.valid, cell_mean=True)
         elif options.cell_mean_rows:  # the rows: measured bins and the footprint groups
             rows = np.flatnonzero((np.isfinite(y) & ~layout.sub) | layout.sub)
-            seen = tables_at(corpus, c, tables, layout, rows, positions)
-        est, i = fit_channel(tables, y, n_all[c, layout.valid], layout, options, seen=seen)
+            at = positions[c] if positions.ndim == 5 else positions  # per channel or not
+            seen = tables_at(corpus, c, tables, layout, rows, at)
+        share = None
+        if peak is not None and peak.bins.size:
+            seen = with_peak_view(corpus, c, tables if seen is None else seen, layout, peak)
+            share = peak_share(peak, c, layout)
+        est, i = fit_channel(
+            tables, y, n_all[c, layout.valid], layout, options, seen=seen, peak_share=share
+        )
         out[c, layout.valid] = est
         info.append(i)
     meta = {
@@ -568,6 +637,7 @@ def footprint_fit_method(
     window_deg: float | None = None,
     peak_window_deg: float | None = None,
     positions: np.ndarray | None = None,
+    peak: Any = None,
     **_: Any,
 ) -> TabulatedBrdf:
     """The ``footprint-fit`` method: :func:`fit` with the plan's footprint and settings.
@@ -583,4 +653,6 @@ def footprint_fit_method(
         window_deg=window_deg,
         peak_window_deg=peak_window_deg,
     )
-    return fit(measured, corpus, counts=counts, plan=plan, options=opts, positions=positions)
+    return fit(
+        measured, corpus, counts=counts, plan=plan, options=opts, positions=positions, peak=peak
+    )

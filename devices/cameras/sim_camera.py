@@ -32,7 +32,7 @@ import numpy as np
 from core import merl
 from core.acquisition.bench import Bench, LightArm, Sphere, SpherePixels, sphere_pixels
 from core.acquisition.calibration.fits import adjusted_arm
-from core.acquisition.sphere_render import BrdfFunction, render_sphere
+from core.acquisition.sphere_render import BrdfFunction, pixel_means, render_sphere
 from core.errors import BrdflabError, ConfigError
 from core.materials.models.lambert import Lambert
 from core.materials.models.registry import parse_spec
@@ -49,6 +49,10 @@ from .sensor import SensorModel, cfa_colours, mosaic
 VIEWS = ("sample", "reference", "none")
 
 DEFAULT_MATERIAL = "ggx(roughness=0.2,fresnel=gold)"
+#: Rays per photosite along each axis near the peak.
+PIXEL_SAMPLES = 5
+#: Photosites whose centre sees θh below this (degrees) are integrated over their area.
+INTEGRATE_THETA_H_DEG = 2.0
 
 
 def stage_view(
@@ -128,6 +132,9 @@ class SimCamera:
         Shortest and longest exposure; requests are clamped, then rounded to 1 µs.
     arm_angle, view : callable, keyword-only
         See :meth:`link`.
+    pixel_samples : int, keyword-only
+        Rays per photosite along each axis where θh < ``integrate_theta_h_deg`` (module notes).
+    integrate_theta_h_deg : float, keyword-only
     name, serial : str, keyword-only
     """
 
@@ -145,6 +152,8 @@ class SimCamera:
         exposure_range_s: tuple[float, float] = (1e-5, 30.0),
         arm_angle: Callable[[], float] | None = None,
         view: Callable[[], str] | None = None,
+        pixel_samples: int = PIXEL_SAMPLES,
+        integrate_theta_h_deg: float = INTEGRATE_THETA_H_DEG,
         name: str = "camera",
         serial: str = "SIM-0001",
     ) -> None:
@@ -152,6 +161,14 @@ class SimCamera:
             raise ConfigError(f"unknown CFA pattern {cfa!r}; known: {', '.join(CFA_PATTERNS)}")
         if not (white_saturation_s > 0):
             raise ConfigError("white_saturation_s must be positive")
+        if int(pixel_samples) < 1:
+            raise ConfigError(f"pixel_samples must be at least 1, got {pixel_samples}")
+        if not (0 <= integrate_theta_h_deg <= 90):
+            raise ConfigError(
+                f"integrate_theta_h_deg must be within 0–90°, got {integrate_theta_h_deg}"
+            )
+        self.pixel_samples = int(pixel_samples)
+        self.integrate_theta_h = math.radians(integrate_theta_h_deg)
         lo, hi = exposure_range_s
         if not (0 < lo <= hi):
             raise ConfigError(f"exposure range must be 0 < min <= max, got {exposure_range_s}")
@@ -401,7 +418,24 @@ class SimCamera:
             out = render_sphere(
                 cam, self.bench.sphere, light, brdf, intensity=self.intensity, hits=self._hits
             )
-            image = mosaic(out.pixels, out.radiance, self._colours)
+            radiance = out.radiance
+            if self.pixel_samples > 1:
+                # cos θh = the half vector's z in the local frame
+                h = out.wi + out.wo
+                cos_h = h[:, 2] / np.maximum(np.linalg.norm(h, axis=1), 1e-300)
+                near = np.flatnonzero(cos_h > math.cos(self.integrate_theta_h))
+                if near.size:
+                    radiance = radiance.copy()
+                    radiance[near] = pixel_means(
+                        cam,
+                        self.bench.sphere,
+                        light,
+                        brdf,
+                        out.pixels[near],
+                        samples=self.pixel_samples,
+                        intensity=self.intensity,
+                    )
+            image = mosaic(out.pixels, radiance, self._colours)
         image.setflags(write=False)
         self._cache = (key, image)
         return image
@@ -443,7 +477,8 @@ def from_settings(
 
     Keys: ``material``, ``bayer``, ``black_level``, ``white_level``, ``gain_e_per_dn``,
     ``read_noise_e``, ``white_saturation_s``, ``iso``, ``seed``, ``min_exposure_s``,
-    ``max_exposure_s``, ``serial`` (see ``docs/devices.md``), and the calibration truth
+    ``max_exposure_s``, ``pixel_samples``, ``integrate_theta_h_deg``, ``serial`` (see
+    ``docs/devices.md``), and the calibration truth
     ``true_arm_zero_offset_deg``, ``true_arm_tilt_deg``, ``true_sphere_offset_mm`` (see the
     module notes; default 0). The turntable and stage are linked afterwards with
     :meth:`SimCamera.link`.
@@ -475,6 +510,10 @@ def from_settings(
         "white_saturation_s": sec.float("white_saturation_s", 0.25, positive=True),
         "seed": sec.int("seed", 0, min=0),
         "exposure_range_s": (lo, hi),
+        "pixel_samples": sec.int("pixel_samples", PIXEL_SAMPLES, min=1, max=64),
+        "integrate_theta_h_deg": sec.float(
+            "integrate_theta_h_deg", INTEGRATE_THETA_H_DEG, min=0.0, max=90.0
+        ),
         "name": name,
         "serial": sec.str("serial", "SIM-0001"),
     }

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from core import plans
-from core.acquisition.arm_angles import bin_positions
+from core.acquisition.pixel_view import bin_positions, peak_view
 from core.brdf import TabulatedBrdf
 from core.errors import ConfigError, FormatError
 from core.grid import Grid
@@ -349,3 +349,28 @@ def test_bin_positions_say_where_in_its_bin_a_bins_pixels_lie(sim, corpora, phot
         for at in (pos, None)
     ]
     assert errors[0] < 1e-3 < errors[1]
+
+
+def test_the_ideal_near_the_peak_is_what_the_pixels_there_see(sim, corpora, photo_plans):
+    bench, _ = sim
+    _, truth = corpora
+    p = photo_plans[3]
+    view = peak_view(bench, GRID, p.angles_deg, cfa="RGGB", samples=2, max_theta_h_deg=6.0)
+    assert view.theta_h_bins == 5 and view.bins.size > 0
+    measured, counts = ideal(truth, p, noise=0.0, peak=view)
+    flat = measured.values.reshape(3, -1)
+    for c in range(3):
+        assert np.allclose(flat[c, view.bins], view.apply(truth.values.reshape(3, -1)[c], c))
+    assert np.array_equal(counts[view.bins], view.pixels)
+    # Near the peak nothing else is measured; above it the plan's bins are, as without a view.
+    near = np.arange(GRID.size) < view.theta_h_bins * GRID.n_td * GRID.n_pd
+    others = near & ~np.isin(np.arange(GRID.size), view.bins)
+    assert np.all(np.isnan(flat[:, others])) and np.all(counts[others] == 0)
+    _, plain_counts = ideal(truth, p, noise=0.0)
+    assert np.array_equal(counts[~near], plain_counts[~near])
+    # The fit takes the view and still recovers a corpus member seen through it exactly.
+    corpus, _ = corpora
+    member = corpus.brdf(corpus.names[2])
+    seen_member, n = ideal(member, p, noise=0.0, peak=view)
+    est = footprint_fit.fit(seen_member, corpus, counts=n, plan=p.to_plan(), peak=view)
+    assert cosine_weighted_rms(est, member) < 0.02
