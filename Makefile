@@ -7,7 +7,7 @@ BIN    := $(VENV)/bin
 OUT    ?= out
 SHARED := ../shared/data/merl_nbrdf.zip
 
-.PHONY: setup run run-cli measure gui-demo screenshots test lint format bench bundle bundle-check clean
+.PHONY: setup run run-cli measure gui-demo gui-measure screenshots test lint format bench bundle bundle-check clean
 
 $(BIN)/brdflab: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -26,7 +26,7 @@ run: setup
 	else \
 	  echo "== No display (DISPLAY and WAYLAND_DISPLAY unset): the GUI's self-demonstration, offscreen"; \
 	  $(MAKE) --no-print-directory gui-demo && $(MAKE) --no-print-directory run-cli && \
-	  $(MAKE) --no-print-directory measure; \
+	  $(MAKE) --no-print-directory measure && $(MAKE) --no-print-directory gui-measure; \
 	fi
 
 # The GUI clicking through a simulated session offscreen: screenshots and the session in $(OUT)/.
@@ -38,9 +38,23 @@ gui-demo: setup
 	QT_QPA_PLATFORM=offscreen $(BIN)/brdflab gui --rig sim-small --demo \
 	  --screenshots $(OUT)/screenshots --session $(OUT)/session-gui
 
-# The README's screenshots, from the demo.
-screenshots: gui-demo
-	cp $(OUT)/screenshots/gui-*.png docs/images/
+# The GUI measuring as a lab does, offscreen, at MERL resolution on --rig sim: measure's
+# photo plan picked on the Plan page, its material photographed by the 5 Mpx camera, the
+# plan's method with measure's corpus on the Reconstruct page, scored against the truth;
+# a screenshot per page in $(OUT)/screenshots-merl (4-6 min).
+gui-measure: setup
+	@if [ ! -f $(OUT)/plans-merl/photos-$(MEASURE_PHOTOS).npz ] || [ ! -f $(OUT)/$(MEASURE_MATERIAL).binary ]; then \
+	  echo "gui-measure uses make measure's corpus, plan and material: run make measure first"; exit 1; fi
+	rm -rf $(OUT)/session-gui-merl $(OUT)/screenshots-merl
+	QT_QPA_PLATFORM=offscreen $(BIN)/brdflab gui --rig sim --demo --timeout 1200 \
+	  --plans $(OUT)/plans-merl --plan photos-$(MEASURE_PHOTOS) --corpus $(OUT)/corpus-merl \
+	  --material $(OUT)/$(MEASURE_MATERIAL).binary \
+	  --screenshots $(OUT)/screenshots-merl --session $(OUT)/session-gui-merl
+
+# The README's screenshots, from the GUI measuring at MERL resolution.
+screenshots: setup
+	$(MAKE) --no-print-directory measure && $(MAKE) --no-print-directory gui-measure
+	cp $(OUT)/screenshots-merl/gui-*.png docs/images/
 
 # The main job, headless: make a material, inspect and preview it, decode a real MERL material
 # from the shared Neural-BRDF networks, build a plan, reconstruct that material from the plan's

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from core.acquisition.bench import Bench, nominal_bench
+from core.acquisition.pixel_view import BAYER
 from core.errors import ConfigError, FormatError
 
 from . import registry
@@ -138,6 +139,13 @@ class RigConfig:
         else:  # a camera: the simulated one renders the bench this geometry describes
             kwargs["geometry"] = self.geometry
         return factory(sec, **kwargs)
+
+    def bayer(self) -> str | None:
+        """The camera's Bayer pattern when its settings name a known one (``bayer``), else None
+        (what :mod:`core.acquisition.pixel_view` models each channel's photosites by)."""
+        rc = self.roles.get("camera")
+        value = rc.settings.get("bayer") if rc is not None else None
+        return value if value in BAYER else None
 
     def with_settings(self, role: str, **changes: Any) -> RigConfig:
         """A copy with some of ``role``'s settings replaced (e.g. a simulator's actual port)."""

@@ -243,6 +243,7 @@ def run_photos(args, out) -> dict:
         limits_deg=(turntable.low, turntable.high),
         step_deg=args.photo_step,
         binning=BinningOptions(),
+        cfa=config.bayer(),
         loo_materials=args.loo_materials or None,
         exchange_passes=args.exchange_passes,
         predict_materials=args.predict_materials or None,

@@ -18,7 +18,7 @@ import numpy as np
 
 from core import merl, metrics, plans
 from core.acquisition.binning import BinningOptions
-from core.acquisition.pixel_view import BAYER, what_pixels_see
+from core.acquisition.pixel_view import what_pixels_see
 from core.errors import ConfigError
 from core.planning import ideal as photo_ideal
 from core.planning.photo_plan import PhotoPlan, is_photo_plan, on_rig
@@ -147,13 +147,8 @@ def run_photos(args, out, truth, plan) -> dict:
     # What each photo's pixels see of their bins, when the rig is known.
     pixels: dict = {}
     if bench is not None and config is not None:
-        cfa = config.roles["camera"].settings.get("bayer") if "camera" in config.roles else None
         pixels = what_pixels_see(
-            bench,
-            truth.grid,
-            photos.angles_deg,
-            options=binning,
-            cfa=cfa if cfa in BAYER else None,
+            bench, truth.grid, photos.angles_deg, options=binning, cfa=config.bayer()
         )
     name = _method(args, plan)
     noise = photo_ideal.DEFAULT_NOISE if args.noise is None else args.noise

@@ -25,6 +25,17 @@ def register(sub):
         metavar="S",
         help="with --demo: give up after this many seconds (default 120)",
     )
+    p.add_argument(
+        "--plans",
+        metavar="DIR",
+        help="with --demo: measure with a photo plan of this folder instead of the quick plan "
+        "(needs --plan, --corpus, --material)",
+    )
+    p.add_argument("--plan", metavar="NAME", help="with --plans: the plan (e.g. photos-20)")
+    p.add_argument("--corpus", metavar="DIR", help="with --plans: the corpus of its method")
+    p.add_argument(
+        "--material", metavar="FILE", help="with --plans: the simulated sample (MERL .binary)"
+    )
     p.set_defaults(func=run)
     return p
 
@@ -38,6 +49,9 @@ def run(args, out) -> dict:
         return _demo(args, out)
     if args.screenshots is not None:
         raise ConfigError("--screenshots goes with --demo")
+    for flag in ("plans", "plan", "corpus", "material"):
+        if getattr(args, flag) is not None:
+            raise ConfigError(f"--{flag} goes with --demo")
     from app.gui.app import run as run_gui
 
     if args.rig != "sim" and not Path(args.rig).is_file():
@@ -49,6 +63,8 @@ def run(args, out) -> dict:
 
 
 def _demo(args, out) -> dict:
+    from pathlib import Path
+
     from app.gui.app import run_demo
     from core.errors import ConfigError
     from devices.config import is_simulated
@@ -59,7 +75,20 @@ def _demo(args, out) -> dict:
         raise ConfigError("--demo needs --screenshots DIR and --session DIR")
     if args.timeout <= 0:
         raise ConfigError("--timeout must be positive")
+    measure = None
+    given = [k for k in ("plans", "plan", "corpus", "material") if getattr(args, k)]
+    if given:
+        from app.gui.demo import Measure
+
+        missing = [f"--{k}" for k in ("plans", "plan", "corpus", "material") if k not in given]
+        if missing:
+            raise ConfigError(f"--demo with a photo plan needs {', '.join(missing)} too")
+        for flag in ("plans", "corpus"):
+            if not Path(getattr(args, flag)).is_dir():
+                raise ConfigError(f"--{flag} {getattr(args, flag)}: no such folder")
+        measure = Measure(Path(args.plans), args.plan, Path(args.corpus), args.material)
     result = run_demo(
+        measure=measure,
         rig=args.rig,
         screenshots=args.screenshots,
         session=args.session,

@@ -86,6 +86,7 @@ def run_demo(
     timeout_s: float | None = None,
     log=None,
     argv: list[str] | None = None,
+    measure=None,
 ) -> dict:
     """Drive the window through a simulated session (:mod:`app.gui.demo`); what it made.
 
@@ -96,4 +97,6 @@ def run_demo(
 
     _application(argv)
     kw = {} if timeout_s is None else {"timeout_s": timeout_s}
-    return demo.run_demo(rig=rig, screenshots=screenshots, session=session, log=log, **kw)
+    return demo.run_demo(
+        rig=rig, screenshots=screenshots, session=session, log=log, measure=measure, **kw
+    )

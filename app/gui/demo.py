@@ -13,6 +13,12 @@ file is read back.
 The simulated rig runs on a :class:`devices.clock.FakeClock` (as ``brdflab scan
 --instant``), so motion takes no wall time, and the plan is the Plan page's quick
 first-measurement plan (:mod:`app.gui.quick_plan`, 16×16×32), so the whole demo takes seconds.
+
+With a :class:`Measure` (``brdflab gui --demo --plans P --plan photos-20 --corpus C --material
+F``) it measures instead as a lab does at MERL resolution: the Plan page lists the plan folder
+``P`` and the demo picks the photo plan there, the simulated camera photographs the MERL
+material ``F``, and the Reconstruct page runs the plan's method with the corpus ``C`` and
+scores it against ``F`` (minutes on ``--rig sim``'s 5 Mpx camera).
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ from __future__ import annotations
 import tempfile
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -46,6 +53,28 @@ class DemoError(BrdflabError):
     """The demo could not finish a step (one line: which step, and why)."""
 
 
+@dataclass(frozen=True)
+class Measure:
+    """What the demo measures instead of the quick plan (see the module notes).
+
+    Attributes
+    ----------
+    plans : Path
+        The plan folder the Plan page lists.
+    plan : str
+        The plan's name there (e.g. ``photos-20``).
+    corpus : Path
+        For the plan's method.
+    material : str
+        The simulated camera's sample: a MERL ``.binary`` file (or a model spec).
+    """
+
+    plans: Path
+    plan: str
+    corpus: Path
+    material: str
+
+
 def demo_plan(rig: str = "sim") -> plans.Plan:
     """The Plan page's quick plan (:func:`app.gui.quick_plan.quick_plan`), named ``demo``."""
     return quick_plan(rig, name="demo")
@@ -69,6 +98,8 @@ class Demo:
         For the whole demo.
     log
         Receives one line per step.
+    measure
+        A photo plan, corpus and material to measure instead of the quick plan.
     """
 
     def __init__(
@@ -80,8 +111,10 @@ class Demo:
         work: Path,
         timeout_s: float = DEFAULT_TIMEOUT_S,
         log: Callable[[str], None] | None = None,
+        measure: Measure | None = None,
     ) -> None:
         self.w = window
+        self.measure = measure
         self.shots = Path(screenshots)
         self.session = Path(session)
         self.work = Path(work)
@@ -235,6 +268,9 @@ class Demo:
 
         page = self.go("plan")
         listed = page.keys()
+        if self.measure is not None:
+            self.plan_from_folder(page, listed)
+            return
         if QUICK not in listed:
             raise DemoError("demo: the plan page offers no quick first-measurement plan")
         page.list.setCurrentRow(listed.index(QUICK))
@@ -253,8 +289,32 @@ class Demo:
         )
         self.shoot("plan")
 
+    def plan_from_folder(self, page: Any, listed: list[str]) -> None:
+        """Pick the measure's plan in the plan folder's list, as the operator clicks it."""
+        name = self.measure.plan
+        keys = [k for k in listed if Path(k).stem == name]
+        if not keys:
+            raise DemoError(f"demo: the plan page lists no plan {name} in {self.measure.plans}")
+        page.select(keys[0])
+        self.wait(
+            f"plan {name} to load",
+            lambda: (
+                page.header_state == "done"
+                and self.w.state.plan is not None
+                and self.w.state.plan.name == name
+            ),
+            fail=self.page_error("plan"),
+        )
+        self.wait(
+            "the plan's arm angles",
+            lambda: page.schedule is not None and page.schedule["plan"] is self.w.state.plan,
+        )
+        self.shoot("plan")
+
     def scan(self) -> None:
         page = self.go("scan")
+        if self.measure is not None:
+            page.material.setText(self.measure.material)
         page.session_dir.setText(str(self.session))
         self.wait("the Start button", page.start_button.isEnabled)
         page.start_button.click()
@@ -290,9 +350,12 @@ class Demo:
             lambda: page.reference is not None,
             fail=self.page_error("reconstruct"),
         )
-        page.method.setCurrentText("pullpush")
-        if page.method.currentText() != "pullpush":
-            raise DemoError("demo: the pullpush method is not registered")
+        method = "pullpush" if self.measure is None else self.w.state.plan.method
+        page.method.setCurrentText(method)
+        if page.method.currentText() != method:
+            raise DemoError(f"demo: the {method} method is not registered")
+        if self.measure is not None:
+            page.corpus.setText(str(self.measure.corpus))
         page.run_button.click()
         self.wait(
             "the reconstruction",
@@ -353,6 +416,7 @@ def run_demo(
     session: str | Path,
     timeout_s: float = DEFAULT_TIMEOUT_S,
     log: Callable[[str], None] | None = None,
+    measure: Measure | None = None,
 ) -> dict[str, Any]:
     """Open the window, run the demo session, close the window (joining every worker).
 
@@ -374,8 +438,9 @@ def run_demo(
         # Its own settings: the demo neither reads nor changes the operator's window state
         # and recent sessions.
         settings = QSettings(str(work / "gui.ini"), QSettings.Format.IniFormat)
+        plan_folder = measure.plans if measure is not None else work / "plans"
         window = MainWindow(
-            rig=rig, settings=settings, plan_folder=str(work / "plans"), clock=FakeClock()
+            rig=rig, settings=settings, plan_folder=str(plan_folder), clock=FakeClock()
         )
         try:
             window.resize(*SHOT_SIZE)
@@ -387,6 +452,7 @@ def run_demo(
                 work=work,
                 timeout_s=timeout_s,
                 log=log,
+                measure=measure,
             )
             demo.wait("the window to show", window.isVisible)
             return demo.run()

@@ -24,6 +24,7 @@ import numpy as np
 from core.acquisition import arm_angles
 from core.acquisition.bench import Bench
 from core.acquisition.binning import BinningOptions
+from core.acquisition.pixel_view import PeakView, peak_view
 from core.errors import ConfigError
 from core.planning import select
 from core.planning.footprint import footprint_theta_h, sphere_diameter_px
@@ -66,6 +67,7 @@ def build_photo_plans(
     limits_deg: tuple[float, float],
     step_deg: float = STEP_DEG,
     binning: BinningOptions | None = None,
+    cfa: str | None = None,
     fit: Options | None = None,
     footprint_factor: float = 1.0,
     loo_materials: int | None = select.LOO_MATERIALS,
@@ -96,6 +98,11 @@ def build_photo_plans(
         Candidate spacing.
     binning : BinningOptions, keyword-only
         Must match the scan's (its grazing limit, the light's housing).
+    cfa : str, keyword-only
+        The camera's Bayer pattern (:data:`core.acquisition.pixel_view.BAYER`): the rows near
+        the peak are what its pixels see there (:func:`core.acquisition.pixel_view.peak_view`)
+        in every prediction, as in the reconstruction of a session; None: each channel sees
+        the whole binned pixel.
     fit : Options, keyword-only
         The reconstruction's settings; the footprint is the rig's.
     footprint_factor : float, keyword-only
@@ -177,6 +184,16 @@ def build_photo_plans(
     )
     grazing = math.degrees(math.acos(binning.min_cos))
     ident = rig_identity(bench, limits_deg, binning)
+    views: dict[tuple[int, ...], PeakView] = {}
+
+    def view_of(rows: Sequence[int]) -> PeakView:
+        """What the pixels near the peak see from these candidates' photos (kept)."""
+        key = tuple(sorted(int(r) for r in rows))
+        if key not in views:
+            angles = [float(cov.angles_deg[r]) for r in key]
+            views[key] = peak_view(bench, grid, angles, options=binning, cfa=cfa)
+        return views[key]
+
     plans: dict[int, PhotoPlan] = {}
     for k in ks:
         t = time.monotonic()
@@ -194,13 +211,25 @@ def build_photo_plans(
             how = "greedy+exchange"
         greedy_rows = rows
         rows, how, spread = against_spread(
-            corpus, cov, rows, how, layout, options, grazing, say, tables, compare=compare_spread
+            corpus,
+            cov,
+            rows,
+            how,
+            layout,
+            options,
+            grazing,
+            say,
+            tables,
+            view_of,
+            compare=compare_spread,
         )
         if how == "spread":  # the selection's score of what was kept
             score = scorer.score(rows)
         chosen, chosen_by = options, None
         if choose_fit:
-            chosen, chosen_by = choose(corpus, cov, rows, layout, options, grazing, say, tables)
+            chosen, chosen_by = choose(
+                corpus, cov, rows, layout, options, grazing, say, tables, view_of
+            )
         predicted = select.predict(
             corpus,
             cov,
@@ -211,6 +240,7 @@ def build_photo_plans(
             grazing_deg=grazing,
             tables=tables,
             progress=progress,
+            peak=view_of(rows),
         )
         meta = {
             "rig": rig,
@@ -262,7 +292,9 @@ def spread_rows(angles_deg: np.ndarray, k: int) -> list[int]:
     return rows
 
 
-def against_spread(corpus, cov, rows, how, layout, options, grazing, say, tables, *, compare=True):
+def against_spread(
+    corpus, cov, rows, how, layout, options, grazing, say, tables, view_of, *, compare=True
+):
     """The greedy rows or K angles spread evenly (θd ≈ half the angle: evenly in θd), whichever
     the whole method's leave-one-out error over :data:`CHOICE_MATERIALS` materials prefers.
 
@@ -280,7 +312,15 @@ def against_spread(corpus, cov, rows, how, layout, options, grazing, say, tables
     errs = []
     for r in (rows, spread):
         p = select.predict(
-            corpus, cov, r, layout, options, materials=mats, grazing_deg=grazing, tables=tables
+            corpus,
+            cov,
+            r,
+            layout,
+            options,
+            materials=mats,
+            grazing_deg=grazing,
+            tables=tables,
+            peak=view_of(r),
         )
         errs.append(p["cosine_weighted_rms"]["mean"])
     kept, kept_how = (spread, "spread") if errs[1] < errs[0] else (rows, how)
@@ -292,7 +332,7 @@ def against_spread(corpus, cov, rows, how, layout, options, grazing, say, tables
     return kept, kept_how, {"materials": int(mats.size), how: errs[0], "spread": errs[1]}
 
 
-def choose(corpus, cov, rows, layout, options, grazing, say, tables):
+def choose(corpus, cov, rows, layout, options, grazing, say, tables, view_of):
     """The settings of :data:`FIT_CHOICES` with the least mean leave-one-out error for ``rows``."""
     t = time.monotonic()
     mats = select.pick_materials(len(corpus), CHOICE_MATERIALS)
@@ -300,7 +340,15 @@ def choose(corpus, cov, rows, layout, options, grazing, say, tables):
     for peak, weight in FIT_CHOICES:
         o = dataclasses.replace(options, peak_window_deg=peak, footprint_weight=weight)
         p = select.predict(
-            corpus, cov, rows, layout, o, materials=mats, grazing_deg=grazing, tables=tables
+            corpus,
+            cov,
+            rows,
+            layout,
+            o,
+            materials=mats,
+            grazing_deg=grazing,
+            tables=tables,
+            peak=view_of(rows),
         )
         trials.append((p["cosine_weighted_rms"]["mean"], peak, weight))
     best = min(trials)

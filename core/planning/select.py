@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -39,6 +40,7 @@ from core.reconstruction.footprint_fit import (
     count_weight,
     estimate,
     nnls_gram,
+    peak_share,
     solve,
 )
 
@@ -308,11 +310,14 @@ def predict(
     grazing_deg: float,
     tables: Tables | None = None,
     progress: Progress | None = None,
+    peak: Any = None,
 ) -> dict:
     """Each material fitted by the whole method from the others, from the rows ``rows`` give.
 
     ``tables`` (:class:`Tables`, made here when not given) lets several predictions share the
-    corpus tables.
+    corpus tables. ``peak`` (:class:`core.acquisition.pixel_view.PeakView` of these photos on
+    the rig) makes the rows near the peak what the pixels there see, as the reconstruction of a
+    session and the ideal do (:func:`core.reconstruction.footprint_fit.fit`'s ``peak``).
 
     Returns
     -------
@@ -336,6 +341,15 @@ def predict(
     allm = np.arange(M)
     tables = tables or Tables(corpus, layout, cell_mean_rows=options.cell_mean_rows)
     tables.check(options)
+    views = None
+    if peak is not None and peak.bins.size:
+        cols, inside = layout.columns(peak.bins)
+        in_view = np.zeros(n_valid, dtype=bool)
+        in_view[cols] = True
+        total = total.copy()
+        total[in_view] = 0.0  # those bins' rows are the view's, below
+        n_view = peak.pixels[inside].astype(np.float64)
+        views = (cols, inside, n_view, layout.i_td[cols])
     for c in range(3):
         A, seen = tables.own[c], tables.seen[c]
         Gd = np.zeros((n_td, M, M))
@@ -346,10 +360,29 @@ def predict(
                 B = seen[:, s].astype(np.float64)
                 Gd[d] = (B * (count_weight(total[s]) * layout.cw[s] ** 2)) @ B.T
         Gf = np.zeros((n_td, M, M))
-        for d in fp_d:
-            if layout.groups[d].size and options.footprint_weight > 0:
-                r = seen[:, layout.groups[d]].astype(np.float64) @ layout.group_w[d]
-                Gf[d] = layout.group_weight(d, options.footprint_weight) * np.outer(r, r)
+        if views is not None:
+            cols, inside, n_view, td_view = views
+            P = np.stack(
+                [peak.apply(np.asarray(corpus.values[m, c]).reshape(-1), c)[inside] for m in allm]
+            )
+            P = np.where(np.isfinite(P), P, seen[:, cols])
+            share = peak_share(peak, c, layout)[cols]
+            sub = layout.sub[cols]
+            for d in np.unique(td_view):
+                k = td_view == d
+                rows_d = k & ~sub  # at and above the footprint: rows like any other
+                if rows_d.any():
+                    w = count_weight(n_view[rows_d]) * layout.cw[cols[rows_d]] ** 2
+                    Gd[d] += (P[:, rows_d] * w) @ P[:, rows_d].T
+                fp = k & (share > 0)
+                if fp.any() and options.footprint_weight > 0:
+                    wr = layout.group_weight(d, options.footprint_weight) * share[fp]
+                    Gf[d] = (P[:, fp] * (wr / share[fp].sum())) @ P[:, fp].T
+        else:
+            for d in fp_d:
+                if layout.groups[d].size and options.footprint_weight > 0:
+                    r = seen[:, layout.groups[d]].astype(np.float64) @ layout.group_w[d]
+                    Gf[d] = layout.group_weight(d, options.footprint_weight) * np.outer(r, r)
         for i, m in enumerate(mats):
             o = allm[allm != m]
             Gs = Gd[:, o][:, :, o]

@@ -3,6 +3,8 @@ that connected its own rig."""
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 from PySide6.QtCore import QSettings
@@ -15,6 +17,7 @@ from app.gui.scan_source import scan_source
 from core import merl
 from core.acquisition.hdr import read_exr
 from core.acquisition.session import Session
+from core.brdf import TabulatedBrdf
 from core.grid import Grid
 from devices.clock import FakeClock
 
@@ -180,3 +183,65 @@ def test_emergency_stop_stops_the_rig_a_scan_connected_itself(qtbot, tmp_path):
         assert page.own_rig_stop() is None  # nothing running any more
     finally:
         w.close()
+
+
+def test_the_demo_measures_with_a_photo_plan_of_a_plan_folder(qapp, tmp_path, capsys):
+    """``--plans P --plan photos-2 --corpus C --material F``: the Plan page's list, the photo
+    plan, the material photographed, the plan's method with the corpus, scored against it."""
+    from core.materials import corpus as corpus_mod
+    from core.metrics import cosine_weighted_rms
+    from core.planning.build import build_photo_plans
+    from devices.config import load_rig
+
+    grid = Grid(16, 16, 32)
+    full = corpus_mod.build("synthetic:8", tmp_path / "full", grid=grid)
+    name = full.names[3]
+    corpus = corpus_mod.build("synthetic:8", tmp_path / "corpus", grid=grid, exclude=name)
+    material = tmp_path / "sample.binary"
+    merl.save(full.brdf(name), material)
+    config = load_rig("sim-small")
+    t = config.geometry.limits["turntable"]
+    made = build_photo_plans(
+        corpus,
+        config.geometry.bench(),
+        [2],
+        rig="sim-small",
+        limits_deg=(t.low, t.high),
+        step_deg=15.0,
+        loo_materials=4,
+        predict_materials=4,
+        compare_spread=False,
+        choose_fit=False,
+        corpus_meta={"corpus_identity": corpus.identity},
+    )
+    plans_dir = tmp_path / "plans"
+    plans_dir.mkdir()
+    made[2].to_plan().save(plans_dir / "photos-2.npz")
+    shots, session = tmp_path / "shots", tmp_path / "session"
+    base = ["gui", "--demo", "--rig", "sim-small", "--screenshots", str(shots)]
+    measure = [
+        "--plans",
+        str(plans_dir),
+        "--plan",
+        "photos-2",
+        "--corpus",
+        str(tmp_path / "corpus"),
+    ]
+    # Half the options: one line naming what is missing.
+    assert cli_main([*base, "--session", str(tmp_path / "s1"), *measure]) == 2
+    assert "--material" in capsys.readouterr().err
+    assert cli_main([*base, "--session", str(session), *measure, "--material", str(material)]) == 0
+    assert "demo finished: 6 screenshots" in capsys.readouterr().out
+    opened = Session.open(session)
+    assert opened.state == "finished" and opened.plan.name == "photos-2"
+    assert len(opened.angles_deg) == 2
+    kept = session / "reconstructions" / "footprint-fit.binary"
+    assert kept.is_file()
+    made_by = json.loads(kept.with_suffix(".json").read_text())
+    assert made_by["method"] == "footprint-fit" and made_by["corpus_identity"] == corpus.identity
+    # What the two photos measured beats the corpus's mean, the prior without them.
+    estimate, truth = merl.load(kept), full.brdf(name)
+    prior = TabulatedBrdf(np.mean(corpus.values, axis=0), name="corpus mean")
+    assert cosine_weighted_rms(estimate, truth) < 0.7 * cosine_weighted_rms(prior, truth)
+    assert cli_main(["gui", "--plans", str(plans_dir)]) == 2
+    assert "goes with --demo" in capsys.readouterr().err

@@ -220,16 +220,23 @@ def test_merl_file_as_the_sample(rig, tmp_path):
     albedo = np.array([0.6, 0.4, 0.2])
     values = np.broadcast_to((albedo / np.pi)[:, None, None, None], (3, 16, 16, 32))
     path = merl.save(TabulatedBrdf(values), tmp_path / "diffuse.binary")
-    cam = rig.with_settings("camera", material=str(path)).build("camera")
-    cam.link(arm_angle=lambda: 20.0)
-    cam.connect()
-    assert cam.metadata()["material"] == "diffuse.binary"
-    bench = cam.bench
-    hits = sphere_pixels(bench.camera, bench.sphere)
-    terms = light_terms(hits.points, hits.normals, bench.arm.light_position(20.0))
-    got = cam.radiance_mosaic(20.0)[hits.pixels[:, 1], hits.pixels[:, 0]]
-    colour = cam._colours[hits.pixels[:, 1], hits.pixels[:, 0]]
-    np.testing.assert_allclose(got, (albedo / np.pi)[colour] * terms.irradiance, rtol=1e-9)
+    # Each photosite at its centre (pixel_samples = 1): exactly the table times E there; over
+    # its area near the peak (the default), the same to the irradiance's change over a pixel.
+    for samples, rtol in ((1, 1e-9), (None, 1e-4)):
+        settings = {"material": str(path)} | ({"pixel_samples": samples} if samples else {})
+        cam = rig.with_settings("camera", **settings).build("camera")
+        cam.link(arm_angle=lambda: 20.0)
+        cam.connect()
+        assert cam.metadata()["material"] == "diffuse.binary"
+        bench = cam.bench
+        hits = sphere_pixels(bench.camera, bench.sphere)
+        terms = light_terms(hits.points, hits.normals, bench.arm.light_position(20.0))
+        got = cam.radiance_mosaic(20.0)[hits.pixels[:, 1], hits.pixels[:, 0]]
+        colour = cam._colours[hits.pixels[:, 1], hits.pixels[:, 0]]
+        want = (albedo / np.pi)[colour] * terms.irradiance
+        np.testing.assert_allclose(got, want, rtol=rtol)
+        if samples is None:
+            assert np.count_nonzero(got != want) > 0  # the photosites near the peak integrated
 
 
 def test_sim_camera_errors_are_clear(rig, tmp_path):

@@ -63,11 +63,18 @@ def simulated_material(info: dict[str, Any]) -> str | None:
 
 
 def tabulate_spec(spec: str, grid: Grid) -> TabulatedBrdf:
-    """A :mod:`core.materials.models` spec tabulated on ``grid`` (worker): the simulated sample's
-    truth."""
+    """The simulated sample's truth on ``grid`` (worker): a :mod:`core.materials.models` spec
+    tabulated, or a MERL file as the simulated camera renders it (the file itself when it is
+    on ``grid``, else its trilinear lookup tabulated)."""
     from core.materials.models.registry import parse_spec
     from core.tabulate import tabulate
 
+    path = Path(spec).expanduser()
+    if path.suffix == ".binary" or path.is_file():
+        table = merl.load(path)
+        if table.grid == grid:
+            return table
+        return tabulate(table.eval_trilinear, grid, name=f"simulated {path.name}")
     return tabulate(parse_spec(spec).eval, grid, name=f"simulated {spec}")
 
 
