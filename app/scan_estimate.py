@@ -14,6 +14,7 @@ import numpy as np
 
 from core.acquisition.arm_angles import ScanSchedule, Timing, plan_scan, schedule_angles
 from core.acquisition.bench import Bench
+from core.acquisition.binning import BinningOptions
 from core.errors import ConfigError
 from core.plans import ARM_ANGLES, Plan
 from devices.config import RigConfig
@@ -77,6 +78,7 @@ def schedule_scan(
             min_samples=min_samples,
             start_deg=start_deg,
             timing=timing,
+            options=BinningOptions.of_plan(plan),
             progress=progress,
         )
     return plan_scan(

@@ -33,6 +33,7 @@ import numpy as np
 
 from core import plans as plans_mod
 from core.acquisition.arm_angles import ScanSchedule
+from core.acquisition.binning import BinningOptions
 from core.acquisition.calibration.files import RigCalibration, check_rig, read_calibration
 from core.acquisition.calibration.procedure import (
     DEFAULT_ARM_ANGLES,
@@ -621,6 +622,7 @@ def _new_session(
             calibration=cal,
             rig=config.snapshot(),
             material=notes,
+            options=BinningOptions.of_plan(plan),  # a photo plan's grazing limit
         )
         if staging is not None:
             for sub in ("raw", "hdr"):

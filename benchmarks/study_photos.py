@@ -1,30 +1,33 @@
-"""Photo plans at full MERL resolution: the ideal of photos-K for the paper's four materials.
+"""Error against the number of photos: photo plans on ``--rig sim`` at MERL resolution, ideal
+and measured, for the paper's four materials and several reconstruction methods.
 
-For each rig (the simulated rig, whose 320×240 camera sees the sphere ~102 binned pixels across,
-and the same rig with a lab camera, 2448×2048 with the sphere filling ~80 % of the height: ~819
-binned pixels), this builds photos-K for K in ``--photos`` from the corpus (the paper's four
-materials held out of it; greedy + exchange by leave-one-material-out, ``core.planning``), then
-samples each paper material as the plan's photos would (``core.planning.ideal``: the truth at
-every bin they see, with the noise of a trimmed mean of that many samples of ``--noise`` each, and
-one footprint mean per θd below the camera's footprint) and reconstructs with
+For each K in ``--photos`` it takes ``photos-K.npz`` from ``--plans`` (``brdflab analyze --rig
+sim --photos ...``; missing ones are built here with make measure's quicker selection
+settings), then for each of the paper's four materials (held out of the corpus):
 
-- ``footprint-fit`` (the plan's method),
-- ``footprint-fit`` without the footprint equations (the sub-footprint bins then unseen),
-- ``pullpush`` (no corpus),
-- ``lincomb`` without a plan (every measured bin a row, the paper's materials model),
-- ``footprint-fit`` from K evenly spaced arm angles (what the choice of angles gives),
+- **ideal**: the truth sampled as the plan's photos see it on the rig
+  (:func:`core.planning.ideal.ideal` with :func:`core.acquisition.pixel_view.what_pixels_see`:
+  each colour at its photosites' positions, near the peak what each pixel's area integrates),
+  with the noise of a trimmed mean of each bin's samples;
+- **measured**: when ``--sessions`` holds ``s-sim-K-<material>`` (made by
+  ``benchmarks/study_photos_measured.py``), that session's measured table with its own view of
+  the pixels;
 
-and prints the cosine-weighted RMS (what a renderer sees, the target's metric), the relative RMS
-below the grazing limit, the relative RMS over the whole table and the log RMSE, per material,
-with the median over the four. The plans' own predictions (leave-one-out over the corpus) are
-printed beside them.
+reconstructed with each method of ``--methods``: ``footprint-fit`` (the plan's method),
+``pullpush`` (no corpus), ``lincomb`` (every measured bin a row, no plan) and ``pca``, and scored
+in the cosine-weighted RMS (what a renderer sees), the relative RMS below the grazing limit, the
+relative RMS over the bins the rig resolves (at or above the footprint, below the grazing
+limit), the whole-table relative RMS and the log RMSE. It prints a table per K and the medians
+over the four, writes ``results.json``, and lit spheres of truth and reconstruction side by side
+(``--spheres``: PNGs of footprint-fit's ideal and measured at each K).
 
-Usage (tens of minutes; run it in the background)::
+Run (an hour or more for every K and method; run it in the background)::
 
-    nohup .venv/bin/python benchmarks/study_photos.py --out /tmp/study-photos \\
-        > /tmp/study-photos.log 2>&1 &
+    nohup .venv/bin/python benchmarks/study_photos.py --plans P --corpus C \\
+        [--sessions DIR] [--photos 1,2,3,5,10,20,50] [--methods footprint-fit,pullpush,...] \\
+        --out DIR > study.log 2>&1 &
 
-Numbers: ``docs/photo-plans.md``.
+Numbers: ``docs/study.md``.
 """
 
 from __future__ import annotations
@@ -32,9 +35,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import re
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -43,210 +44,181 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from core import metrics  # noqa: E402
+from core import metrics, plans  # noqa: E402
 from core.acquisition.binning import BinningOptions  # noqa: E402
+from core.acquisition.pixel_view import what_pixels_see  # noqa: E402
+from core.acquisition.session import Session, measured_table  # noqa: E402
+from core.brdf import TabulatedBrdf  # noqa: E402
 from core.materials import corpus as corpora  # noqa: E402
 from core.materials import nbrdf  # noqa: E402
 from core.materials.corpus import PAPER_TEST_MATERIALS, SHARED_NBRDF_ZIP  # noqa: E402
+from core.output import preview  # noqa: E402
 from core.planning import ideal as photo_ideal  # noqa: E402
-from core.planning.build import build_photo_plans, candidates  # noqa: E402
-from core.planning.footprint import footprint_theta_h  # noqa: E402
-from core.planning.photo_plan import PhotoPlan, coverage  # noqa: E402
+from core.planning.build import build_photo_plans  # noqa: E402
+from core.planning.photo_plan import PhotoPlan  # noqa: E402
+from core.reconstruction.footprint_fit import footprint_bins  # noqa: E402
 from core.reconstruction.reconstruct import reconstruct  # noqa: E402
 from devices.config import load_rig  # noqa: E402
 
-CORPUS_CACHES = ("/tmp/brdflab-cwb-holes/90x90x180/corpus", "/tmp/corpus96")
 METRICS = (
     ("cosine_weighted_rms", "cos"),
     ("relative_rms_below_grazing", "rel<graz"),
+    ("relative_rms_resolved", "rel resolved"),
     ("relative_rms", "rel"),
     ("log_rmse", "log"),
 )
+METHODS = "footprint-fit,pullpush,lincomb,pca"
 
 
-def lab_rig(folder: Path) -> Path:
-    """The simulated rig with a 2448×2048 lab camera; the 25.4 mm sphere ~80 % of the height."""
-    text = (REPO / "resources" / "rigs" / "sim.toml").read_text()
-    fx = 0.8 * 2048 * 1000.0 / 25.4
-    camera = (
-        "[geometry.camera]\nwidth = 2448\nheight = 2048\n"
-        f"fx = {fx:.1f}\nfy = {fx:.1f}\ncx = 1223.5\ncy = 1023.5\n"
-        "distortion = [0.0, 0.0, 0.0, 0.0, 0.0]\n"
-    )
-    text = re.sub(r"\[geometry\.camera\].*?distortion = \[[^\]]*\]\n", camera, text, flags=re.S)
-    text = text.replace('name = "sim"', 'name = "sim-lab-camera"')
-    path = folder / "sim-lab-camera.toml"
-    path.write_text(text)
-    return path
-
-
-def corpus_folder(args, work: Path) -> Path:
-    if args.corpus:
-        return Path(args.corpus)
-    for c in CORPUS_CACHES:
-        try:
-            k = corpora.load(c)
-        except Exception:
-            continue
-        if k.grid.shape == (90, 90, 180) and set(k.excluded) >= set(PAPER_TEST_MATERIALS):
-            return Path(c)
-    out = work / "corpus"
-    print(f"building the 96-material corpus in {out} (minutes)", flush=True)
-    corpora.build(f"nbrdf:{SHARED_NBRDF_ZIP}", out, exclude=PAPER_TEST_MATERIALS)
-    return out
-
-
-def truths(grid) -> dict:
+def truths(grid) -> dict[str, TabulatedBrdf]:
     out = {}
     for net in nbrdf.iter_networks(SHARED_NBRDF_ZIP, PAPER_TEST_MATERIALS):
         values = np.empty((3, *grid.shape))
         nbrdf.decode_values(net, grid, out=values, invalid=np.nan)
-        from core.brdf import TabulatedBrdf
-
         out[net.name] = TabulatedBrdf(values, name=net.name)
     return out
 
 
-def scores(estimate, truth, grazing: float) -> dict:
+def scores(estimate, truth, grazing: float, n_fp: int) -> dict[str, float]:
     s = metrics.compare(estimate, truth)
-    keep = truth.grid.theta_d_below(grazing)[None, :, None]
-    cut = np.where(keep, truth.values, np.nan)
+    below = truth.grid.theta_d_below(grazing)[None, :, None]
+    cut = np.where(below, truth.values, np.nan)
     s["relative_rms_below_grazing"] = float(metrics.relative_rms(estimate, cut))
+    resolved = below & (np.arange(truth.grid.n_th) >= n_fp)[:, None, None]
+    cut = np.where(resolved, truth.values, np.nan)
+    s["relative_rms_resolved"] = float(metrics.relative_rms(estimate, cut))
     return {k: float(s[k]) for k, _ in METRICS}
 
 
-def even_plan(plan: PhotoPlan, bench, corpus_grid, limits, step) -> PhotoPlan:
-    """K arm angles evenly spread over the candidates whose photos see the sphere."""
-    cands = candidates(limits, step)
-    theta = footprint_theta_h(bench)
-    lo, hi = 10.0, min(150.0, float(np.max(np.abs(cands))))
-    k = plan.k
-    angles = [60.0] if k == 1 else list(np.linspace(lo, hi, k).round())
-    angles = [math.copysign(a, cands[0]) for a in angles]
-    cov = coverage(bench, corpus_grid, angles, theta_fp=theta)
-    meta = {**plan.meta, "selection": {"how": "even"}}
-    return PhotoPlan.from_coverage(f"even-{k}", cov, range(k), meta=meta)
+def method_options(name: str, counts, seen: dict, plan: PhotoPlan) -> dict:
+    """The keywords each method takes from a photo plan's measurement."""
+    if name == "footprint-fit":
+        return {"plan": plan.to_plan(), "counts": counts, **seen}
+    if name == "pullpush":
+        return {"counts": counts}
+    if name == "lincomb":
+        return {"rng": np.random.default_rng(0)}
+    return {}
+
+
+def load_plans(args, c, config, ks) -> dict[int, PhotoPlan]:
+    out, missing = {}, []
+    for k in ks:
+        path = Path(args.plans) / f"photos-{k}.npz"
+        if path.is_file():
+            out[k] = PhotoPlan.from_plan(plans.load(path))
+        else:
+            missing.append(k)
+    if missing:
+        t = config.geometry.limits["turntable"]
+        print(f"building photos-{','.join(map(str, missing))} (quick settings)", flush=True)
+        built = build_photo_plans(
+            c,
+            config.geometry.bench(),
+            missing,
+            rig=config.name,
+            limits_deg=(t.low, t.high),
+            cfa=config.bayer(),
+            loo_materials=8,
+            exchange_passes=0,
+            predict_materials=16,
+            corpus_meta={"corpus": str(c.path), "corpus_identity": c.identity},
+            log=lambda line: print("  " + line, flush=True),
+        )
+        Path(args.plans).mkdir(parents=True, exist_ok=True)
+        for k, p in built.items():
+            p.to_plan().save(Path(args.plans) / f"photos-{k}.npz")
+            out[k] = p
+    return out
+
+
+def fmt(s: dict) -> str:
+    return "".join(
+        f"{100 * s[key]:>13.2f}%" if key != "log_rmse" else f"{s[key]:>14.4f}" for key, _ in METRICS
+    )
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--corpus", help="96-material corpus folder (default: a cache, else built)")
-    ap.add_argument("--photos", default="1,2,3,5,10,20")
-    ap.add_argument("--rigs", default="sim,lab", help="sim, lab or rig files, comma-separated")
+    ap.add_argument("--plans", required=True, help="folder of photos-K.npz (missing K built)")
+    ap.add_argument("--corpus", required=True, help="the corpus (the paper's four held out)")
+    ap.add_argument("--rig", default="sim")
+    ap.add_argument("--sessions", help="folder of s-<rig>-K-<material> sessions (measured)")
+    ap.add_argument("--photos", default="1,2,3,5,10,20,50")
+    ap.add_argument("--methods", default=METHODS)
     ap.add_argument("--noise", type=float, default=photo_ideal.DEFAULT_NOISE)
-    ap.add_argument("--loo-materials", type=int, default=16)
-    ap.add_argument("--predict-materials", type=int, default=24)
-    ap.add_argument("--extra-at", default="3,20", help="K for the slower comparisons")
-    ap.add_argument("--out", default=None, help="folder for the plans and results.json")
+    ap.add_argument("--spheres", default="3,20", help="K for the lit-sphere PNGs")
+    ap.add_argument("--out", required=True, help="folder for results.json and the spheres")
     args = ap.parse_args()
     ks = [int(k) for k in args.photos.split(",")]
-    extra = {int(k) for k in args.extra_at.split(",")}
-    work = Path(args.out or tempfile.mkdtemp(prefix="study-photos-"))
-    work.mkdir(parents=True, exist_ok=True)
-    c = corpora.load(corpus_folder(args, work))
-    print(f"corpus {c.path}: {len(c)} materials on {c.grid}; held out: {', '.join(c.excluded)}")
+    methods = args.methods.split(",")
+    sphere_ks = {int(k) for k in args.spheres.split(",") if k}
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    c = corpora.load(args.corpus)
+    config = load_rig(args.rig)
+    bench = config.geometry.bench()
+    binning = BinningOptions()
+    grazing = math.degrees(math.acos(binning.min_cos))
     truth = truths(c.grid)
-    grazing = math.degrees(math.acos(BinningOptions().min_cos))
-    results: dict = {"corpus": str(c.path), "noise": args.noise, "rigs": {}}
-    for rig_spec in args.rigs.split(","):
-        rig_file = lab_rig(work) if rig_spec == "lab" else rig_spec
-        config = load_rig(str(rig_file))
-        bench = config.geometry.bench()
-        t = config.geometry.limits["turntable"]
-        limits = (t.low, t.high)
-        started = time.monotonic()
-        plans = build_photo_plans(
-            c,
-            bench,
-            ks,
-            rig=config.name,
-            limits_deg=limits,
-            loo_materials=args.loo_materials,
-            predict_materials=args.predict_materials,
-            corpus_meta={"corpus": str(c.path), "corpus_identity": c.identity},
-            log=lambda line: print("  " + line, flush=True),
+    print(f"corpus {c.path}: {len(c)} materials; held out {', '.join(c.excluded)}", flush=True)
+    photo_plans = load_plans(args, c, config, ks)
+    results: dict = {"corpus": str(c.path), "rig": config.name, "noise": args.noise, "plans": {}}
+    header = f"  {'K':>3s} {'method':14s} {'source':9s} {'material':26s}" + "".join(
+        f"{label:>14s}" for _, label in METRICS
+    )
+    for k in ks:
+        plan = photo_plans[k]
+        n_fp = footprint_bins(c.grid, plan.footprint_theta_h())
+        seen_ideal = what_pixels_see(
+            bench, c.grid, plan.angles_deg, options=binning, cfa=config.bayer()
         )
-        build_s = time.monotonic() - started
-        print(f"rig {config.name}: plans in {build_s:.0f} s", flush=True)
-        rig_out: dict = {"build_seconds": round(build_s, 1), "plans": {}}
-        for k, plan in plans.items():
-            plan.to_plan().save(work / f"{config.name}-photos-{k}.npz")
-            runs = {"footprint-fit": (plan, "footprint-fit", {})}
-            runs["pullpush"] = (plan, "pullpush", {})
-            if k in extra:
-                runs["footprint-fit, no footprint eq."] = (
-                    plan,
-                    "footprint-fit",
-                    {"footprint_weight": 0.0},
-                )
-                runs["lincomb (no plan)"] = (plan, "lincomb", {})
-                runs["footprint-fit, even angles"] = (
-                    even_plan(plan, bench, c.grid, limits, 1.0),
-                    "footprint-fit",
-                    {},
-                )
-            entry: dict = {
-                "arm_angles_deg": [float(a) for a in plan.angles_deg],
-                "seen_bins": int(plan.seen().size),
-                "predicted": {key: plan.meta["predicted"][key] for key, _ in METRICS},
-                "runs": {},
-            }
-            print(
-                f"\n== {config.name} photos-{k}: arm angles "
-                + ", ".join(f"{a:g}" for a in plan.angles_deg)
-                + f"; {entry['seen_bins']:,} bins seen; predicted (LOO over "
-                f"{plan.meta['predicted']['materials']} corpus materials) cos median "
-                f"{100 * plan.meta['predicted']['cosine_weighted_rms']['median']:.2f} %",
-                flush=True,
+        predicted = plan.meta.get("predicted", {}).get("cosine_weighted_rms", {})
+        print(
+            f"\n== photos-{k}: arm angles {', '.join(f'{a:g}' for a in plan.angles_deg)}; "
+            f"predicted cos-weighted median {100 * predicted.get('median', math.nan):.2f} %"
+        )
+        print(header, flush=True)
+        entry: dict = {"arm_angles_deg": [float(a) for a in plan.angles_deg], "runs": {}}
+        sources: dict[str, dict] = {}
+        for name, tr in truth.items():
+            m, n = photo_ideal.ideal(
+                tr, plan, noise=args.noise, rng=np.random.default_rng(0), **seen_ideal
             )
-            header = f"  {'method':34s} {'material':26s}" + "".join(
-                f"{label:>10s}" for _, label in METRICS
-            )
-            print(header)
-            for label, (p, name, opts) in runs.items():
+            sources.setdefault("ideal", {})[name] = (m, n, seen_ideal)
+            folder = Path(args.sessions or "") / f"s-{config.name}-{k}-{name}"
+            if args.sessions and (folder / "session.json").is_file():
+                s = Session.open(folder)
+                angles = [s.angles_deg[i] for i in sorted(s.finished())]
+                seen = what_pixels_see(
+                    s.bench, s.grid, angles, options=s.options, cfa=config.bayer()
+                )
+                counts = np.bincount(s.all_samples().bins, minlength=s.grid.size)
+                sources.setdefault("measured", {})[name] = (measured_table(s), counts, seen)
+        for method in methods:
+            for source, per_source in sources.items():
                 per = {}
-                for mname, tr in truth.items():
-                    measured, counts = photo_ideal.ideal(
-                        tr, p, noise=args.noise, rng=np.random.default_rng(0)
-                    )
-                    kw = dict(opts)
-                    if name == "footprint-fit":
-                        kw["counts"] = counts
-                    if name == "lincomb":
-                        kw["rng"] = np.random.default_rng(0)
+                for name, (m, n, seen) in per_source.items():
                     t0 = time.monotonic()
-                    est = reconstruct(
-                        name,
-                        measured,
-                        plan=p.to_plan() if name == "footprint-fit" else None,
-                        corpus=c,
-                        **kw,
-                    )
-                    s = scores(est, tr, grazing)
+                    est = reconstruct(method, m, corpus=c, **method_options(method, n, seen, plan))
+                    s = scores(est, truth[name], grazing, n_fp)
                     s["seconds"] = round(time.monotonic() - t0, 1)
-                    per[mname] = s
-                    print(
-                        f"  {label:34s} {mname:26s}"
-                        + "".join(
-                            f"{100 * s[key]:>9.2f}%" if key != "log_rmse" else f"{s[key]:>10.4f}"
-                            for key, _ in METRICS
-                        ),
-                        flush=True,
-                    )
-                med = {key: float(np.median([per[m][key] for m in per])) for key, _ in METRICS}
-                print(
-                    f"  {label:34s} {'median of four':26s}"
-                    + "".join(
-                        f"{100 * med[key]:>9.2f}%" if key != "log_rmse" else f"{med[key]:>10.4f}"
-                        for key, _ in METRICS
-                    ),
-                    flush=True,
-                )
-                entry["runs"][label] = {"per_material": per, "median": med}
-            rig_out["plans"][k] = entry
-            results["rigs"][config.name] = rig_out
-            (work / "results.json").write_text(json.dumps(results, indent=1))
-    print(f"\nresults: {work / 'results.json'}")
+                    per[name] = s
+                    print(f"  {k:>3d} {method:14s} {source:9s} {name:26s}{fmt(s)}", flush=True)
+                    if method == "footprint-fit" and k in sphere_ks:
+                        pair = [preview.sphere(truth[name]), preview.sphere(est)]
+                        img = np.concatenate(pair, axis=1)  # truth left, reconstruction right
+                        exposure = preview.auto_exposure(pair[0])
+                        preview.write_png(
+                            out / f"sphere-{k}-{source}-{name}.png",
+                            preview.to_srgb8(img, exposure=exposure, auto=False),
+                        )
+                med = {key: float(np.median([per[x][key] for x in per])) for key, _ in METRICS}
+                print(f"  {k:>3d} {method:14s} {source:9s} {'median of four':26s}{fmt(med)}")
+                entry["runs"][f"{method} {source}"] = {"per_material": per, "median": med}
+        results["plans"][k] = entry
+        (out / "results.json").write_text(json.dumps(results, indent=1))
+    print(f"\nresults: {out / 'results.json'}")
     return 0
 
 

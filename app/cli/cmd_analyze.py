@@ -7,6 +7,7 @@ of the reconstruction from every bin those photos see (``core.planning``).
 
 from __future__ import annotations
 
+import math
 import time
 from pathlib import Path
 
@@ -112,6 +113,15 @@ def register(sub):
         default=0,
         metavar="N",
         help="photo plans: corpus materials the predicted error averages over (0: all)",
+    )
+    p.add_argument(
+        "--min-cos",
+        type=float,
+        default=BinningOptions.min_cos,
+        metavar="C",
+        help="photo plans: the grazing limit, least cos θi and cos θo of a pixel the scan "
+        f"bins ({BinningOptions.min_cos:g}: {math.degrees(math.acos(BinningOptions.min_cos)):.1f}"
+        "°); recorded in the plan, which the scan and evaluate then bin by",
     )
     p.set_defaults(func=run)
     return p
@@ -224,6 +234,8 @@ def run_photos(args, out) -> dict:
         raise ConfigError(
             f"--photo-step must be a positive number of degrees, not {args.photo_step}"
         )
+    if not (0.0 < args.min_cos < 1.0):
+        raise ConfigError(f"--min-cos is a cosine between 0 and 1, not {args.min_cos:g}")
     for name in ("loo_materials", "exchange_passes", "predict_materials"):
         if getattr(args, name) < 0:
             flag = "--" + name.replace("_", "-")
@@ -242,7 +254,7 @@ def run_photos(args, out) -> dict:
         rig=config.name,
         limits_deg=(turntable.low, turntable.high),
         step_deg=args.photo_step,
-        binning=BinningOptions(),
+        binning=BinningOptions(min_cos=args.min_cos),
         cfa=config.bayer(),
         loo_materials=args.loo_materials or None,
         exchange_passes=args.exchange_passes,

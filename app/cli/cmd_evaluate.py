@@ -128,7 +128,7 @@ def run_photos(args, out, truth, plan) -> dict:
     if plan.grid != truth.grid:
         raise ConfigError(f"plan {plan.name} is on a {plan.grid} grid, the truth on {truth.grid}")
     photos = PhotoPlan.from_plan(plan)
-    binning = BinningOptions()
+    binning = BinningOptions.of_plan(plan)
     bench, config = None, None
     if args.rig:
         config = load_rig(args.rig)

@@ -48,7 +48,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from types import ModuleType
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -93,6 +93,16 @@ class BinningOptions:
 
     min_cos: float = 0.2
     light_radius_mm: float = 30.0
+
+    @classmethod
+    def of_plan(cls, plan: Any) -> BinningOptions:
+        """The binning a plan was made for: a photo plan records its grazing limit
+        (``meta["min_cos"]``, ``brdflab analyze --min-cos``); others take the default."""
+        meta = getattr(plan, "meta", None) or {}
+        value = meta.get("min_cos")
+        if isinstance(value, int | float) and 0.0 < value < 1.0:
+            return cls(min_cos=float(value))
+        return cls()
 
 
 class SphereGeometry:

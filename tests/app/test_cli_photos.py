@@ -156,3 +156,34 @@ def test_kill_9_mid_scan_of_a_photo_plan_then_resume_gives_the_same_result(
         tables.append(merl.load(out))
     assert relative_rms(tables[1], tables[0]) < 0.05
     assert relative_rms(tables[1], merl.load(truth)) < 2 * relative_rms(tables[0], merl.load(truth))
+
+
+def test_a_photo_plans_grazing_limit_is_what_its_scan_and_ideal_bin_by(
+    corpus_dir, truth, tmp_path, capsys
+):
+    plan_dir = tmp_path / "plans"
+    base = ["analyze", "--corpus", str(corpus_dir), "--out", str(plan_dir), "--rig", "sim-small"]
+    base += ["--photos", "2", "--photo-step", "10", "--loo-materials", "4"]
+    for bad in ("0", "1", "-0.1"):
+        assert "--min-cos" in one_line_error(capsys, [*base, "--min-cos", bad])
+    assert main([*base, "--min-cos", "0.1"]) == 0
+    plan = plans.load(plan_dir / "photos-2.npz")
+    assert plan.meta["min_cos"] == 0.1 and plan.meta["grazing_deg"] == pytest.approx(84.26, 0.01)
+    # The scan bins by it: the same arm angles at the default limit give fewer samples.
+    default = plan_dir / "default.npz"
+    plan.meta["min_cos"] = 0.2
+    plan.save(default)
+    samples = {}
+    for name, path in (("0.1", plan_dir / "photos-2.npz"), ("0.2", default)):
+        session = tmp_path / f"s-{name}"
+        code, _, err = run_json(capsys, [*scan_args(path, session)])
+        assert code == 0, err
+        opened = Session.open(session)
+        assert opened.options.min_cos == float(name)
+        samples[name] = opened.all_samples().bins.size
+    assert samples["0.1"] > 1.02 * samples["0.2"]
+    args = ["evaluate", "--truth", str(truth), "--plan", str(plan_dir / "photos-2.npz")]
+    args += ["--rig", "sim-small", "--corpus", str(corpus_dir), "--json"]
+    code, res, err = run_json(capsys, args[:-1])
+    assert code == 0, err
+    assert res["grazing_deg"] == pytest.approx(84.26, 0.01)
