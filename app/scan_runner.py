@@ -622,7 +622,8 @@ def _new_session(
             calibration=cal,
             rig=config.snapshot(),
             material=notes,
-            options=BinningOptions.of_plan(plan),  # a photo plan's grazing limit
+            # a photo plan's grazing limit; each colour by its own photosites' irradiance
+            options=dataclasses.replace(BinningOptions.of_plan(plan), cfa=config.bayer()),
         )
         if staging is not None:
             for sub in ("raw", "hdr"):

@@ -61,7 +61,10 @@ class SessionReconstruction:
 
 
 def session_cfa(session: Session) -> str | None:
-    """The Bayer pattern of the session's camera when its rig file names it (``bayer``)."""
+    """The Bayer pattern of the session's camera: its binning's, else its rig file's
+    (``bayer``, for sessions from before the binning recorded it)."""
+    if session.options.cfa is not None:
+        return session.options.cfa
     camera = session.info.get("rig", {}).get("roles", {}).get("camera", {})
     cfa = camera.get("bayer") if isinstance(camera, dict) else None
     return cfa if cfa in BAYER else None

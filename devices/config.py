@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from core.acquisition.bench import Bench, nominal_bench
-from core.acquisition.pixel_view import BAYER
+from core.acquisition.binning import BAYER
 from core.errors import ConfigError, FormatError
 
 from . import registry

@@ -147,9 +147,9 @@ def run_photos(args, out, truth, plan) -> dict:
     # What each photo's pixels see of their bins, when the rig is known.
     pixels: dict = {}
     if bench is not None and config is not None:
-        pixels = what_pixels_see(
-            bench, truth.grid, photos.angles_deg, options=binning, cfa=config.bayer()
-        )
+        # as the rig's scan bins: each colour by its own photosites' irradiance
+        seen_by = dataclasses.replace(binning, cfa=config.bayer())
+        pixels = what_pixels_see(bench, truth.grid, photos.angles_deg, options=seen_by)
     name = _method(args, plan)
     noise = photo_ideal.DEFAULT_NOISE if args.noise is None else args.noise
     c = corpus_arg.load_for(name, args.corpus, plan)

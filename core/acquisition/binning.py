@@ -53,7 +53,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from core.acquisition._binning_numpy import CHUNK, grid_scales, mapped_chunks
-from core.acquisition.bench import Bench, sphere_pixels
+from core.acquisition.bench import Bench, ray_hits, sphere_pixels
 from core.acquisition.radiometry import RadiometricScale, scale_from_reference
 from core.compiled import kernel
 from core.grid import Grid
@@ -89,10 +89,23 @@ class BinningOptions:
         Radius of the light's housing: pixels whose line of sight passes within this
         distance of the light are hidden (the light stands in front of the camera at
         small arm angles). 0 disables the test.
+    cfa : str or None
+        The raw's Bayer pattern (a key of :data:`BAYER`). A binned pixel takes red and blue
+        from one photosite each, a quarter of a binned pixel off its centre in opposite
+        directions: towards grazing light the irradiance there differs from the centre's by
+        ~1 % (cos θi changes fast), and dividing all three colours by the centre's left red
+        and blue ±1.4 % off at θd 75–79° (``docs/photo-plans.md``). With the pattern known
+        each colour is divided by the mean irradiance over its own photosites. None: by the
+        centre's.
     """
 
     min_cos: float = 0.2
     light_radius_mm: float = 30.0
+    cfa: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.cfa is not None and self.cfa not in BAYER:
+            raise ValueError(f"unknown Bayer pattern {self.cfa!r}; known: {', '.join(BAYER)}")
 
     @classmethod
     def of_plan(cls, plan: Any) -> BinningOptions:
@@ -103,6 +116,14 @@ class BinningOptions:
         if isinstance(value, int | float) and 0.0 < value < 1.0:
             return cls(min_cos=float(value))
         return cls()
+
+
+#: Bayer 2×2 blocks by name: colour (0 R, 1 G, 2 B) of photosites (0, 0), (1, 0), (0, 1), (1, 1)
+#: as (col, row) within the block.
+BAYER = {"RGGB": (0, 1, 1, 2), "BGGR": (2, 1, 1, 0), "GRBG": (1, 0, 2, 1), "GBRG": (1, 2, 0, 1)}
+#: Those photosites, raw pixels from the block's first: binned pixel c's are at 2c + site, which
+#: is c + (site − 0.5)/2 in the binned image (:func:`core.acquisition.hdr.binned_camera`).
+SITES = np.array([(0, 0), (1, 0), (0, 1), (1, 1)], dtype=float)
 
 
 class SphereGeometry:
@@ -138,6 +159,43 @@ class SphereGeometry:
         self._p = np.ascontiguousarray((hits.points[keep] - centre).T, dtype=np.float32)
         self._set_directions(hits.normals[keep], wo[keep])
         self._eye = cam.centre - centre
+        self._sites = self._site_points() if self.options.cfa is not None else None
+
+    def _site_points(self) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """Per photosite of the Bayer block: which pixels' site ray hits the sphere, and its
+        point (relative to the centre) and normal there, (3, hits) each."""
+        cam, sphere = self.bench.camera, self.bench.sphere
+        out = []
+        for site in SITES:
+            hit, points, normals = ray_hits(cam, sphere, self.pixels + (site - 0.5) / 2)
+            out.append((hit, (points - sphere.centre).T.copy(), normals.T.copy()))
+        return out
+
+    def colour_gains(self, light_position: np.ndarray) -> np.ndarray | None:
+        """Per usable pixel and colour, the centre's irradiance over the mean of its colour's
+        photosites' (N, 3) float32: what turns ``L/E_centre`` into ``L/E_colour``. None
+        without a Bayer pattern (``options.cfa``)."""
+        if self._sites is None:
+            return None
+        light = np.asarray(light_position, dtype=np.float64) - self.bench.sphere.centre
+
+        def irradiance(points: np.ndarray, normals: np.ndarray) -> np.ndarray:
+            d = light[:, None] - points
+            r2 = np.sum(d * d, axis=0)
+            return np.maximum(np.sum(d * normals, axis=0), 0.0) / (r2 * np.sqrt(r2))
+
+        centre = irradiance(self._p.astype(np.float64), self._n.astype(np.float64))
+        n = len(self.flat)
+        site_e = np.full((4, n), np.nan)
+        for k, (hit, points, normals) in enumerate(self._sites):
+            site_e[k, hit] = irradiance(points, normals)
+        block = np.array(BAYER[self.options.cfa])
+        gains = np.ones((n, 3), dtype=np.float32)
+        for c in range(3):
+            mean = np.mean(site_e[block == c], axis=0)
+            ok = np.isfinite(mean) & (mean > 0) & (centre > 0)
+            gains[ok, c] = centre[ok] / mean[ok]
+        return gains
 
     def _set_directions(self, n: np.ndarray, wo: np.ndarray) -> None:
         """The per-pixel arrays the mapping reads, from unit normals and view directions (N, 3).
@@ -278,9 +336,7 @@ def brdf_samples(
     Samples
     """
     _check_image(radiance, geometry)
-    rows = radiance.reshape(-1, 3)
-    if rows.dtype != np.float32:
-        rows = rows.astype(np.float32)
+    rows = _rows(radiance, geometry, light_position)
     inv_k = (1.0 / calibration.scale).astype(np.float32)
     n_all = len(geometry)
     res_bin = np.empty(n_all, dtype=np.int64)
@@ -397,6 +453,18 @@ def _run_fill(
     return filled
 
 
+def _rows(radiance: np.ndarray, geometry: SphereGeometry, light_position: np.ndarray) -> np.ndarray:
+    """The image as (H·W, 3) float32 rows, each colour of a usable pixel scaled by
+    :meth:`SphereGeometry.colour_gains` (a copy then; the caller's image is left alone)."""
+    rows = radiance.reshape(-1, 3)
+    gains = geometry.colour_gains(light_position)
+    if gains is None:
+        return rows if rows.dtype == np.float32 else rows.astype(np.float32)
+    rows = rows.astype(np.float32, copy=True)
+    rows[geometry.flat] *= gains
+    return rows
+
+
 def _check_image(radiance: np.ndarray, geometry: SphereGeometry) -> None:
     cam = geometry.bench.camera
     if radiance.shape != (cam.height, cam.width, 3):
@@ -508,9 +576,7 @@ class Accumulator:
             )
             return
         _check_image(radiance, geometry)
-        rows = radiance.reshape(-1, 3)
-        if rows.dtype != np.float32:
-            rows = rows.astype(np.float32)
+        rows = _rows(radiance, geometry, light_position)
         inv_k = (1.0 / calibration.scale).astype(np.float32)
         _run_fill(kernel, rows, geometry, light_position, self.grid, inv_k, keep_bins, acc=self)
 

@@ -29,7 +29,7 @@ import numpy as np
 from scipy import sparse
 
 from core.acquisition.bench import Bench, light_terms, local_directions, ray_hits, sphere_pixels
-from core.acquisition.binning import BinningOptions, SphereGeometry, map_pixels
+from core.acquisition.binning import BAYER, SITES, BinningOptions, SphereGeometry, map_pixels
 from core.acquisition.hdr import binned_camera
 from core.acquisition.sphere_render import subpixel_offsets
 from core.coords import half_diff
@@ -39,11 +39,6 @@ from core.grid import Grid
 PEAK_THETA_H_DEG = 1.0
 #: Rays per photosite along each axis.
 SAMPLES = 3
-#: Bayer 2×2 blocks by name: colour (0 R, 1 G, 2 B) of photosites (0, 0), (1, 0), (0, 1), (1, 1)
-#: as (col, row) within the block.
-BAYER = {"RGGB": (0, 1, 1, 2), "BGGR": (2, 1, 1, 0), "GRBG": (1, 0, 2, 1), "GBRG": (1, 2, 0, 1)}
-#: Those photosites, raw pixels from the block's first: binned pixel c's are at 2c + site.
-SITES = np.array([(0, 0), (1, 0), (0, 1), (1, 1)], dtype=float)
 
 
 @dataclass(frozen=True)
@@ -134,6 +129,7 @@ def peak_view(
     PeakView
     """
     options = options or BinningOptions()
+    cfa = cfa or options.cfa
     if cfa is not None and cfa not in BAYER:
         raise ValueError(f"unknown Bayer pattern {cfa!r}; known: {', '.join(BAYER)}")
     block = BAYER[cfa] if cfa is not None else None
@@ -165,6 +161,10 @@ def peak_view(
         ratio = np.zeros(hit.size)
         ratio[np.flatnonzero(hit)[lit]] = e[lit]
         ratio = ratio.reshape(near.size, -1) / e_centre[:, None]
+        # The binning divides each colour by its photosites' irradiance when it knows the
+        # pattern (BinningOptions.cfa): the centre's times the gain it applies.
+        gains = geometry.colour_gains(light)
+        gains = gains[pb.pixel[near]] if gains is not None else np.ones((near.size, 3))
         th, _, td, pd = half_diff(wi, wo)
         corners = np.zeros((8, hit.size), dtype=np.int64)
         weights = np.zeros((8, hit.size))
@@ -174,7 +174,8 @@ def peak_view(
         row_bins.append(bins)
         for c in range(3):
             rays = (colour_of_site[ray_site] == c) | (colour_of_site[ray_site] < 0)
-            w = weights[:, :, rays] / rays.sum()  # the mean over the channel's rays
+            # the mean over the channel's rays
+            w = weights[:, :, rays] * (gains[:, c] / rays.sum())[None, :, None]
             r = np.broadcast_to(np.arange(near.size)[None, :, None], w.shape)
             m = sparse.csr_matrix(
                 (w.ravel(), (r.ravel(), corners[:, :, rays].ravel())),

@@ -46,7 +46,7 @@ import numpy as np
 
 from core import plans as plans_mod
 from core.acquisition.bench import Bench, LightArm, PinholeCamera, Sphere
-from core.acquisition.binning import BinningOptions, Samples, trimmed_mean
+from core.acquisition.binning import BAYER, BinningOptions, Samples, trimmed_mean
 from core.acquisition.calibration.files import RigCalibration
 from core.acquisition.radiometry import RadiometricScale
 from core.atomic import atomic_write, fsync_dir
@@ -197,7 +197,11 @@ class Session:
             "material": dict(material or {}),
             "angles_deg": [float(a) for a in angles_deg],
             "exposures_s": [float(t) for t in exposures_s],
-            "binning": {"min_cos": opts.min_cos, "light_radius_mm": opts.light_radius_mm},
+            "binning": {
+                "min_cos": opts.min_cos,
+                "light_radius_mm": opts.light_radius_mm,
+                "cfa": opts.cfa,
+            },
         }
         session = cls(folder, info)
         session._write_info()
@@ -310,6 +314,7 @@ class Session:
         return BinningOptions(
             min_cos=float(b.get("min_cos", BinningOptions.min_cos)),
             light_radius_mm=float(b.get("light_radius_mm", BinningOptions.light_radius_mm)),
+            cfa=b.get("cfa"),  # None in sessions from before it was recorded
         )
 
     @property
@@ -560,6 +565,11 @@ def _check_fields(info: Mapping[str, Any], *, where: str) -> None:
     for key in ("min_cos", "light_radius_mm"):
         if key in binning:
             numbers([binning[key]], where=f"{where}: binning.{key}")
+    if binning.get("cfa") is not None and binning["cfa"] not in BAYER:
+        raise FormatError(
+            f"{where}: binning.cfa: expected one of {', '.join(BAYER)} or null, "
+            f"got {binning['cfa']!r}"
+        )
 
 
 def _check_entry(entry: Any, *, n_angles: int, where: str) -> int:

@@ -10,7 +10,7 @@ import pytest
 
 from core import merl
 from core.acquisition.bench import Bench, sphere_pixels
-from core.acquisition.binning import SphereGeometry, brdf_samples
+from core.acquisition.binning import BinningOptions, SphereGeometry, brdf_samples
 from core.acquisition.hdr import bin_rgb, binned_camera
 from core.acquisition.pixel_view import bin_positions, peak_bins, peak_view
 from core.acquisition.radiometry import RadiometricScale
@@ -21,7 +21,7 @@ from core.materials.models.lambert import Lambert
 from core.materials.models.registry import parse_spec
 from core.reconstruction import footprint_fit
 from core.tabulate import field_at, tabulate
-from devices.cameras.sensor import cfa_colours
+from devices.cameras.sensor import cfa_colours, mosaic
 from devices.cameras.sim_camera import SimCamera
 from devices.config import load_rig
 
@@ -166,3 +166,38 @@ def test_the_sim_cameras_pixel_integration_is_a_checked_rig_key():
             config.with_settings("camera", pixel_samples=bad).build("camera")
     cam = config.with_settings("camera", pixel_samples=2, integrate_theta_h_deg=1.0).build("camera")
     assert cam.pixel_samples == 2 and cam.integrate_theta_h == pytest.approx(math.radians(1.0))
+
+
+def test_each_colour_is_divided_by_its_own_photosites_irradiance(bench):
+    """A Lambertian sample under grazing light: the binned pixel's red and blue photosites see
+    another irradiance than its centre; with the Bayer pattern known the binning divides each
+    colour by its own, and every colour reads albedo/π."""
+    albedo = np.array([0.6, 0.5, 0.4])
+    angle = 120.0  # light at 60° from the view's far side: grazing over much of the lit part
+    hits = sphere_pixels(bench.camera, bench.sphere)
+    light = bench.arm.light_position(angle)
+    out = render_sphere(bench.camera, bench.sphere, light, Lambert(albedo=albedo).eval, hits=hits)
+    colours = cfa_colours("RGGB", bench.camera.height, bench.camera.width)
+    image = bin_rgb(mosaic(out.pixels, out.radiance, colours), colours)
+    errors = {}
+    for cfa in (None, "RGGB"):
+        options = BinningOptions(cfa=cfa)
+        geometry = SphereGeometry(
+            Bench(binned_camera(bench.camera), bench.sphere, bench.arm), options=options
+        )
+        gains = geometry.colour_gains(light)
+        if cfa is None:
+            assert gains is None
+        else:
+            assert gains.shape == (len(geometry), 3) and np.all(np.isfinite(gains))
+        s = brdf_samples(image, geometry, light, GRID, RadiometricScale(np.ones(3)))
+        grazing = GRID.unravel(s.bins)[1] >= 60  # θd ≥ 60°: the light well off the view
+        rel = s.values[grazing] / (albedo / np.pi) - 1
+        errors[cfa] = np.sqrt(np.mean(rel**2, axis=0))
+    # Green sits about the centre either way; red and blue are off until divided by their own.
+    assert errors[None][1] < 0.004 and errors["RGGB"][1] < 0.004
+    for c in (0, 2):
+        assert errors[None][c] > 0.01, errors
+        assert errors["RGGB"][c] < 0.25 * errors[None][c], errors
+    with pytest.raises(ValueError, match="Bayer"):
+        BinningOptions(cfa="XYZW")
