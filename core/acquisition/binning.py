@@ -163,12 +163,16 @@ class SphereGeometry:
 
     def _site_points(self) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
         """Per photosite of the Bayer block: which pixels' site ray hits the sphere, and its
-        point (relative to the centre) and normal there, (3, hits) each."""
+        point (relative to the centre) and normal there, (3, N) float32 (the centre's where
+        the site's ray misses)."""
         cam, sphere = self.bench.camera, self.bench.sphere
         out = []
         for site in SITES:
             hit, points, normals = ray_hits(cam, sphere, self.pixels + (site - 0.5) / 2)
-            out.append((hit, (points - sphere.centre).T.copy(), normals.T.copy()))
+            p, n = self._p.copy(), self._n.copy()
+            p[:, hit] = (points - sphere.centre).T
+            n[:, hit] = normals.T
+            out.append((hit, p, n))
         return out
 
     def colour_gains(self, light_position: np.ndarray) -> np.ndarray | None:
@@ -177,25 +181,25 @@ class SphereGeometry:
         without a Bayer pattern (``options.cfa``)."""
         if self._sites is None:
             return None
-        light = np.asarray(light_position, dtype=np.float64) - self.bench.sphere.centre
+        light = (np.asarray(light_position, dtype=np.float64) - self.bench.sphere.centre).astype(
+            np.float32
+        )[:, None]
 
         def irradiance(points: np.ndarray, normals: np.ndarray) -> np.ndarray:
-            d = light[:, None] - points
-            r2 = np.sum(d * d, axis=0)
-            return np.maximum(np.sum(d * normals, axis=0), 0.0) / (r2 * np.sqrt(r2))
+            d = light - points
+            r2 = np.einsum("ij,ij->j", d, d)
+            cos = np.einsum("ij,ij->j", d, normals)
+            return np.maximum(cos, 0.0) / (r2 * np.sqrt(r2))
 
-        centre = irradiance(self._p.astype(np.float64), self._n.astype(np.float64))
-        n = len(self.flat)
-        site_e = np.full((4, n), np.nan)
-        for k, (hit, points, normals) in enumerate(self._sites):
-            site_e[k, hit] = irradiance(points, normals)
-        block = np.array(BAYER[self.options.cfa])
-        gains = np.ones((n, 3), dtype=np.float32)
-        for c in range(3):
-            mean = np.mean(site_e[block == c], axis=0)
-            ok = np.isfinite(mean) & (mean > 0) & (centre > 0)
-            gains[ok, c] = centre[ok] / mean[ok]
-        return gains
+        centre = irradiance(self._p, self._n)
+        block = BAYER[self.options.cfa]
+        sums = np.zeros((3, centre.size), dtype=np.float32)
+        for k, (_, points, normals) in enumerate(self._sites):
+            sums[block[k]] += irradiance(points, normals)
+        sums[1] *= 0.5  # two green photosites
+        with np.errstate(invalid="ignore", divide="ignore"):
+            gains = np.where((sums > 0) & (centre > 0), centre / sums, 1.0)
+        return np.ascontiguousarray(gains.T, dtype=np.float32)
 
     def _set_directions(self, n: np.ndarray, wo: np.ndarray) -> None:
         """The per-pixel arrays the mapping reads, from unit normals and view directions (N, 3).
