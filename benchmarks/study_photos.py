@@ -27,7 +27,7 @@ Run (an hour or more for every K and method; run it in the background)::
         [--sessions DIR] [--photos 1,2,3,5,10,20,50] [--methods footprint-fit,pullpush,...] \\
         --out DIR > study.log 2>&1 &
 
-Numbers: ``docs/study.md``.
+Numbers: ``docs/photo-plans.md`` ("Error against the number of photos").
 """
 
 from __future__ import annotations
@@ -146,6 +146,11 @@ def main() -> int:
     ap.add_argument("--sessions", help="folder of s-<rig>-K-<material> sessions (measured)")
     ap.add_argument("--photos", default="1,2,3,5,10,20,50")
     ap.add_argument("--methods", default=METHODS)
+    ap.add_argument(
+        "--all-methods-at",
+        default="",
+        help="K at which every method runs (others: footprint-fit and pullpush); default all",
+    )
     ap.add_argument("--noise", type=float, default=photo_ideal.DEFAULT_NOISE)
     ap.add_argument("--spheres", default="3,20", help="K for the lit-sphere PNGs")
     ap.add_argument("--out", required=True, help="folder for results.json and the spheres")
@@ -153,6 +158,7 @@ def main() -> int:
     ks = [int(k) for k in args.photos.split(",")]
     methods = args.methods.split(",")
     sphere_ks = {int(k) for k in args.spheres.split(",") if k}
+    all_at = {int(k) for k in args.all_methods_at.split(",") if k}
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     c = corpora.load(args.corpus)
@@ -195,7 +201,10 @@ def main() -> int:
                 )
                 counts = np.bincount(s.all_samples().bins, minlength=s.grid.size)
                 sources.setdefault("measured", {})[name] = (measured_table(s), counts, seen)
-        for method in methods:
+        at_k = methods
+        if all_at and k not in all_at:
+            at_k = [m for m in methods if m in ("footprint-fit", "pullpush")]
+        for method in at_k:
             for source, per_source in sources.items():
                 per = {}
                 for name, (m, n, seen) in per_source.items():
