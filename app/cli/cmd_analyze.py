@@ -7,7 +7,6 @@ of the reconstruction from every bin those photos see (``core.planning``).
 
 from __future__ import annotations
 
-import math
 import time
 from pathlib import Path
 
@@ -117,14 +116,31 @@ def register(sub):
     p.add_argument(
         "--min-cos",
         type=float,
-        default=BinningOptions.min_cos,
+        default=None,
         metavar="C",
         help="photo plans: the grazing limit, least cos θi and cos θo of a pixel the scan "
-        f"bins ({BinningOptions.min_cos:g}: {math.degrees(math.acos(BinningOptions.min_cos)):.1f}"
-        "°); recorded in the plan, which the scan and evaluate then bin by",
+        "bins; recorded in the plan, which the scan and evaluate then bin by (default: "
+        f"{GRAZING_MANY:g} for plans of {MANY_PHOTOS} photos or more, "
+        f"{BinningOptions.min_cos:g} for fewer; docs/photo-plans.md)",
     )
     p.set_defaults(func=run)
     return p
+
+
+#: The default grazing limit of plans with at least :data:`MANY_PHOTOS` photos: cos 0.1 (84°).
+#: Their photos then reach the grazing peak where the metals keep their cosine-weighted
+#: energy; measured on the paper's four from photos-20, the median went from 9.11 to 7.06 %.
+#: With fewer photos the selection spends one on that strip, and photos-3's predicted error
+#: rose from 14.4 to 17.0 % (docs/photo-plans.md), so those keep the binning's default.
+GRAZING_MANY = 0.1
+MANY_PHOTOS = 10
+
+
+def grazing_limit(k: int, given: float | None) -> float:
+    """The photo plan's ``min_cos``: the one given, else by its number of photos."""
+    if given is not None:
+        return given
+    return GRAZING_MANY if k >= MANY_PHOTOS else BinningOptions.min_cos
 
 
 def run(args, out) -> dict:
@@ -234,7 +250,7 @@ def run_photos(args, out) -> dict:
         raise ConfigError(
             f"--photo-step must be a positive number of degrees, not {args.photo_step}"
         )
-    if not (0.0 < args.min_cos < 1.0):
+    if args.min_cos is not None and not (0.0 < args.min_cos < 1.0):
         raise ConfigError(f"--min-cos is a cosine between 0 and 1, not {args.min_cos:g}")
     for name in ("loo_materials", "exchange_passes", "predict_materials"):
         if getattr(args, name) < 0:
@@ -247,27 +263,33 @@ def run_photos(args, out) -> dict:
     config = load_rig(args.rig)
     turntable = config.geometry.limits["turntable"]
     started = time.monotonic()
-    plans = build_photo_plans(
-        c,
-        config.geometry.bench(),
-        ks,
-        rig=config.name,
-        limits_deg=(turntable.low, turntable.high),
-        step_deg=args.photo_step,
-        binning=BinningOptions(min_cos=args.min_cos),
-        cfa=config.bayer(),
-        loo_materials=args.loo_materials or None,
-        exchange_passes=args.exchange_passes,
-        predict_materials=args.predict_materials or None,
-        min_samples=min_samples,
-        corpus_meta={
-            "corpus": str(Path(c.path).resolve()),
-            "corpus_identity": c.identity,
-            "materials": len(c),
-        },
-        progress=lambda done, total, what: out.progress(done, total, what, started=started),
-        log=out.say,
-    )
+    plans = {}
+    limits = sorted({grazing_limit(k, args.min_cos) for k in ks}, reverse=True)
+    for min_cos in limits:  # one selection per grazing limit
+        group = [k for k in ks if grazing_limit(k, args.min_cos) == min_cos]
+        if len(limits) > 1:
+            out.say(f"photos {','.join(map(str, group))}: grazing limit cos {min_cos:g}")
+        plans |= build_photo_plans(
+            c,
+            config.geometry.bench(),
+            group,
+            rig=config.name,
+            limits_deg=(turntable.low, turntable.high),
+            step_deg=args.photo_step,
+            binning=BinningOptions(min_cos=min_cos),
+            cfa=config.bayer(),
+            loo_materials=args.loo_materials or None,
+            exchange_passes=args.exchange_passes,
+            predict_materials=args.predict_materials or None,
+            min_samples=min_samples,
+            corpus_meta={
+                "corpus": str(Path(c.path).resolve()),
+                "corpus_identity": c.identity,
+                "materials": len(c),
+            },
+            progress=lambda done, total, what: out.progress(done, total, what, started=started),
+            log=out.say,
+        )
     dest.mkdir(parents=True, exist_ok=True)
     written = {}
     for plan in plans.values():

@@ -187,3 +187,12 @@ def test_a_photo_plans_grazing_limit_is_what_its_scan_and_ideal_bin_by(
     code, res, err = run_json(capsys, args[:-1])
     assert code == 0, err
     assert res["grazing_deg"] == pytest.approx(84.26, 0.01)
+
+
+def test_plans_of_many_photos_reach_further_into_grazing_by_default():
+    from app.cli.cmd_analyze import GRAZING_MANY, MANY_PHOTOS, grazing_limit
+    from core.acquisition.binning import BinningOptions
+
+    assert grazing_limit(MANY_PHOTOS, None) == GRAZING_MANY < BinningOptions.min_cos
+    assert grazing_limit(MANY_PHOTOS - 1, None) == BinningOptions.min_cos
+    assert grazing_limit(3, 0.15) == grazing_limit(20, 0.15) == 0.15
