@@ -16,6 +16,7 @@ from PySide6.QtWidgets import QLabel, QVBoxLayout, QWidget
 
 from core.brdf import TabulatedBrdf
 from core.output import preview
+from core.tabulate import fill_up_theta_d
 
 #: θh ticks (degrees) of slice and plan plots; the axis is the table's √ index space.
 THETA_H_TICKS = (0.5, 2, 5, 10, 20, 30, 45, 60, 90)
@@ -40,7 +41,19 @@ def sphere_rgb8(brdf: TabulatedBrdf, *, size: int = 192, partial: bool = False) 
     spread each hole over its eight neighbours and black out most of the sphere.
     """
     interpolation = "nearest" if partial else "trilinear"
+    if partial:  # photos fill thin θd slices: show each bin what the nearest slice measured
+        brdf = brdf.with_values(along_theta_d(brdf.values))
     return preview.to_srgb8(preview.sphere(brdf, size=size, interpolation=interpolation))
+
+
+def along_theta_d(values: np.ndarray) -> np.ndarray:
+    """A table still filling, each unmeasured bin given the measured value below it in θd
+    (same θh, φd), else the one above: for a preview only. A photo plan's photos each fill a
+    slice a few θd bins thick, and a lit sphere of the bins alone is mostly black."""
+    known = np.all(np.isfinite(values), axis=0)
+    up = fill_up_theta_d(values, known)
+    down = fill_up_theta_d(values[:, :, ::-1], known[:, ::-1])[:, :, ::-1]
+    return np.where(np.isfinite(up), up, down)
 
 
 def polar_rgb8(brdf: TabulatedBrdf, *, theta_i_deg: float = 45.0, size: int = 480) -> np.ndarray:

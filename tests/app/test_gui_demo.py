@@ -245,3 +245,21 @@ def test_the_demo_measures_with_a_photo_plan_of_a_plan_folder(qapp, tmp_path, ca
     assert cosine_weighted_rms(estimate, truth) < 0.7 * cosine_weighted_rms(prior, truth)
     assert cli_main(["gui", "--plans", str(plans_dir)]) == 2
     assert "goes with --demo" in capsys.readouterr().err
+
+
+def test_a_filling_tables_preview_shows_each_bin_its_nearest_slice_in_theta_d():
+    from app.gui.images import along_theta_d, sphere_rgb8
+
+    grid = Grid(16, 16, 32)
+    values = np.full((3, *grid.shape), np.nan)
+    values[:, :, 5] = 0.1  # one photo's slice
+    values[:, :, 11] = 0.3  # another's
+    filled = along_theta_d(values)
+    assert np.all(filled[:, :, :5] == 0.1)  # below the first slice: the one above
+    assert np.all(filled[:, :, 5:11] == 0.1) and np.all(filled[:, :, 11:] == 0.3)
+    partial = sphere_rgb8(TabulatedBrdf(values), size=64, partial=True)
+    bare = TabulatedBrdf(values)
+    from core.output import preview
+
+    black = preview.to_srgb8(preview.sphere(bare, size=64, interpolation="nearest"))
+    assert np.count_nonzero(partial.sum(axis=2)) > 3 * np.count_nonzero(black.sum(axis=2))

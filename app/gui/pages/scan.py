@@ -143,6 +143,7 @@ class ScanPage(Page):
         self.preview_timer.timeout.connect(self._maybe_render)
         state.plan_changed.connect(self.on_shown)
         state.calibration_changed.connect(self.on_shown)
+        self.material.textChanged.connect(lambda _text: self.on_shown())  # Source names it
         self._buttons("idle")
         self.on_shown()
 
