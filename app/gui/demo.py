@@ -274,12 +274,16 @@ class Demo:
         if QUICK not in listed:
             raise DemoError("demo: the plan page offers no quick first-measurement plan")
         page.list.setCurrentRow(listed.index(QUICK))
+        self.plan_loaded(page, "the quick plan", lambda plan: plan.grid == DEMO_GRID)
+
+    def plan_loaded(self, page: Any, what: str, chosen: Callable[[Any], bool]) -> None:
+        """Wait for the picked plan to load and its arm angles to be planned; screenshot."""
         self.wait(
-            "the quick plan to load",
+            f"{what} to load",
             lambda: (
                 page.header_state == "done"
                 and self.w.state.plan is not None
-                and self.w.state.plan.grid == DEMO_GRID
+                and chosen(self.w.state.plan)
             ),
             fail=self.page_error("plan"),
         )
@@ -296,20 +300,7 @@ class Demo:
         if not keys:
             raise DemoError(f"demo: the plan page lists no plan {name} in {self.measure.plans}")
         page.select(keys[0])
-        self.wait(
-            f"plan {name} to load",
-            lambda: (
-                page.header_state == "done"
-                and self.w.state.plan is not None
-                and self.w.state.plan.name == name
-            ),
-            fail=self.page_error("plan"),
-        )
-        self.wait(
-            "the plan's arm angles",
-            lambda: page.schedule is not None and page.schedule["plan"] is self.w.state.plan,
-        )
-        self.shoot("plan")
+        self.plan_loaded(page, f"plan {name}", lambda plan: plan.name == name)
 
     def scan(self) -> None:
         page = self.go("scan")
