@@ -19,7 +19,8 @@ from typing import Any
 import numpy as np
 
 from core import merl
-from core.acquisition.pixel_view import BAYER, what_pixels_see
+from core.acquisition.binning import BAYER
+from core.acquisition.pixel_view import what_pixels_see
 from core.acquisition.session import Session, measured_table
 from core.atomic import atomic_write
 from core.brdf import TabulatedBrdf

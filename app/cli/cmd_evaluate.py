@@ -129,26 +129,25 @@ def run_photos(args, out, truth, plan) -> dict:
         raise ConfigError(f"plan {plan.name} is on a {plan.grid} grid, the truth on {truth.grid}")
     photos = PhotoPlan.from_plan(plan)
     binning = BinningOptions.of_plan(plan)
-    bench, config = None, None
+    config = None
     if args.rig:
         config = load_rig(args.rig)
         turntable = config.geometry.limits["turntable"]
-        bench = config.geometry.bench()
         photos = on_rig(
             photos,
-            bench,
+            config.geometry.bench(),
             rig=config.name,
             limits_deg=(turntable.low, turntable.high),
             options=binning,
         )
     elif is_simulated(str(photos.meta.get("rig"))):  # a shipped rig: its bench is known
         config = load_rig(photos.meta["rig"])
-        bench = config.geometry.bench()
     # What each photo's pixels see of their bins, when the rig is known.
     pixels: dict = {}
-    if bench is not None and config is not None:
+    if config is not None:
         # as the rig's scan bins: each colour by its own photosites' irradiance
         seen_by = dataclasses.replace(binning, cfa=config.bayer())
+        bench = config.geometry.bench()
         pixels = what_pixels_see(bench, truth.grid, photos.angles_deg, options=seen_by)
     name = _method(args, plan)
     noise = photo_ideal.DEFAULT_NOISE if args.noise is None else args.noise

@@ -104,8 +104,8 @@ class BinningOptions:
     cfa: str | None = None
 
     def __post_init__(self) -> None:
-        if self.cfa is not None and self.cfa not in BAYER:
-            raise ValueError(f"unknown Bayer pattern {self.cfa!r}; known: {', '.join(BAYER)}")
+        if self.cfa is not None:
+            bayer_block(self.cfa)
 
     @classmethod
     def of_plan(cls, plan: Any) -> BinningOptions:
@@ -124,6 +124,13 @@ BAYER = {"RGGB": (0, 1, 1, 2), "BGGR": (2, 1, 1, 0), "GRBG": (1, 0, 2, 1), "GBRG
 #: Those photosites, raw pixels from the block's first: binned pixel c's are at 2c + site, which
 #: is c + (site − 0.5)/2 in the binned image (:func:`core.acquisition.hdr.binned_camera`).
 SITES = np.array([(0, 0), (1, 0), (0, 1), (1, 1)], dtype=float)
+
+
+def bayer_block(cfa: str) -> np.ndarray:
+    """The colours of :data:`SITES` for Bayer pattern ``cfa``, (4,) int; ValueError if unknown."""
+    if cfa not in BAYER:
+        raise ValueError(f"unknown Bayer pattern {cfa!r}; known: {', '.join(BAYER)}")
+    return np.array(BAYER[cfa])
 
 
 class SphereGeometry:
@@ -161,10 +168,9 @@ class SphereGeometry:
         self._eye = cam.centre - centre
         self._sites = self._site_points() if self.options.cfa is not None else None
 
-    def _site_points(self) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
-        """Per photosite of the Bayer block: which pixels' site ray hits the sphere, and its
-        point (relative to the centre) and normal there, (3, N) float32 (the centre's where
-        the site's ray misses)."""
+    def _site_points(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Per photosite of the Bayer block: its point on the sphere (relative to the centre)
+        and the normal there, (3, N) float32 each (the centre's where the site's ray misses)."""
         cam, sphere = self.bench.camera, self.bench.sphere
         out = []
         for site in SITES:
@@ -172,18 +178,22 @@ class SphereGeometry:
             p, n = self._p.copy(), self._n.copy()
             p[:, hit] = (points - sphere.centre).T
             n[:, hit] = normals.T
-            out.append((hit, p, n))
+            out.append((p, n))
         return out
 
-    def colour_gains(self, light_position: np.ndarray) -> np.ndarray | None:
+    def colour_gains(
+        self, light_position: np.ndarray, pixels: np.ndarray | None = None
+    ) -> np.ndarray | None:
         """Per usable pixel and colour, the centre's irradiance over the mean of its colour's
         photosites' (N, 3) float32: what turns ``L/E_centre`` into ``L/E_colour``. None
-        without a Bayer pattern (``options.cfa``)."""
+        without a Bayer pattern (``options.cfa``). ``pixels`` (indices into the usable
+        pixels): only those, (len(pixels), 3)."""
         if self._sites is None:
             return None
         light = (np.asarray(light_position, dtype=np.float64) - self.bench.sphere.centre).astype(
             np.float32
         )[:, None]
+        at = slice(None) if pixels is None else pixels
 
         def irradiance(points: np.ndarray, normals: np.ndarray) -> np.ndarray:
             d = light - points
@@ -191,11 +201,11 @@ class SphereGeometry:
             cos = np.einsum("ij,ij->j", d, normals)
             return np.maximum(cos, 0.0) / (r2 * np.sqrt(r2))
 
-        centre = irradiance(self._p, self._n)
-        block = BAYER[self.options.cfa]
+        centre = irradiance(self._p[:, at], self._n[:, at])
+        block = bayer_block(self.options.cfa)
         sums = np.zeros((3, centre.size), dtype=np.float32)
-        for k, (_, points, normals) in enumerate(self._sites):
-            sums[block[k]] += irradiance(points, normals)
+        for k, (points, normals) in enumerate(self._sites):
+            sums[block[k]] += irradiance(points[:, at], normals[:, at])
         sums[1] *= 0.5  # two green photosites
         with np.errstate(invalid="ignore", divide="ignore"):
             gains = np.where((sums > 0) & (centre > 0), centre / sums, 1.0)

@@ -24,12 +24,13 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy import sparse
 
 from core.acquisition.bench import Bench, light_terms, local_directions, ray_hits, sphere_pixels
-from core.acquisition.binning import BAYER, SITES, BinningOptions, SphereGeometry, map_pixels
+from core.acquisition.binning import SITES, BinningOptions, SphereGeometry, bayer_block, map_pixels
 from core.acquisition.hdr import binned_camera
 from core.acquisition.sphere_render import subpixel_offsets
 from core.coords import half_diff
@@ -65,6 +66,11 @@ class PeakView:
     pixels: np.ndarray
     rows: tuple[sparse.csr_matrix, sparse.csr_matrix, sparse.csr_matrix]
 
+    @cached_property
+    def row_sums(self) -> np.ndarray:
+        """(3, n): each row's total weight (what a constant table of 1 reads)."""
+        return np.stack([np.asarray(a.sum(axis=1)).ravel() for a in self.rows])
+
     def apply(self, values: np.ndarray, channel: int) -> np.ndarray:
         """What the pixels measure of a table's channel at :attr:`bins`.
 
@@ -84,10 +90,15 @@ class PeakView:
         a = self.rows[channel]
         num = (a @ np.where(ok, v, 0.0).T).T
         den = (a @ ok.T.astype(np.float64)).T
-        total = np.asarray(a.sum(axis=1)).ravel()
+        total = self.row_sums[channel]
         with np.errstate(invalid="ignore", divide="ignore"):
             # renormalised over the corners that hold a value, kept at the row's own sum
             return np.where(den > 0, num / den * total, np.nan)
+
+
+def _site_colours(cfa: str | None) -> np.ndarray:
+    """The colour of each of :data:`~core.acquisition.binning.SITES` (−1: every colour)."""
+    return bayer_block(cfa) if cfa is not None else np.full(4, -1)
 
 
 def peak_bins(grid: Grid, max_theta_h_deg: float = PEAK_THETA_H_DEG) -> int:
@@ -117,8 +128,8 @@ def peak_view(
     options : BinningOptions, keyword-only
         The scan's (which pixels make samples).
     cfa : str, keyword-only
-        The raw's Bayer pattern, a key of :data:`BAYER`; None: every channel sees the whole
-        binned pixel.
+        The raw's Bayer pattern, a key of :data:`core.acquisition.binning.BAYER`; default the
+        binning's (``options.cfa``); None: every channel sees the whole binned pixel.
     samples : int, keyword-only
         Rays per photosite along each axis.
     max_theta_h_deg : float, keyword-only
@@ -129,19 +140,16 @@ def peak_view(
     PeakView
     """
     options = options or BinningOptions()
-    cfa = cfa or options.cfa
-    if cfa is not None and cfa not in BAYER:
-        raise ValueError(f"unknown Bayer pattern {cfa!r}; known: {', '.join(BAYER)}")
-    block = BAYER[cfa] if cfa is not None else None
+    colour_of_site = _site_colours(cfa or options.cfa)
     n_peak = peak_bins(grid, max_theta_h_deg)
     per_th = grid.n_td * grid.n_pd
     binned = binned_camera(bench.camera)
     geometry = SphereGeometry(Bench(binned, bench.sphere, bench.arm), options=options)
     offsets = subpixel_offsets(samples)
     # each photosite of the binned pixel's 2×2 block, then the rays within it, in raw pixels
-    colour_of_site = np.array(block if block is not None else (-1, -1, -1, -1))
     raw_offsets = (SITES[:, None, :] + offsets[None, :, :]).reshape(-1, 2)
-    ray_site = np.repeat(np.arange(4), len(offsets))
+    ray_colour = np.repeat(colour_of_site, len(offsets))
+    channel_rays = [(ray_colour == c) | (ray_colour < 0) for c in range(3)]
     per_channel: list[list[sparse.csr_matrix]] = [[], [], []]
     row_bins: list[np.ndarray] = []
     for a in angles_deg:
@@ -163,8 +171,8 @@ def peak_view(
         ratio = ratio.reshape(near.size, -1) / e_centre[:, None]
         # The binning divides each colour by its photosites' irradiance when it knows the
         # pattern (BinningOptions.cfa): the centre's times the gain it applies.
-        gains = geometry.colour_gains(light)
-        gains = gains[pb.pixel[near]] if gains is not None else np.ones((near.size, 3))
+        gains = geometry.colour_gains(light, pb.pixel[near])
+        gains = gains if gains is not None else np.ones((near.size, 3))
         th, _, td, pd = half_diff(wi, wo)
         corners = np.zeros((8, hit.size), dtype=np.int64)
         weights = np.zeros((8, hit.size))
@@ -172,8 +180,7 @@ def peak_view(
         corners = corners.reshape(8, near.size, -1)
         weights = weights.reshape(8, near.size, -1) * ratio[None]
         row_bins.append(bins)
-        for c in range(3):
-            rays = (colour_of_site[ray_site] == c) | (colour_of_site[ray_site] < 0)
+        for c, rays in enumerate(channel_rays):
             # the mean over the channel's rays
             w = weights[:, :, rays] * (gains[:, c] / rays.sum())[None, :, None]
             r = np.broadcast_to(np.arange(near.size)[None, :, None], w.shape)
@@ -227,8 +234,8 @@ def bin_positions(
     angles_deg : sequence of float
     options : BinningOptions, keyword-only
     cfa : str, keyword-only
-        The raw's Bayer pattern (a key of :data:`BAYER`), or None: every channel at the binned
-        pixel's centre.
+        The raw's Bayer pattern (a key of :data:`core.acquisition.binning.BAYER`); default the
+        binning's (``options.cfa``); None: every channel at the binned pixel's centre.
 
     Returns
     -------
@@ -239,18 +246,17 @@ def bin_positions(
         takes it as the bin's centre).
     """
     options = options or BinningOptions()
+    cfa = cfa or options.cfa
     cam = binned_camera(bench.camera)
     hits = sphere_pixels(cam, bench.sphere)
     # Each channel's photosites: raw coordinate 2c + (dx, dy) for binned pixel c.
     sites: list[list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = []
     if cfa is not None:
-        if cfa not in BAYER:
-            raise ValueError(f"unknown Bayer pattern {cfa!r}; known: {', '.join(BAYER)}")
-        block = BAYER[cfa]
+        colour_of_site = _site_colours(cfa)
         corner = 2.0 * hits.pixels
         for c in range(3):
             sites.append([])
-            for k in np.flatnonzero(np.array(block) == c):
+            for k in np.flatnonzero(colour_of_site == c):
                 sites[c].append(ray_hits(bench.camera, bench.sphere, corner + SITES[k]))
     n_out = 3 if cfa is not None else 1
     sums = np.zeros((n_out, 3, grid.size))

@@ -40,7 +40,9 @@ from core.reconstruction.footprint_fit import (
     count_weight,
     estimate,
     nnls_gram,
+    peak_rows,
     peak_share,
+    share_weights,
     solve,
 )
 
@@ -362,9 +364,7 @@ def predict(
         Gf = np.zeros((n_td, M, M))
         if views is not None:
             cols, inside, n_view, td_view = views
-            P = np.stack(
-                [peak.apply(np.asarray(corpus.values[m, c]).reshape(-1), c)[inside] for m in allm]
-            )
+            P = peak_rows(corpus, c, peak, inside)
             P = np.where(np.isfinite(P), P, seen[:, cols])
             share = peak_share(peak, c, layout)[cols]
             sub = layout.sub[cols]
@@ -376,8 +376,8 @@ def predict(
                     Gd[d] += (P[:, rows_d] * w) @ P[:, rows_d].T
                 fp = k & (share > 0)
                 if fp.any() and options.footprint_weight > 0:
-                    wr = layout.group_weight(d, options.footprint_weight) * share[fp]
-                    Gf[d] = (P[:, fp] * (wr / share[fp].sum())) @ P[:, fp].T
+                    wr = share_weights(layout, d, share[fp], options.footprint_weight)
+                    Gf[d] = (P[:, fp] * wr) @ P[:, fp].T
         else:
             for d in fp_d:
                 if layout.groups[d].size and options.footprint_weight > 0:

@@ -417,11 +417,27 @@ def with_peak_view(
     """
     cols, inside = layout.columns(peak.bins)
     out = np.array(seen, dtype=np.float32, copy=True)
-    for m in range(out.shape[0]):
-        full = np.asarray(corpus.values[m, channel]).reshape(-1)
-        f = peak.apply(full, channel)[inside]
-        out[m, cols] = np.where(np.isfinite(f), f, out[m, cols])
+    f = peak_rows(corpus, channel, peak, inside)
+    out[:, cols] = np.where(np.isfinite(f), f, out[:, cols])
     return out
+
+
+def peak_rows(corpus: Any, channel: int, peak: Any, inside: np.ndarray) -> np.ndarray:
+    """What the pixels near the peak see of each corpus table at ``peak.bins[inside]``, (M, n)
+    (:meth:`core.acquisition.pixel_view.PeakView.apply`, a table at a time); NaN where no
+    corner holds a value."""
+    return np.stack(
+        [
+            peak.apply(np.asarray(corpus.values[m, channel]).reshape(-1), channel)[inside]
+            for m in range(corpus.values.shape[0])
+        ]
+    )
+
+
+def share_weights(layout: Layout, d: int, share: np.ndarray, footprint_weight: float) -> np.ndarray:
+    """Weights of the rows standing for θd ``d``'s footprint: its footprint equation's weight
+    (:meth:`Layout.group_weight`) shared in proportion to each row's part below the footprint."""
+    return layout.group_weight(d, footprint_weight) * share / share.sum()
 
 
 def peak_share(peak: Any, channel: int, layout: Layout) -> np.ndarray:
@@ -507,8 +523,7 @@ def fit_channel(
                 cols = np.concatenate([g, layout.slices[d]])
                 cols = cols[have[cols] & (peak_share[cols] > 0)]
                 if cols.size:
-                    share = peak_share[cols] / peak_share[cols].sum()
-                    wr = layout.group_weight(d, options.footprint_weight) * share
+                    wr = share_weights(layout, d, peak_share[cols], options.footprint_weight)
                     A = rows_of[:, cols].astype(np.float64)
                     Gf[d] = (A * wr) @ A.T
                     hf[d] = A @ (wr * yv[cols])

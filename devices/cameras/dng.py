@@ -19,17 +19,14 @@ from pidng.core import RAW2DNG
 from pidng.defs import CalibrationIlluminant, Orientation, PhotometricInterpretation
 from pidng.dng import DNGTags, Tag
 
+from core.acquisition.binning import BAYER
 from core.atomic import atomic_write
 
 from ..errors import DeviceError
 
-#: CFA patterns by name: the colour (0 red, 1 green, 2 blue) of the 2×2 block, row-major.
-CFA_PATTERNS: dict[str, tuple[int, int, int, int]] = {
-    "RGGB": (0, 1, 1, 2),
-    "BGGR": (2, 1, 1, 0),
-    "GRBG": (1, 0, 2, 1),
-    "GBRG": (1, 2, 0, 1),
-}
+#: CFA patterns by name: the colour (0 red, 1 green, 2 blue) of the 2×2 block, row-major
+#: (the binning's table, which models each colour's photosites).
+CFA_PATTERNS = BAYER
 
 #: LibRaw refuses raws with a side shorter than this, so none are written.
 MIN_SIDE = 22
