@@ -53,6 +53,10 @@ TABULATION = "lower-edge"
 #: How close (in bins) an index argument must come to a bin edge for :meth:`Grid.lookup_index`
 #: to convert the pair again with the C library's trigonometry.
 EDGE_TOLERANCE = 1e-9
+#: θh (degrees) below which a bin belongs to the specular peak: where a lab camera's pixels
+#: integrate the BRDF over more than one bin (a binned pixel spans ~0.14° at the mirror point of
+#: an 840-pixel sphere; MERL's first ten θh bins end below 1.1°).
+PEAK_THETA_H_DEG = 1.0
 
 
 @dataclass(frozen=True)
@@ -234,6 +238,10 @@ class Grid:
     def theta_d_edges(self) -> np.ndarray:
         """θd bin edges, shape (n_td + 1,), radians."""
         return np.arange(self.n_td + 1) / self.n_td * HALF_PI
+
+    def theta_h_bins_below(self, theta_h: float) -> int:
+        """How many θh bins (from 0) have their lower edge below ``theta_h`` radians."""
+        return int(np.count_nonzero(self.theta_h_edges()[:-1] < theta_h))
 
     def theta_d_below(self, limit_deg: float) -> np.ndarray:
         """Bool (n_td,): θd bins whose whole range lies at or below ``limit_deg`` degrees."""

@@ -34,10 +34,9 @@ from core.acquisition.binning import SITES, BinningOptions, SphereGeometry, baye
 from core.acquisition.hdr import binned_camera
 from core.acquisition.sphere_render import subpixel_offsets
 from core.coords import half_diff
-from core.grid import Grid
+from core.grid import PEAK_THETA_H_DEG, Grid
 
-#: Bins whose lower θh edge lies below this (degrees) are modelled pixel by pixel.
-PEAK_THETA_H_DEG = 1.0
+# Bins whose lower θh edge lies below PEAK_THETA_H_DEG are modelled pixel by pixel.
 #: Rays per photosite along each axis.
 SAMPLES = 3
 
@@ -103,8 +102,7 @@ def _site_colours(cfa: str | None) -> np.ndarray:
 
 def peak_bins(grid: Grid, max_theta_h_deg: float = PEAK_THETA_H_DEG) -> int:
     """How many θh bins (from 0) :func:`peak_view` models: those with lower edge below it."""
-    lower = grid.theta_h_edges()[:-1]
-    return int(np.count_nonzero(lower < math.radians(max_theta_h_deg)))
+    return grid.theta_h_bins_below(math.radians(max_theta_h_deg))
 
 
 def peak_view(

@@ -164,7 +164,7 @@ def build_photo_plans(
             f"--photos {ks[-1]}: rig {rig} has only {len(cov)} candidate arm angles "
             f"{step_deg:g}° apart within its limits"
         )
-    layout = Layout(grid, theta_fp)
+    layout = Layout.of(grid, options)
     say(
         f"rig {rig}: sphere {sphere_diameter_px(bench):.0f} binned px across, footprint "
         f"θh < {math.degrees(theta_fp):.3f}° ({layout.n_fp} θh bins of {grid.n_th}); "

@@ -36,10 +36,13 @@ from core.planning.photo_plan import Coverage
 from core.reconstruction.footprint_fit import (
     Layout,
     Options,
+    add_rows,
     channel_tables,
+    correct_peak,
     count_weight,
     estimate,
     nnls_gram,
+    peak_part,
     peak_rows,
     peak_share,
     share_weights,
@@ -301,6 +304,26 @@ def _parts(est: np.ndarray, truth: np.ndarray, cw: np.ndarray, below: np.ndarray
     )
 
 
+def corrected(
+    est: np.ndarray,
+    m: int,
+    P: np.ndarray,
+    channel: int,
+    peak: Any,
+    views: tuple,
+    layout: Layout,
+) -> np.ndarray:
+    """:func:`core.reconstruction.footprint_fit.correct_peak` of a prediction ``est`` (n_valid,)
+    for material ``m``, whose pixels near the peak saw ``P[m]``."""
+    _, inside, n_view, _ = views
+    full = np.full(layout.grid.size, np.nan)
+    full[layout.valid] = est
+    y = np.full(peak.bins.size, np.nan)
+    n = np.zeros(peak.bins.size)
+    y[inside], n[inside] = P[m], n_view
+    return correct_peak(full, y, n, peak, channel, layout)[layout.valid]
+
+
 def predict(
     corpus,
     cov: Coverage,
@@ -355,12 +378,13 @@ def predict(
     for c in range(3):
         A, seen = tables.own[c], tables.seen[c]
         Gd = np.zeros((n_td, M, M))
+        Gp = np.zeros((n_td, M, M))  # the part of Gd from the peak's rows
         for d in range(n_td):
             s = layout.slices[d]
             s = s[total[s] > 0]
             if s.size:
                 B = seen[:, s].astype(np.float64)
-                Gd[d] = (B * (count_weight(total[s]) * layout.cw[s] ** 2)) @ B.T
+                add_rows(Gd, Gp, layout, d, B, count_weight(total[s]) * layout.cw[s] ** 2, s)
         Gf = np.zeros((n_td, M, M))
         if views is not None:
             cols, inside, n_view, td_view = views
@@ -373,7 +397,7 @@ def predict(
                 rows_d = k & ~sub  # at and above the footprint: rows like any other
                 if rows_d.any():
                     w = count_weight(n_view[rows_d]) * layout.cw[cols[rows_d]] ** 2
-                    Gd[d] += (P[:, rows_d] * w) @ P[:, rows_d].T
+                    add_rows(Gd, Gp, layout, d, P[:, rows_d], w, cols[rows_d])
                 fp = k & (share > 0)
                 if fp.any() and options.footprint_weight > 0:
                     wr = share_weights(layout, d, share[fp], options.footprint_weight)
@@ -395,7 +419,8 @@ def predict(
             q = float(e @ Go @ e)
             sc = float(e @ h) / q if q > 0 else 1.0
             prior = e * (sc if sc > 0 and math.isfinite(sc) else 1.0)
-            coefs = solve(Gs, hs, Fs, fs, layout.td_deg, prior, options)
+            part = peak_part(layout, Gp[:, o][:, :, o], Gp[:, o, m])
+            coefs = solve(Gs, hs, Fs, fs, layout.td_deg, prior, options, **part)
             # The tables' own coefficients with material m's at 0: no copy of the others.
             padded = []
             for a in coefs:
@@ -406,6 +431,8 @@ def predict(
                 full[..., o] = a
                 padded.append(full)
             est = estimate(A, layout, *padded)
+            if views is not None and options.peak_correction:  # as the fit does
+                est = corrected(est, m, P, c, peak, views, layout)
             parts[i] += _parts(est, A[m].astype(np.float64), layout.cw, below)
             if progress is not None:
                 progress(c * mats.size + i + 1, 3 * mats.size, "leave-one-out prediction")

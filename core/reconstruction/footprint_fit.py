@@ -28,7 +28,16 @@ grazing limit, θd no photo covers) from the corpus. Two fits make the table:
   and ridged towards the global coefficients, gives the bins at and above the footprint: the
   combination that explains the nearby slices best, not the whole table on average. Measured
   on the paper's four held-out materials from 20 ideal photos on the simulated rig, this took
-  the error outside the peak from 5–13 % to 1.3–1.7 % (``docs/photo-plans.md``).
+  the error outside the peak from 5–13 % to 1.3–1.7 % (``docs/photo-plans.md``);
+- with ``peak_window_deg`` > 0, a **peak** fit per θd slice, windowed the same way, gives the
+  bins of the specular peak (θh below ``peak_theta_h_deg``, 1°: the sub-footprint bins and the
+  few bins a pixel's area spans beside them). It is fitted to the peak's rows and the footprint
+  equations only: the whole slice's rows, thousands of bins of the lobe's flanks and the
+  diffuse part, would otherwise choose the combination and leave the peak's shape to
+  whichever tables explain them. Measured at MERL resolution (photos-20 on ``--rig sim``), it
+  took the ideal's cosine-weighted median of 12 corpus materials fitted from the others from
+  6.72 to 6.18 % and the paper's four measured end to end from 7.06 to 6.84 %
+  (``docs/photo-plans.md``).
 
 It never refuses for missing bins: with nothing measured in a channel it returns the corpus
 mean. The same solve runs from Gram matrices (:func:`solve`), which is how
@@ -42,11 +51,11 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.optimize import nnls
+from scipy.optimize import lsq_linear, nnls
 
 from core.brdf import TabulatedBrdf
 from core.errors import ConfigError
-from core.grid import Grid
+from core.grid import PEAK_THETA_H_DEG, Grid
 from core.metrics import cosine_weights
 from core.plans import Plan
 from core.reconstruction.reconstruct import method, sample_counts
@@ -67,6 +76,15 @@ FOOTPRINT_WEIGHT = 1.0
 #: saturates from the first sample; n₀ = (2 %/9 %)² ≈ 0.05. So a bin seen twice counts little
 #: more than once, and a photo repeating another adds almost nothing.
 COUNT_HALF = 0.05
+#: The peak correction's smoothness along θh (second differences) and its pull towards no
+#: correction, relative to its rows' weight (:func:`correct_peak`). Chosen on 12 corpus
+#: materials fitted from the others, photos-20 at MERL resolution (docs/photo-plans.md).
+PEAK_SMOOTH = 1.0
+PEAK_PULL = 0.1
+#: Least measured bins in a θd slice's view of the peak for it to get a correction of its own.
+PEAK_MIN_ROWS = 4
+#: Bounds of the peak correction's factor.
+PEAK_FACTOR = (0.2, 5.0)
 #: Plan meta keys this method reads.
 META_FOOTPRINT = "footprint_theta_h_deg"
 
@@ -84,26 +102,34 @@ class Options:
     window_deg : float
         σ of the local fits' θd window at and above the footprint; 0 or less: the global fit.
     peak_window_deg : float
-        σ of the local fits' θd window below the footprint (those fits take the footprint
-        equations too); 0 or less (the default): the global fit there.
+        σ of the peak fits' θd window (those fits take the footprint equations too); 0 or
+        less (the default): the global fit below the footprint, the local fits above.
+    peak_theta_h_deg : float
+        Degrees ≥ 0; with ``peak_window_deg`` > 0, the bins whose lower θh edge lies below it
+        (or below the footprint) are the peak's: its fits take their rows alone and make them.
     global_ridge, local_ridge : float
         Relative ridges (> 0).
     cell_mean_rows : bool
         Fit the measured bins to each table's mean over the bin (:func:`core.tabulate.cell_means`,
         what pixels falling over the bin see of a continuous BRDF), not to its lower-edge value;
         the estimate is made of the lower-edge values either way.
+    peak_correction : bool
+        With a view of the pixels near the peak, scale the estimate's peak so that what those
+        pixels see of it is what they measured (:func:`correct_peak`).
     """
 
     footprint_theta_h: float = 0.0
     footprint_weight: float = FOOTPRINT_WEIGHT
     window_deg: float = WINDOW_DEG
     peak_window_deg: float = 0.0
+    peak_theta_h_deg: float = PEAK_THETA_H_DEG
     global_ridge: float = GLOBAL_RIDGE
     local_ridge: float = LOCAL_RIDGE
     cell_mean_rows: bool = True
+    peak_correction: bool = True
 
     def __post_init__(self) -> None:
-        for name in ("footprint_theta_h", "footprint_weight"):
+        for name in ("footprint_theta_h", "footprint_weight", "peak_theta_h_deg"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ConfigError(f"{name} must be a finite number ≥ 0, got {v}")
@@ -121,9 +147,11 @@ class Options:
             "footprint_weight": self.footprint_weight,
             "window_deg": self.window_deg,
             "peak_window_deg": self.peak_window_deg,
+            "peak_theta_h_deg": self.peak_theta_h_deg,
             "global_ridge": self.global_ridge,
             "local_ridge": self.local_ridge,
             "cell_mean_rows": self.cell_mean_rows,
+            "peak_correction": self.peak_correction,
         }
 
     @classmethod
@@ -132,14 +160,15 @@ class Options:
         kw: dict[str, Any] = {"footprint_theta_h": footprint_of(plan)}
         fit = plan.meta.get("fit") if plan is not None else None
         if isinstance(fit, dict):
-            for key in ("footprint_weight", "window_deg", "peak_window_deg"):
+            for key in ("footprint_weight", "window_deg", "peak_window_deg", "peak_theta_h_deg"):
                 if isinstance(fit.get(key), int | float):
                     kw[key] = float(fit[key])
             for key in ("global_ridge", "local_ridge"):
                 if isinstance(fit.get(key), int | float) and fit[key] > 0:
                     kw[key] = float(fit[key])
-            if isinstance(fit.get("cell_mean_rows"), bool):
-                kw["cell_mean_rows"] = fit["cell_mean_rows"]
+            for key in ("cell_mean_rows", "peak_correction"):
+                if isinstance(fit.get(key), bool):
+                    kw[key] = fit[key]
         kw.update({k: v for k, v in overrides.items() if v is not None})
         return cls(**kw)
 
@@ -149,10 +178,7 @@ class Options:
 
 def footprint_bins(grid: Grid, theta_h: float) -> int:
     """How many θh bins lie (partly) below the footprint: those whose lower edge is below it."""
-    if not theta_h > 0:
-        return 0
-    lower = grid.theta_h_edges()[:-1]
-    return int(np.count_nonzero(lower < theta_h))
+    return grid.theta_h_bins_below(theta_h) if theta_h > 0 else 0
 
 
 def footprint_solid_angle(grid: Grid, theta_h: float) -> np.ndarray:
@@ -196,26 +222,32 @@ class Layout:
         Below the footprint.
     slices : list of ndarray
         Per θd index, the columns at or above the footprint.
+    n_peak : int
+        θh bins (from 0) of the peak: below ``peak_theta_h`` or the footprint.
+    near : list of ndarray
+        Per θd index, the columns of ``slices`` in the peak.
     groups : list of ndarray
         Per θd index, the columns below the footprint.
     group_w : list of ndarray
         Their solid-angle weights (:func:`footprint_solid_angle`), normalised to sum 1.
     """
 
-    def __init__(self, grid: Grid, footprint_theta_h: float) -> None:
+    def __init__(self, grid: Grid, footprint_theta_h: float, peak_theta_h: float = 0.0) -> None:
         self.grid = grid
         self.valid = np.flatnonzero(grid.valid.ravel())
         self.cw = cosine_weights(grid).ravel()[self.valid]
         self.i_th, self.i_td, _ = grid.unravel(self.valid)
         self.n_fp = footprint_bins(grid, footprint_theta_h)
         self.sub = self.i_th < self.n_fp
+        self.n_peak = max(self.n_fp, grid.theta_h_bins_below(peak_theta_h))
         sa = footprint_solid_angle(grid, footprint_theta_h)
         order = np.argsort(self.i_td, kind="stable")
         bounds = np.searchsorted(self.i_td[order], np.arange(grid.n_td + 1))
-        self.slices, self.groups, self.group_w = [], [], []
+        self.slices, self.near, self.groups, self.group_w = [], [], [], []
         for d in range(grid.n_td):
             cols = order[bounds[d] : bounds[d + 1]]
             self.slices.append(cols[~self.sub[cols]])
+            self.near.append(cols[~self.sub[cols] & (self.i_th[cols] < self.n_peak)])
             g = cols[self.sub[cols]]
             w = sa[self.i_th[g]]
             if g.size and w.sum() <= 0:
@@ -223,6 +255,11 @@ class Layout:
             self.groups.append(g)
             self.group_w.append(w / w.sum() if g.size else w)
         self.td_deg = np.degrees(grid.theta_d_edges()[:-1] + 0.5 * math.pi / 2 / grid.n_td)
+
+    @classmethod
+    def of(cls, grid: Grid, options: Options) -> Layout:
+        """The layout ``options`` fit on: their footprint and their peak."""
+        return cls(grid, options.footprint_theta_h, math.radians(options.peak_theta_h_deg))
 
     def columns(self, bins: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The columns of flat grid ``bins`` (ascending), and which of them are valid."""
@@ -282,6 +319,9 @@ def solve(
     td_deg: np.ndarray,
     prior: np.ndarray,
     options: Options,
+    *,
+    peak_grams: np.ndarray | None = None,
+    peak_rhs: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
     """The global, per-slice local and per-slice peak coefficients from the rows' Grams.
 
@@ -298,6 +338,10 @@ def solve(
     prior : ndarray (q,)
         The global fit's ridge target (the scaled corpus mean).
     options : Options
+    peak_grams, peak_rhs : ndarray (n_td, q, q), (n_td, q), keyword-only
+        The part of ``slice_grams`` and ``slice_rhs`` from the peak's rows
+        (:attr:`Layout.near`): with the footprint's, the peak fits' rows. None: the whole
+        slices'.
 
     Returns
     -------
@@ -306,8 +350,8 @@ def solve(
         The bins at and above the footprint; None when ``options.window_deg`` ≤ 0 (the global
         fit there).
     a_peak : ndarray (n_td, q) or None
-        The bins below the footprint; None when ``options.peak_window_deg`` ≤ 0 (the global
-        fit there).
+        The bins of the peak (below the footprint, and :attr:`Layout.near`); None when
+        ``options.peak_window_deg`` ≤ 0 (the global fit below the footprint, the local above).
     """
     G = slice_grams.sum(axis=0) + fp_grams.sum(axis=0)
     h = slice_rhs.sum(axis=0) + fp_rhs.sum(axis=0)
@@ -315,10 +359,34 @@ def solve(
     n_td = slice_grams.shape[0]
     rows = np.array([np.trace(g) > 0 for g in slice_grams])
     fps = np.array([np.trace(g) > 0 for g in fp_grams])
+    # Fitted to the whole slices, the peak's fit is local only within two windows of a
+    # footprint equation (farther, the global fit does better). Fitted to the peak's own rows,
+    # it is local wherever they are, and its ridge (and its fallback) is the global fit of those
+    # rows: the whole table's combination is no prior for the peak's shape.
+    fp_near: np.ndarray | None = fps
+    peak_target = a_global
+    if peak_grams is None or peak_rhs is None:
+        peak_grams, peak_rhs = slice_grams, slice_rhs
+    elif options.peak_window_deg > 0:
+        fp_near = None
+        peak_target = nnls_gram(
+            peak_grams.sum(axis=0) + fp_grams.sum(axis=0),
+            peak_rhs.sum(axis=0) + fp_rhs.sum(axis=0),
+            options.global_ridge,
+            prior,
+        )
+    peaks = np.array([np.trace(g) > 0 for g in peak_grams])
     out: list[np.ndarray | None] = []
-    for sigma, grams, rhs, data, near in (
-        (options.window_deg, slice_grams, slice_rhs, rows, None),
-        (options.peak_window_deg, slice_grams + fp_grams, slice_rhs + fp_rhs, rows | fps, fps),
+    for sigma, grams, rhs, data, near, target in (
+        (options.window_deg, slice_grams, slice_rhs, rows, None, a_global),
+        (
+            options.peak_window_deg,
+            peak_grams + fp_grams,
+            peak_rhs + fp_rhs,
+            peaks | fps,
+            fp_near,
+            peak_target,
+        ),
     ):
         if not sigma > 0:
             out.append(None)
@@ -327,18 +395,36 @@ def solve(
         q = a_global.size
         flat = np.ascontiguousarray(grams).reshape(n_td, q * q)  # one copy, not one a slice
         for t in range(n_td):
-            # The peak's local fit only within two windows of a footprint equation: farther,
-            # nothing local speaks for the peak's shape, and the global fit does better.
             far = near is not None and (
                 not near.any() or np.min(np.abs(td_deg[near] - td_deg[t])) > 2 * sigma
             )
             if not data.any() or far:
-                a[t] = a_global
+                a[t] = target
                 continue
             k = _window(td_deg, t, sigma, data)
-            a[t] = nnls_gram((k @ flat).reshape(q, q), k @ rhs, options.local_ridge, a_global)
+            a[t] = nnls_gram((k @ flat).reshape(q, q), k @ rhs, options.local_ridge, target)
         out.append(a)
     return a_global, out[0], out[1]
+
+
+def add_rows(
+    grams: np.ndarray,
+    peak_grams: np.ndarray,
+    layout: Layout,
+    d: int,
+    A: np.ndarray,
+    w: np.ndarray,
+    cols: np.ndarray,
+) -> None:
+    """Add rows ``A`` (M, k) of valid columns ``cols`` (k,), weighted ``w`` (k,), to θd ``d``'s
+    Gram in ``grams`` (n_td, M, M), and the part of the peak's columns to ``peak_grams``."""
+    G = (A * w) @ A.T
+    grams[d] += G
+    k = layout.i_th[cols] < layout.n_peak
+    if k.all():
+        peak_grams[d] += G
+    elif k.any():
+        peak_grams[d] += (A[:, k] * w[k]) @ A[:, k].T
 
 
 def count_weight(n: np.ndarray) -> np.ndarray:
@@ -500,6 +586,8 @@ def fit_channel(
     hd = np.zeros((n_td, M))
     Gf = np.zeros((n_td, M, M))
     hf = np.zeros((n_td, M))
+    Gp = np.zeros((n_td, M, M))  # the part of Gd from the peak's rows
+    hp = np.zeros((n_td, M))
     mean_table = rows_of.mean(axis=0, dtype=np.float64)
     # For the prior's scale: rows and footprint means of the corpus mean.
     pm, py, pw = [], [], []
@@ -510,8 +598,10 @@ def fit_channel(
         if s.size:
             w = count_weight(n[s]) * cw[s] ** 2
             A = rows_of[:, s].astype(np.float64)
-            Gd[d] = (A * w) @ A.T
+            add_rows(Gd, Gp, layout, d, A, w, s)
             hd[d] = A @ (w * yv[s])
+            k = layout.i_th[s] < layout.n_peak
+            hp[d] = A[:, k] @ (w[k] * yv[s[k]])
             rows += s.size
             pm.append(mean_table[s])
             py.append(yv[s])
@@ -543,8 +633,14 @@ def fit_channel(
                 pw.append([wg])
     s = prior_scale(np.concatenate(pm), np.concatenate(py), np.concatenate(pw)) if pm else 1.0
     prior = np.full(M, s / M)
-    coefs = solve(Gd, hd, Gf, hf, layout.td_deg, prior, options)
+    coefs = solve(Gd, hd, Gf, hf, layout.td_deg, prior, options, **peak_part(layout, Gp, hp))
     return estimate(tables, layout, *coefs), {"rows": rows, "footprints": footprints}
+
+
+def peak_part(layout: Layout, Gp: np.ndarray, hp: np.ndarray) -> dict:
+    """:func:`solve`'s ``peak_grams`` and ``peak_rhs`` when the layout has a peak above the
+    footprint (none: the peak fits take the whole slices, as before there was one)."""
+    return {"peak_grams": Gp, "peak_rhs": hp} if layout.n_peak > layout.n_fp else {}
 
 
 def estimate(
@@ -557,7 +653,7 @@ def estimate(
     """The table at every valid bin from :func:`solve`'s coefficients, (n_valid,) float64."""
     dt = tables.dtype  # a float64 vector times float32 tables would copy them to float64
     est = np.asarray(np.asarray(a_global, dtype=dt) @ tables, dtype=np.float64)
-    for a, cols_of in ((a_local, layout.slices), (a_peak, layout.groups)):
+    for a, cols_of in ((a_local, layout.slices), (a_peak, layout.groups), (a_peak, layout.near)):
         if a is None:
             continue
         a = np.asarray(a, dtype=dt)
@@ -606,7 +702,7 @@ def fit(
     if corpus.grid != grid:
         raise ConfigError(f"the corpus is on a {corpus.grid} grid, the measurement on {grid}")
     options = options or Options.of_plan(plan)
-    layout = Layout(grid, options.footprint_theta_h)
+    layout = Layout.of(grid, options)
     n_all = sample_counts(measured, counts, plan)
     values = measured.values.reshape(3, -1)
     out = np.full((3, grid.size), np.nan)
@@ -629,6 +725,10 @@ def fit(
             tables, y, n_all[c, layout.valid], layout, options, seen=seen, peak_share=share
         )
         out[c, layout.valid] = est
+        if share is not None and options.peak_correction:
+            out[c] = correct_peak(
+                out[c], values[c, peak.bins], n_all[c, peak.bins], peak, c, layout
+            )
         info.append(i)
     meta = {
         "footprint_theta_h_deg": math.degrees(options.footprint_theta_h),
@@ -638,6 +738,83 @@ def fit(
         "corpus_identity": getattr(corpus, "identity", None),
     }
     return TabulatedBrdf(out.reshape(3, *grid.shape), name=measured.name, meta=meta)
+
+
+def correct_peak(
+    values: np.ndarray,
+    y: np.ndarray,
+    n: np.ndarray,
+    peak: Any,
+    channel: int,
+    layout: Layout,
+    *,
+    smooth: float = PEAK_SMOOTH,
+    pull: float = PEAK_PULL,
+) -> np.ndarray:
+    """The estimate's peak scaled θd by θd so that the pixels' view of it is what they measured.
+
+    A combination of corpus tables has a peak only as sharp as theirs: at a θd the photos
+    measured, what the pixels see of the fitted peak can miss what they saw by 5–15 % (a
+    sharp lobe, specular-orange-phenolic). For each θd slice with at least
+    :data:`PEAK_MIN_ROWS` measured bins in the view, factors r (one per θh bin of the peak,
+    ``layout.n_peak``) minimise the relative misfit of the view of the scaled peak plus a
+    smoothness of r along θh (second differences, r = 1 on the two bins past the peak) and a
+    pull towards 1, both relative to the rows' weight; r within :data:`PEAK_FACTOR`. Between
+    the slices log r is interpolated linearly in θd, and held beyond them.
+
+    Parameters
+    ----------
+    values : ndarray (grid.size,)
+        One channel of the estimate, NaN where invalid.
+    y, n : ndarray (len(peak.bins),)
+        What was measured at ``peak.bins`` (NaN: nothing) and its samples.
+    peak : PeakView
+    channel : int
+    layout : Layout
+    smooth, pull : float, keyword-only
+        ≥ 0.
+
+    Returns
+    -------
+    ndarray (grid.size,)
+        ``values`` with the peak's bins (θh index < ``layout.n_peak``) scaled.
+    """
+    grid, P = layout.grid, layout.n_peak
+    th = np.repeat(np.arange(grid.n_th), grid.n_td * grid.n_pd)  # θh is the slowest axis
+    e = np.nan_to_num(np.asarray(values, dtype=np.float64), nan=0.0)
+    rows = peak.rows[channel]
+    B = np.stack([rows @ np.where(th == h, e, 0.0) for h in range(P)], axis=1)
+    rest = rows @ np.where(th >= P, e, 0.0)
+    td = grid.unravel(peak.bins)[1]
+    ok = np.isfinite(y) & (n > 0) & (y > 0)
+    D = np.zeros((P, P + 2))  # second differences of (r, 1, 1)
+    for i in range(P):
+        D[i, i : i + 3] = (1.0, -2.0, 1.0)
+    log_r = np.full((grid.n_td, P), np.nan)
+    for d in np.unique(td[ok]):
+        k = ok & (td == d)
+        if np.count_nonzero(k) < PEAK_MIN_ROWS:
+            continue
+        sw = np.sqrt(count_weight(n[k])) / y[k]  # relative residuals, weighted by count
+        A = B[k] * sw[:, None]
+        b = (y[k] - rest[k]) * sw
+        scale = math.sqrt(float(np.sum(A * A)) / P)
+        if not scale > 0:
+            continue
+        ls, lp = math.sqrt(smooth) * scale, math.sqrt(pull) * scale
+        lhs = np.vstack([A, ls * D[:, :P], lp * np.eye(P)])
+        rhs = np.concatenate([b, -ls * D[:, P:].sum(axis=1), np.full(P, lp)])
+        log_r[d] = np.log(lsq_linear(lhs, rhs, bounds=PEAK_FACTOR).x)
+    have = np.flatnonzero(np.isfinite(log_r[:, 0]))
+    out = np.array(values, dtype=np.float64, copy=True)
+    if not have.size:
+        return out
+    factor = np.stack(
+        [np.interp(np.arange(grid.n_td), have, log_r[have, h]) for h in range(P)], axis=1
+    )
+    i_th, i_td, _ = grid.unravel(np.arange(P * grid.n_td * grid.n_pd))
+    out[: i_th.size] *= np.exp(factor[i_td, i_th])
+    return out
 
 
 @method(NAME)
@@ -651,6 +828,8 @@ def footprint_fit_method(
     footprint_weight: float | None = None,
     window_deg: float | None = None,
     peak_window_deg: float | None = None,
+    peak_theta_h_deg: float | None = None,
+    peak_correction: bool | None = None,
     positions: np.ndarray | None = None,
     peak: Any = None,
     **_: Any,
@@ -667,6 +846,8 @@ def footprint_fit_method(
         footprint_weight=footprint_weight,
         window_deg=window_deg,
         peak_window_deg=peak_window_deg,
+        peak_theta_h_deg=peak_theta_h_deg,
+        peak_correction=peak_correction,
     )
     return fit(
         measured, corpus, counts=counts, plan=plan, options=opts, positions=positions, peak=peak

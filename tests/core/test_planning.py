@@ -374,3 +374,71 @@ def test_the_ideal_near_the_peak_is_what_the_pixels_there_see(sim, corpora, phot
     seen_member, n = ideal(member, p, noise=0.0, peak=view)
     est = footprint_fit.fit(seen_member, corpus, counts=n, plan=p.to_plan(), peak=view)
     assert cosine_weighted_rms(est, member) < 0.02
+
+
+def test_the_prediction_is_the_fit_of_what_the_pixels_see(sim, corpora, photo_plans):
+    """The leave-one-out prediction (Grams) is the error of the fit (tables), the peak's own
+    fits and the pixels' view of the peak included."""
+    corpus, _ = corpora
+    bench, _ = sim
+    p = photo_plans[3]
+    theta = float(p.meta["footprint_theta_h_deg"])
+    cov = coverage(bench, GRID, p.angles_deg, theta_fp=math.radians(theta))
+    rows = range(len(p.angles_deg))
+    view = peak_view(bench, GRID, p.angles_deg, samples=2, max_theta_h_deg=6.0)
+    truth = corpus.brdf(2)
+    others = [n for i, n in enumerate(corpus.names) if i != 2]
+
+    class Subset:
+        grid = corpus.grid
+        values = np.asarray(corpus.values)[[corpus.index(n) for n in others]]
+        identity = "subset"
+
+    seen = PhotoPlan.from_coverage("p", cov, rows, meta={"footprint_theta_h_deg": theta})
+    measured, counts = ideal(truth, seen, noise=0.0, peak=view)
+    errors = {}
+    for peak_theta_h in (0.0, 6.0):
+        opts = footprint_fit.Options(
+            footprint_theta_h=math.radians(theta),
+            peak_window_deg=4.0,
+            peak_theta_h_deg=peak_theta_h,
+        )
+        layout = footprint_fit.Layout.of(GRID, opts)
+        assert (layout.n_peak > layout.n_fp) == (peak_theta_h > 0)
+        predicted = select.predict(
+            corpus, cov, rows, layout, opts, materials=np.array([2]), grazing_deg=78.5, peak=view
+        )["per_material"][corpus.names[2]]["cosine_weighted_rms"]
+        est = footprint_fit.fit(measured, Subset(), counts=counts, options=opts, peak=view)
+        errors[peak_theta_h] = cosine_weighted_rms(est, truth)
+        assert errors[peak_theta_h] == pytest.approx(predicted, rel=0.03)
+    assert errors[0.0] != pytest.approx(errors[6.0], rel=1e-3)  # the peak's own fits differ
+
+
+def test_the_peak_correction_makes_the_view_of_the_peak_what_the_pixels_measured(
+    sim, corpora, photo_plans
+):
+    corpus, _ = corpora
+    bench, _ = sim
+    p = photo_plans[3]
+    view = peak_view(bench, GRID, p.angles_deg, samples=2, max_theta_h_deg=6.0)
+    layout = footprint_fit.Layout(GRID, 0.0, math.radians(6.0))
+    est = corpus.brdf(3).values[1].reshape(-1).astype(np.float64)
+    n = view.pixels.astype(np.float64)
+    seen = view.apply(est, 1)
+    # What the pixels saw of the estimate: nothing to correct.
+    same = footprint_fit.correct_peak(est, seen, n, view, 1, layout)
+    assert np.allclose(same, est, rtol=1e-6, equal_nan=True)
+    # A peak 20 % higher than the estimate's: the view of the corrected peak moves most of
+    # the way there, and only the peak's bins change.
+    th = np.repeat(np.arange(GRID.n_th), GRID.n_td * GRID.n_pd)
+    truth = np.where(th < layout.n_peak, 1.2 * est, est)
+    measured = view.apply(truth, 1)
+    fixed = footprint_fit.correct_peak(est, measured, n, view, 1, layout)
+    ok = np.isfinite(measured)
+    before = np.abs(seen[ok] / measured[ok] - 1)
+    after = np.abs(view.apply(fixed, 1)[ok] / measured[ok] - 1)
+    assert np.median(after) < 0.5 * np.median(before)
+    far = th >= layout.n_peak
+    assert np.array_equal(fixed[far], est[far], equal_nan=True)
+    peak = (th < layout.n_peak) & np.isfinite(est) & (est > 0)
+    assert np.all(fixed[peak] >= est[peak] * (1 - 1e-9))  # raised, never lowered
