@@ -34,10 +34,13 @@ grazing limit, θd no photo covers) from the corpus. Two fits make the table:
   few bins a pixel's area spans beside them). It is fitted to the peak's rows and the footprint
   equations only: the whole slice's rows, thousands of bins of the lobe's flanks and the
   diffuse part, would otherwise choose the combination and leave the peak's shape to
-  whichever tables explain them. Measured at MERL resolution (photos-20 on ``--rig sim``), it
-  took the ideal's cosine-weighted median of 12 corpus materials fitted from the others from
-  6.72 to 6.18 % and the paper's four measured end to end from 7.06 to 6.84 %
-  (``docs/photo-plans.md``).
+  whichever tables explain them. At MERL resolution (photos-20 on ``--rig sim``), it took the
+  ideal's cosine-weighted median of 12 corpus materials fitted from the others from 6.72 to
+  6.18 % (``docs/photo-plans.md``).
+
+With the pixels' view of the peak (``peak``), the estimate's peak is then scaled θd by θd so
+that what those pixels see of it is what they measured (:func:`correct_peak`). With both, the
+paper's four measured end to end from 20 photos went from 7.06 to 6.44 % (median).
 
 It never refuses for missing bins: with nothing measured in a channel it returns the corpus
 mean. The same solve runs from Gram matrices (:func:`solve`), which is how
