@@ -612,7 +612,7 @@ def _new_session(
         spec = material or config.roles["camera"].settings.get("material")
         notes: dict[str, Any] = {}
         if spec is not None:
-            notes = {"name": Path(spec).name if spec.endswith(".binary") else spec, "spec": spec}
+            notes = {"name": Path(spec).stem if spec.endswith(".binary") else spec, "spec": spec}
         session = Session.create(
             folder,
             bench=nominal,

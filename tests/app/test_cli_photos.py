@@ -143,6 +143,8 @@ def test_kill_9_mid_scan_of_a_photo_plan_then_resume_gives_the_same_result(
     whole, killed = tmp_path / "whole", tmp_path / "killed"
     code, _, err = run_json(capsys, [*scan_args(plan, whole), *material])
     assert code == 0, err
+    # The sample is named for its file (what the exports are named after), not "x.binary".
+    assert Session.open(whole).info["material"]["name"] == truth.stem
     kill_after_photos([*scan_args(plan, killed), *material], killed, photos=1)
     assert 1 <= len(Session.open(killed).journal()) < 3  # as the kill left it
     code, _, err = run_json(capsys, [*scan_args(plan, killed), *material, "--resume"])
