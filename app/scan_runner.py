@@ -33,7 +33,6 @@ import numpy as np
 
 from core import plans as plans_mod
 from core.acquisition.arm_angles import ScanSchedule
-from core.acquisition.binning import BinningOptions
 from core.acquisition.calibration.files import RigCalibration, check_rig, read_calibration
 from core.acquisition.calibration.procedure import (
     DEFAULT_ARM_ANGLES,
@@ -622,8 +621,7 @@ def _new_session(
             calibration=cal,
             rig=config.snapshot(),
             material=notes,
-            # a photo plan's grazing limit; each colour by its own photosites' irradiance
-            options=dataclasses.replace(BinningOptions.of_plan(plan), cfa=config.bayer()),
+            options=config.binning(plan),
         )
         if staging is not None:
             for sub in ("raw", "hdr"):

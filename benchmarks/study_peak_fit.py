@@ -22,7 +22,6 @@ Run::
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import math
 import sys
 from pathlib import Path
@@ -32,7 +31,6 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from core import metrics, plans
-from core.acquisition.binning import BinningOptions
 from core.acquisition.pixel_view import what_pixels_see
 from core.materials import corpus as corpus_mod
 from core.planning import ideal as photo_ideal
@@ -80,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
     plan = plans.load(args.plan)
     photos = PhotoPlan.from_plan(plan)
     config = load_rig(args.rig)
-    seen_by = dataclasses.replace(BinningOptions.of_plan(plan), cfa=config.bayer())
+    seen_by = config.binning(plan)
     pixels = what_pixels_see(
         config.geometry.bench(), corpus.grid, photos.angles_deg, options=seen_by
     )

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from core.acquisition.bench import Bench, nominal_bench
-from core.acquisition.binning import BAYER
+from core.acquisition.binning import BAYER, BinningOptions
 from core.errors import ConfigError, FormatError
 
 from . import registry
@@ -146,6 +146,12 @@ class RigConfig:
         rc = self.roles.get("camera")
         value = rc.settings.get("bayer") if rc is not None else None
         return value if value in BAYER else None
+
+    def binning(self, plan: Any = None) -> BinningOptions:
+        """How a scan of ``plan`` on this rig bins: the plan's grazing limit
+        (:meth:`BinningOptions.of_plan`), each colour by its own photosites' irradiance
+        (:meth:`bayer`)."""
+        return dataclasses.replace(BinningOptions.of_plan(plan), cfa=self.bayer())
 
     def with_settings(self, role: str, **changes: Any) -> RigConfig:
         """A copy with some of ``role``'s settings replaced (e.g. a simulator's actual port)."""

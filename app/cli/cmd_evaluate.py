@@ -145,8 +145,7 @@ def run_photos(args, out, truth, plan) -> dict:
     # What each photo's pixels see of their bins, when the rig is known.
     pixels: dict = {}
     if config is not None:
-        # as the rig's scan bins: each colour by its own photosites' irradiance
-        seen_by = dataclasses.replace(binning, cfa=config.bayer())
+        seen_by = config.binning(plan)  # as the rig's scan of the plan bins
         bench = config.geometry.bench()
         pixels = what_pixels_see(bench, truth.grid, photos.angles_deg, options=seen_by)
     name = _method(args, plan)

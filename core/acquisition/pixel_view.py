@@ -36,7 +36,6 @@ from core.acquisition.sphere_render import subpixel_offsets
 from core.coords import half_diff
 from core.grid import PEAK_THETA_H_DEG, Grid
 
-# Bins whose lower θh edge lies below PEAK_THETA_H_DEG are modelled pixel by pixel.
 #: Rays per photosite along each axis.
 SAMPLES = 3
 

@@ -54,6 +54,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from scipy import sparse
 from scipy.optimize import lsq_linear, nnls
 
 from core.brdf import TabulatedBrdf
@@ -264,6 +265,10 @@ class Layout:
         """The layout ``options`` fit on: their footprint and their peak."""
         return cls(grid, options.footprint_theta_h, math.radians(options.peak_theta_h_deg))
 
+    def in_peak(self, cols: np.ndarray) -> np.ndarray:
+        """Which of the valid columns ``cols`` lie in the peak (θh index < :attr:`n_peak`)."""
+        return self.i_th[cols] < self.n_peak
+
     def columns(self, bins: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The columns of flat grid ``bins`` (ascending), and which of them are valid."""
         cols = np.searchsorted(self.valid, bins)
@@ -423,7 +428,7 @@ def add_rows(
     Gram in ``grams`` (n_td, M, M), and the part of the peak's columns to ``peak_grams``."""
     G = (A * w) @ A.T
     grams[d] += G
-    k = layout.i_th[cols] < layout.n_peak
+    k = layout.in_peak(cols)
     if k.all():
         peak_grams[d] += G
     elif k.any():
@@ -603,7 +608,7 @@ def fit_channel(
             A = rows_of[:, s].astype(np.float64)
             add_rows(Gd, Gp, layout, d, A, w, s)
             hd[d] = A @ (w * yv[s])
-            k = layout.i_th[s] < layout.n_peak
+            k = layout.in_peak(s)
             hp[d] = A[:, k] @ (w[k] * yv[s[k]])
             rows += s.size
             pm.append(mean_table[s])
@@ -783,11 +788,16 @@ def correct_peak(
         ``values`` with the peak's bins (θh index < ``layout.n_peak``) scaled.
     """
     grid, P = layout.grid, layout.n_peak
-    th = np.repeat(np.arange(grid.n_th), grid.n_td * grid.n_pd)  # θh is the slowest axis
+    per_th = grid.n_td * grid.n_pd  # θh is the slowest axis: θh bin h is one block of bins
     e = np.nan_to_num(np.asarray(values, dtype=np.float64), nan=0.0)
     rows = peak.rows[channel]
-    B = np.stack([rows @ np.where(th == h, e, 0.0) for h in range(P)], axis=1)
-    rest = rows @ np.where(th >= P, e, 0.0)
+    # B[:, h]: the view of the estimate's θh bin h alone; rest: of the bins past the peak
+    blocks = sparse.csr_matrix(
+        (e[: P * per_th], (np.arange(P * per_th), np.repeat(np.arange(P), per_th))),
+        shape=(grid.size, P),
+    )
+    B = (rows @ blocks).toarray()
+    rest = rows @ e - B.sum(axis=1)
     td = grid.unravel(peak.bins)[1]
     ok = np.isfinite(y) & (n > 0) & (y > 0)
     D = np.zeros((P, P + 2))  # second differences of (r, 1, 1)
@@ -815,8 +825,7 @@ def correct_peak(
     factor = np.stack(
         [np.interp(np.arange(grid.n_td), have, log_r[have, h]) for h in range(P)], axis=1
     )
-    i_th, i_td, _ = grid.unravel(np.arange(P * grid.n_td * grid.n_pd))
-    out[: i_th.size] *= np.exp(factor[i_td, i_th])
+    out[: P * per_th].reshape(P, grid.n_td, grid.n_pd)[...] *= np.exp(factor.T)[:, :, None]
     return out
 
 
