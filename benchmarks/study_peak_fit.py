@@ -8,15 +8,18 @@ per variant:
 - ``before``: the peak's fits over the whole slice, no peak correction;
 - ``own-fits``: the peak's own fits (θh < 1°), no correction;
 - ``corrected``: the peak's own fits and the peak correction (the default), with its smoothness
-  and pull from ``--smooth`` and ``--pull`` (several: one column each).
+  and pull from ``--smooth`` and ``--pull`` (several: one column each);
+- ``gap``: the default fit with the peak's fits in the θd gaps between the photos interpolated
+  beyond ``--gap`` peak windows (several: one column each; 0: copied from the nearer side).
 
 Prints the cosine-weighted RMS per material and variant, then the median and mean; asserts
-nothing. This is how the peak correction's strengths were chosen without the paper's four.
+nothing. This is how the peak correction's strengths and the gap's reach were chosen without the
+paper's four.
 
 Run::
 
     .venv/bin/python benchmarks/study_peak_fit.py --plan P/photos-20.npz --corpus C \\
-        [--rig sim] [--first 0] [--every 8] [--smooth 1] [--pull 0.1]     # ~6 min here
+        [--rig sim] [--first 0] [--every 8] [--smooth 1] [--pull 0.1] [--gap 0,1]  # ~8 min
 """
 
 from __future__ import annotations
@@ -73,6 +76,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--noise", type=float, default=photo_ideal.DEFAULT_NOISE)
     ap.add_argument("--smooth", default=str(footprint_fit.PEAK_SMOOTH))
     ap.add_argument("--pull", default=str(footprint_fit.PEAK_PULL))
+    ap.add_argument("--gap", default="", help="peak windows, comma-separated")
     args = ap.parse_args(argv)
     corpus = corpus_mod.load(args.corpus)
     plan = plans.load(args.plan)
@@ -85,9 +89,16 @@ def main(argv: list[str] | None = None) -> int:
     pairs = zip(args.smooth.split(","), args.pull.split(","), strict=True)
     strengths = [(float(s), float(p)) for s, p in pairs]
     variants = {
-        "before": {"peak_theta_h_deg": 0.0, "peak_correction": False},
-        "own-fits": {"peak_correction": False},
-        **{f"corrected {s:g}/{p:g}": {"peak_correction": True} for s, p in strengths},
+        "before": {"peak_theta_h_deg": 0.0, "peak_correction": False, "peak_gap_windows": 0.0},
+        "own-fits": {"peak_correction": False, "peak_gap_windows": 0.0},
+        **{
+            f"corrected {s:g}/{p:g}": {"peak_correction": True, "peak_gap_windows": 0.0}
+            for s, p in strengths
+        },
+        **{
+            f"gap {g:g}": {"peak_gap_windows": g}
+            for g in map(float, filter(None, args.gap.split(",")))
+        },
     }
     cw = metrics.cosine_weights(corpus.grid)
 

@@ -85,6 +85,10 @@ COUNT_HALF = 0.05
 #: materials fitted from the others, photos-20 at MERL resolution (docs/photo-plans.md).
 PEAK_SMOOTH = 1.0
 PEAK_PULL = 0.1
+#: A θd slice farther than this many peak windows from every slice with peak rows lies in a
+#: gap between the photos: its peak fit is interpolated between the fitted slices either side,
+#: where the window would copy the nearer side's (docs/photo-plans.md; 12 corpus materials).
+PEAK_GAP_WINDOWS = 1.0
 #: Least measured bins in a θd slice's view of the peak for it to get a correction of its own.
 PEAK_MIN_ROWS = 4
 #: Bounds of the peak correction's factor.
@@ -111,6 +115,11 @@ class Options:
     peak_theta_h_deg : float
         Degrees ≥ 0; with ``peak_window_deg`` > 0, the bins whose lower θh edge lies below it
         (or below the footprint) are the peak's: its fits take their rows alone and make them.
+    peak_gap_windows : float
+        ≥ 0, in peak windows; a θd slice farther than that from every slice the peak's rows
+        reach takes its peak coefficients interpolated linearly in θd between the fitted
+        slices on either side (held beyond the outermost); 0: the window's fit everywhere
+        (in a gap, the nearer side's).
     global_ridge, local_ridge : float
         Relative ridges (> 0).
     cell_mean_rows : bool
@@ -127,13 +136,19 @@ class Options:
     window_deg: float = WINDOW_DEG
     peak_window_deg: float = 0.0
     peak_theta_h_deg: float = PEAK_THETA_H_DEG
+    peak_gap_windows: float = PEAK_GAP_WINDOWS
     global_ridge: float = GLOBAL_RIDGE
     local_ridge: float = LOCAL_RIDGE
     cell_mean_rows: bool = True
     peak_correction: bool = True
 
     def __post_init__(self) -> None:
-        for name in ("footprint_theta_h", "footprint_weight", "peak_theta_h_deg"):
+        for name in (
+            "footprint_theta_h",
+            "footprint_weight",
+            "peak_theta_h_deg",
+            "peak_gap_windows",
+        ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ConfigError(f"{name} must be a finite number ≥ 0, got {v}")
@@ -152,6 +167,7 @@ class Options:
             "window_deg": self.window_deg,
             "peak_window_deg": self.peak_window_deg,
             "peak_theta_h_deg": self.peak_theta_h_deg,
+            "peak_gap_windows": self.peak_gap_windows,
             "global_ridge": self.global_ridge,
             "local_ridge": self.local_ridge,
             "cell_mean_rows": self.cell_mean_rows,
@@ -164,7 +180,8 @@ class Options:
         kw: dict[str, Any] = {"footprint_theta_h": footprint_of(plan)}
         fit = plan.meta.get("fit") if plan is not None else None
         if isinstance(fit, dict):
-            for key in ("footprint_weight", "window_deg", "peak_window_deg", "peak_theta_h_deg"):
+            floats = ("footprint_weight", "window_deg", "peak_window_deg", "peak_theta_h_deg")
+            for key in (*floats, "peak_gap_windows"):
                 if isinstance(fit.get(key), int | float):
                     kw[key] = float(fit[key])
             for key in ("global_ridge", "local_ridge"):
@@ -319,6 +336,14 @@ def _window(td_deg: np.ndarray, t: int, sigma: float, data: np.ndarray) -> np.nd
     return k / k.max()
 
 
+def _gap(td_deg: np.ndarray, data: np.ndarray, reach: float) -> np.ndarray:
+    """The slices farther than ``reach`` degrees (> 0; else none) from every slice with data,
+    when there is one."""
+    if not (reach > 0 and data.any()):
+        return np.zeros(td_deg.size, bool)
+    return np.min(np.abs(td_deg[:, None] - td_deg[data][None, :]), axis=1) > reach
+
+
 def solve(
     slice_grams: np.ndarray,
     slice_rhs: np.ndarray,
@@ -385,8 +410,8 @@ def solve(
         )
     peaks = np.array([np.trace(g) > 0 for g in peak_grams])
     out: list[np.ndarray | None] = []
-    for sigma, grams, rhs, data, near, target in (
-        (options.window_deg, slice_grams, slice_rhs, rows, None, a_global),
+    for sigma, grams, rhs, data, near, target, gap_windows in (
+        (options.window_deg, slice_grams, slice_rhs, rows, None, a_global, 0.0),
         (
             options.peak_window_deg,
             peak_grams + fp_grams,
@@ -394,6 +419,7 @@ def solve(
             peaks | fps,
             fp_near,
             peak_target,
+            options.peak_gap_windows,
         ),
     ):
         if not sigma > 0:
@@ -402,6 +428,7 @@ def solve(
         a = np.empty((n_td, a_global.size))
         q = a_global.size
         flat = np.ascontiguousarray(grams).reshape(n_td, q * q)  # one copy, not one a slice
+        gap = _gap(td_deg, data, gap_windows * sigma) if near is None else np.zeros(n_td, bool)
         for t in range(n_td):
             far = near is not None and (
                 not near.any() or np.min(np.abs(td_deg[near] - td_deg[t])) > 2 * sigma
@@ -409,8 +436,14 @@ def solve(
             if not data.any() or far:
                 a[t] = target
                 continue
+            if gap[t]:
+                continue
             k = _window(td_deg, t, sigma, data)
             a[t] = nnls_gram((k @ flat).reshape(q, q), k @ rhs, options.local_ridge, target)
+        if gap.any():  # linear in θd between the fitted slices either side, held beyond
+            fitted = ~gap
+            for j in range(q):
+                a[gap, j] = np.interp(td_deg[gap], td_deg[fitted], a[fitted, j])
         out.append(a)
     return a_global, out[0], out[1]
 
@@ -841,6 +874,7 @@ def footprint_fit_method(
     window_deg: float | None = None,
     peak_window_deg: float | None = None,
     peak_theta_h_deg: float | None = None,
+    peak_gap_windows: float | None = None,
     peak_correction: bool | None = None,
     positions: np.ndarray | None = None,
     peak: Any = None,
@@ -859,6 +893,7 @@ def footprint_fit_method(
         window_deg=window_deg,
         peak_window_deg=peak_window_deg,
         peak_theta_h_deg=peak_theta_h_deg,
+        peak_gap_windows=peak_gap_windows,
         peak_correction=peak_correction,
     )
     return fit(

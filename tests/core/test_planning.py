@@ -442,3 +442,41 @@ def test_the_peak_correction_makes_the_view_of_the_peak_what_the_pixels_measured
     assert np.array_equal(fixed[far], est[far], equal_nan=True)
     peak = (th < layout.n_peak) & np.isfinite(est) & (est > 0)
     assert np.all(fixed[peak] >= est[peak] * (1 - 1e-9))  # raised, never lowered
+
+
+def test_the_peak_fit_between_the_photos_theta_d_is_interpolated_not_copied():
+    """Two θd the photos saw, one table fitting each: a slice in the gap between them takes a
+    blend weighted by its distance, a slice beyond them the outermost fit."""
+    n_td, q = 30, 2
+    td_deg = 3.0 * np.arange(n_td)  # 0, 3, …, 87°
+    grams = np.zeros((n_td, q, q))
+    rhs = np.zeros((n_td, q))
+    for t, a in ((2, [1.0, 0.0]), (20, [0.0, 1.0])):
+        grams[t] = 100 * np.eye(q)
+        rhs[t] = 100 * np.array(a)
+    none = np.zeros_like(grams), np.zeros_like(rhs)
+    prior = np.full(q, 0.5)
+
+    def peak(gap_windows: float) -> np.ndarray:
+        opts = footprint_fit.Options(
+            peak_window_deg=2.0, peak_gap_windows=gap_windows, local_ridge=1e-8
+        )
+        _, _, a_peak = footprint_fit.solve(
+            grams, rhs, *none, td_deg, prior, opts, peak_grams=grams, peak_rhs=rhs
+        )
+        assert a_peak is not None
+        return a_peak
+
+    a = peak(1.0)
+    assert a[2] == pytest.approx([1, 0], abs=1e-4)  # measured slices keep their own fits
+    assert a[20] == pytest.approx([0, 1], abs=1e-4)
+    for t in (5, 11, 17):  # θd 15, 33, 51°: linear between 6° and 60°
+        w = (td_deg[t] - 6.0) / 54.0
+        assert a[t] == pytest.approx([1 - w, w], abs=1e-4)
+    assert a[27] == pytest.approx([0, 1], abs=1e-4)  # beyond the last: held
+    # Off, the window copies the nearer side's fit into the gap.
+    off = peak(0.0)
+    assert off[5] == pytest.approx([1, 0], abs=1e-3)
+    assert off[17] == pytest.approx([0, 1], abs=1e-3)
+    with pytest.raises(ConfigError, match="peak_gap_windows"):
+        footprint_fit.Options(peak_gap_windows=-1.0)
