@@ -36,7 +36,10 @@ grazing limit, θd no photo covers) from the corpus. Two fits make the table:
   diffuse part, would otherwise choose the combination and leave the peak's shape to
   whichever tables explain them. At MERL resolution (photos-20 on ``--rig sim``), it took the
   ideal's cosine-weighted median of 12 corpus materials fitted from the others from 6.72 to
-  6.18 % (``docs/photo-plans.md``).
+  6.18 % (``docs/photo-plans.md``). Between the θd the photos reach (farther than
+  ``peak_gap_windows`` windows from every slice with peak rows) the peak's coefficients are
+  interpolated linearly in θd between the fitted slices either side: the window alone would
+  copy the nearer side's fit up to the middle of the gap and jump there.
 
 With the pixels' view of the peak (``peak``), the estimate's peak is then scaled θd by θd so
 that what those pixels see of it is what they measured (:func:`correct_peak`). With both, the
