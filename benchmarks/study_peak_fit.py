@@ -89,14 +89,14 @@ def main(argv: list[str] | None = None) -> int:
     pairs = zip(args.smooth.split(","), args.pull.split(","), strict=True)
     strengths = [(float(s), float(p)) for s, p in pairs]
     variants = {
-        "before": {"peak_theta_h_deg": 0.0, "peak_correction": False, "peak_gap_windows": 0.0},
-        "own-fits": {"peak_correction": False, "peak_gap_windows": 0.0},
+        "before": {"peak_theta_h_deg": 0.0, "peak_correction": False, "gap_windows": 0.0},
+        "own-fits": {"peak_correction": False, "gap_windows": 0.0},
         **{
-            f"corrected {s:g}/{p:g}": {"peak_correction": True, "peak_gap_windows": 0.0}
+            f"corrected {s:g}/{p:g}": {"peak_correction": True, "gap_windows": 0.0}
             for s, p in strengths
         },
         **{
-            f"gap {g:g}": {"peak_gap_windows": g}
+            f"gap {g:g}": {"gap_windows": g}
             for g in map(float, filter(None, args.gap.split(",")))
         },
     }

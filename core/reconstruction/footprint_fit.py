@@ -36,10 +36,13 @@ grazing limit, θd no photo covers) from the corpus. Two fits make the table:
   diffuse part, would otherwise choose the combination and leave the peak's shape to
   whichever tables explain them. At MERL resolution (photos-20 on ``--rig sim``), it took the
   ideal's cosine-weighted median of 12 corpus materials fitted from the others from 6.72 to
-  6.18 % (``docs/photo-plans.md``). Between the θd the photos reach (farther than
-  ``peak_gap_windows`` windows from every slice with peak rows) the peak's coefficients are
-  interpolated linearly in θd between the fitted slices either side: the window alone would
-  copy the nearer side's fit up to the middle of the gap and jump there.
+  6.18 % (``docs/photo-plans.md``).
+
+Between the θd the photos reach (farther than ``gap_windows`` windows from every slice with
+rows), the local and peak coefficients are interpolated linearly in θd between the fitted
+slices either side, and beyond them held at the outermost. The window alone would copy the
+nearer side's fit up to the middle of a gap and jump there, and beyond the photos it is the
+fit of the edge slice's few rows alone: from one photo that made 1,285 % of dark-red-paint.
 
 With the pixels' view of the peak (``peak``), the estimate's peak is then scaled θd by θd so
 that what those pixels see of it is what they measured (:func:`correct_peak`). With both, the
@@ -88,10 +91,11 @@ COUNT_HALF = 0.05
 #: materials fitted from the others, photos-20 at MERL resolution (docs/photo-plans.md).
 PEAK_SMOOTH = 1.0
 PEAK_PULL = 0.1
-#: A θd slice farther than this many peak windows from every slice with peak rows lies in a
-#: gap between the photos: its peak fit is interpolated between the fitted slices either side,
-#: where the window would copy the nearer side's (docs/photo-plans.md; 12 corpus materials).
-PEAK_GAP_WINDOWS = 1.0
+#: A θd slice farther than this many windows from every slice with rows lies in a gap between
+#: the photos or beyond them: its local and peak fits are interpolated between the fitted
+#: slices either side, and held beyond the outermost, where the window would copy the nearer
+#: slice's (docs/photo-plans.md: 24 corpus materials at photos-20; photos-1 stops exploding).
+GAP_WINDOWS = 1.0
 #: Least measured bins in a θd slice's view of the peak for it to get a correction of its own.
 PEAK_MIN_ROWS = 4
 #: Bounds of the peak correction's factor.
@@ -118,11 +122,12 @@ class Options:
     peak_theta_h_deg : float
         Degrees ≥ 0; with ``peak_window_deg`` > 0, the bins whose lower θh edge lies below it
         (or below the footprint) are the peak's: its fits take their rows alone and make them.
-    peak_gap_windows : float
-        ≥ 0, in peak windows; a θd slice farther than that from every slice the peak's rows
-        reach takes its peak coefficients interpolated linearly in θd between the fitted
-        slices on either side (held beyond the outermost); 0: the window's fit everywhere
-        (in a gap, the nearer side's).
+    gap_windows : float
+        ≥ 0, in windows (``window_deg`` for the local fits, ``peak_window_deg`` for the peak's);
+        a θd slice farther than that from every slice with the fit's rows takes coefficients
+        interpolated linearly in θd between the fitted slices on either side, held beyond the
+        outermost; 0: the window's fit everywhere (in a gap or beyond the photos, the nearest
+        slice's rows alone).
     global_ridge, local_ridge : float
         Relative ridges (> 0).
     cell_mean_rows : bool
@@ -139,7 +144,7 @@ class Options:
     window_deg: float = WINDOW_DEG
     peak_window_deg: float = 0.0
     peak_theta_h_deg: float = PEAK_THETA_H_DEG
-    peak_gap_windows: float = PEAK_GAP_WINDOWS
+    gap_windows: float = GAP_WINDOWS
     global_ridge: float = GLOBAL_RIDGE
     local_ridge: float = LOCAL_RIDGE
     cell_mean_rows: bool = True
@@ -150,7 +155,7 @@ class Options:
             "footprint_theta_h",
             "footprint_weight",
             "peak_theta_h_deg",
-            "peak_gap_windows",
+            "gap_windows",
         ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
@@ -170,7 +175,7 @@ class Options:
             "window_deg": self.window_deg,
             "peak_window_deg": self.peak_window_deg,
             "peak_theta_h_deg": self.peak_theta_h_deg,
-            "peak_gap_windows": self.peak_gap_windows,
+            "gap_windows": self.gap_windows,
             "global_ridge": self.global_ridge,
             "local_ridge": self.local_ridge,
             "cell_mean_rows": self.cell_mean_rows,
@@ -184,7 +189,7 @@ class Options:
         fit = plan.meta.get("fit") if plan is not None else None
         if isinstance(fit, dict):
             floats = ("footprint_weight", "window_deg", "peak_window_deg", "peak_theta_h_deg")
-            for key in (*floats, "peak_gap_windows"):
+            for key in (*floats, "gap_windows"):
                 if isinstance(fit.get(key), int | float):
                     kw[key] = float(fit[key])
             for key in ("global_ridge", "local_ridge"):
@@ -413,8 +418,8 @@ def solve(
         )
     peaks = np.array([np.trace(g) > 0 for g in peak_grams])
     out: list[np.ndarray | None] = []
-    for sigma, grams, rhs, data, near, target, gap_windows in (
-        (options.window_deg, slice_grams, slice_rhs, rows, None, a_global, 0.0),
+    for sigma, grams, rhs, data, near, target in (
+        (options.window_deg, slice_grams, slice_rhs, rows, None, a_global),
         (
             options.peak_window_deg,
             peak_grams + fp_grams,
@@ -422,7 +427,6 @@ def solve(
             peaks | fps,
             fp_near,
             peak_target,
-            options.peak_gap_windows,
         ),
     ):
         if not sigma > 0:
@@ -431,7 +435,12 @@ def solve(
         a = np.empty((n_td, a_global.size))
         q = a_global.size
         flat = np.ascontiguousarray(grams).reshape(n_td, q * q)  # one copy, not one a slice
-        gap = _gap(td_deg, data, gap_windows * sigma) if near is None else np.zeros(n_td, bool)
+        # Beyond a window's reach of the data, the window's fit is the nearest slice's rows
+        # alone (one photo: the edge of its θd, a few grazing rows, a combination that explodes
+        # at every other θd); there the fits are interpolated between, and held beyond, the
+        # slices the windows reach.
+        reach = options.gap_windows * sigma
+        gap = _gap(td_deg, data, reach) if near is None else np.zeros(n_td, bool)
         for t in range(n_td):
             far = near is not None and (
                 not near.any() or np.min(np.abs(td_deg[near] - td_deg[t])) > 2 * sigma
@@ -877,7 +886,7 @@ def footprint_fit_method(
     window_deg: float | None = None,
     peak_window_deg: float | None = None,
     peak_theta_h_deg: float | None = None,
-    peak_gap_windows: float | None = None,
+    gap_windows: float | None = None,
     peak_correction: bool | None = None,
     positions: np.ndarray | None = None,
     peak: Any = None,
@@ -896,7 +905,7 @@ def footprint_fit_method(
         window_deg=window_deg,
         peak_window_deg=peak_window_deg,
         peak_theta_h_deg=peak_theta_h_deg,
-        peak_gap_windows=peak_gap_windows,
+        gap_windows=gap_windows,
         peak_correction=peak_correction,
     )
     return fit(

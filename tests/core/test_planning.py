@@ -458,9 +458,7 @@ def test_the_peak_fit_between_the_photos_theta_d_is_interpolated_not_copied():
     prior = np.full(q, 0.5)
 
     def peak(gap_windows: float) -> np.ndarray:
-        opts = footprint_fit.Options(
-            peak_window_deg=2.0, peak_gap_windows=gap_windows, local_ridge=1e-8
-        )
+        opts = footprint_fit.Options(peak_window_deg=2.0, gap_windows=gap_windows, local_ridge=1e-8)
         _, _, a_peak = footprint_fit.solve(
             grams, rhs, *none, td_deg, prior, opts, peak_grams=grams, peak_rhs=rhs
         )
@@ -478,5 +476,33 @@ def test_the_peak_fit_between_the_photos_theta_d_is_interpolated_not_copied():
     off = peak(0.0)
     assert off[5] == pytest.approx([1, 0], abs=1e-3)
     assert off[17] == pytest.approx([0, 1], abs=1e-3)
-    with pytest.raises(ConfigError, match="peak_gap_windows"):
-        footprint_fit.Options(peak_gap_windows=-1.0)
+    with pytest.raises(ConfigError, match="gap_windows"):
+        footprint_fit.Options(gap_windows=-1.0)
+
+
+def test_beyond_the_photos_the_local_fit_is_the_edges_window_not_its_last_slice():
+    """One photo's θd: many rows in two slices, a few in the edge slice that ask for another
+    table. Far beyond, the fit is held at what the window at the edge fitted, not taken from
+    the edge slice's few rows alone (from one photo that made 1,285 % of dark-red-paint)."""
+    n_td, q = 30, 2
+    td_deg = 3.0 * np.arange(n_td)
+    grams = np.zeros((n_td, q, q))
+    rhs = np.zeros((n_td, q))
+    for t, w, a in ((10, 100.0, [1.0, 0.0]), (11, 100.0, [1.0, 0.0]), (12, 1.0, [0.0, 1.0])):
+        grams[t] = w * np.eye(q)
+        rhs[t] = w * np.array(a)
+    none = np.zeros_like(grams), np.zeros_like(rhs)
+
+    def local(gap_windows: float) -> np.ndarray:
+        opts = footprint_fit.Options(window_deg=4.0, gap_windows=gap_windows, local_ridge=1e-8)
+        _, a_local, _ = footprint_fit.solve(grams, rhs, *none, td_deg, np.full(q, 0.5), opts)
+        assert a_local is not None
+        return a_local
+
+    a = local(1.0)
+    assert a[13, 0] > 0.9  # the window at the edge: mostly the well-measured table
+    for t in (14, 20, 29):
+        assert a[t] == pytest.approx(a[13], abs=1e-9)
+    for t in (0, 5):
+        assert a[t] == pytest.approx(a[9], abs=1e-9)
+    assert local(0.0)[25] == pytest.approx([0, 1], abs=1e-3)  # the edge slice's rows alone
