@@ -95,10 +95,7 @@ def main(argv: list[str] | None = None) -> int:
             f"corrected {s:g}/{p:g}": {"peak_correction": True, "gap_windows": 0.0}
             for s, p in strengths
         },
-        **{
-            f"gap {g:g}": {"gap_windows": g}
-            for g in map(float, filter(None, args.gap.split(",")))
-        },
+        **{f"gap {g:g}": {"gap_windows": g} for g in map(float, filter(None, args.gap.split(",")))},
     }
     cw = metrics.cosine_weights(corpus.grid)
 
