@@ -42,7 +42,9 @@ Between the θd the photos reach (farther than ``gap_windows`` windows from ever
 rows), the local and peak coefficients are interpolated linearly in θd between the fitted
 slices either side, and beyond them held at the outermost. The window alone would copy the
 nearer side's fit up to the middle of a gap and jump there, and beyond the photos it is the
-fit of the edge slice's few rows alone: from one photo that made 1,285 % of dark-red-paint.
+fit of the edge slice's few rows alone: from one photo that made 1,285 % of dark-red-paint
+(38.9 % held). From 20 photos the gaps took the paper's four measured end to end from 6.44 to
+5.90 % (median).
 
 With the pixels' view of the peak (``peak``), the estimate's peak is then scaled θd by θd so
 that what those pixels see of it is what they measured (:func:`correct_peak`). With both, the
