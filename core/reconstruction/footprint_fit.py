@@ -190,8 +190,13 @@ class Options:
         kw: dict[str, Any] = {"footprint_theta_h": footprint_of(plan)}
         fit = plan.meta.get("fit") if plan is not None else None
         if isinstance(fit, dict):
-            floats = ("footprint_weight", "window_deg", "peak_window_deg", "peak_theta_h_deg")
-            for key in (*floats, "gap_windows"):
+            for key in (
+                "footprint_weight",
+                "window_deg",
+                "peak_window_deg",
+                "peak_theta_h_deg",
+                "gap_windows",
+            ):
                 if isinstance(fit.get(key), int | float):
                     kw[key] = float(fit[key])
             for key in ("global_ridge", "local_ridge"):
@@ -470,9 +475,10 @@ def add_rows(
     A: np.ndarray,
     w: np.ndarray,
     cols: np.ndarray,
-) -> None:
+) -> np.ndarray:
     """Add rows ``A`` (M, k) of valid columns ``cols`` (k,), weighted ``w`` (k,), to θd ``d``'s
-    Gram in ``grams`` (n_td, M, M), and the part of the peak's columns to ``peak_grams``."""
+    Gram in ``grams`` (n_td, M, M), and the part of the peak's columns to ``peak_grams``;
+    returns which rows are the peak's (bool, (k,))."""
     G = (A * w) @ A.T
     grams[d] += G
     k = layout.in_peak(cols)
@@ -480,6 +486,7 @@ def add_rows(
         peak_grams[d] += G
     elif k.any():
         peak_grams[d] += (A[:, k] * w[k]) @ A[:, k].T
+    return k
 
 
 def count_weight(n: np.ndarray) -> np.ndarray:
@@ -653,9 +660,8 @@ def fit_channel(
         if s.size:
             w = count_weight(n[s]) * cw[s] ** 2
             A = rows_of[:, s].astype(np.float64)
-            add_rows(Gd, Gp, layout, d, A, w, s)
+            k = add_rows(Gd, Gp, layout, d, A, w, s)
             hd[d] = A @ (w * yv[s])
-            k = layout.in_peak(s)
             hp[d] = A[:, k] @ (w[k] * yv[s[k]])
             rows += s.size
             pm.append(mean_table[s])
