@@ -9,6 +9,7 @@ others). Methods register themselves in :data:`METHODS`.
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Callable
 from typing import Any
 
@@ -59,10 +60,15 @@ def reconstruct(
     Raises
     ------
     ConfigError
-        Unknown method, or a method missing what it needs (a plan, a corpus).
+        Unknown method, an option no method takes (a misspelling would otherwise be dropped
+        silently: every method takes every method's options, and ignores those not its own),
+        or a method missing what it needs (a plan, a corpus).
     """
     load_methods()
     check_choice("method", name, sorted(METHODS))
+    known = option_names()
+    for key in options:
+        check_choice("reconstruction option", key, known)
     out = METHODS[name](measured, plan=plan, corpus=corpus, **options)
     grid = measured.grid
     # A BRDF is not negative, and a MERL file would store a negative value as "unmeasured".
@@ -72,6 +78,17 @@ def reconstruct(
     values = extend_to_reachable(values, grid)
     meta = {**measured.meta, **out.meta, "method": name, "negatives_clipped": negative}
     return TabulatedBrdf(values, name=measured.name, meta=meta)
+
+
+def option_names() -> list[str]:
+    """The keyword options the registered methods take, sorted (``plan`` and ``corpus``
+    apart)."""
+    names = set()
+    for fn in METHODS.values():
+        for p in inspect.signature(fn).parameters.values():
+            if p.kind is inspect.Parameter.KEYWORD_ONLY and p.name not in ("plan", "corpus"):
+                names.add(p.name)
+    return sorted(names)
 
 
 def load_methods() -> None:

@@ -79,6 +79,21 @@ def test_pullpush_refuses_empty_channels_instead_of_inventing_them():
         reconstruct("pullpush", TabulatedBrdf(np.full_like(values, np.nan), name="m"))
 
 
+def test_a_misspelled_option_is_refused_not_dropped():
+    """Every method ignores the options of the others, so a misspelling no method takes would
+    otherwise change nothing and say nothing (``peak_gap_windows`` for ``gap_windows``)."""
+    rng = np.random.default_rng(4)
+    values = np.where(SMALL.valid, rng.uniform(0.1, 1.0, (3, *SMALL.shape)), np.nan)
+    measured = TabulatedBrdf(np.where(rng.random(SMALL.shape) < 0.5, values, np.nan), name="m")
+    with pytest.raises(
+        ConfigError, match=r"unknown reconstruction option 'peak_gap_windows'.*gap_windows"
+    ):
+        reconstruct("footprint-fit", measured, peak_gap_windows=2.0)
+    # an option of another method is fine: callers pass every method the same ones
+    out = reconstruct("pullpush", measured, gap_windows=2.0)
+    assert np.isfinite(out.values[:, SMALL.valid]).all()
+
+
 def test_pullpush_weighs_a_bin_by_its_samples():
     """A bin one pixel fell in is blended with its neighbours; a well-sampled one is kept."""
     smooth = np.where(SMALL.valid, 0.3, np.nan) * np.ones((3, 1, 1, 1))
