@@ -69,6 +69,9 @@ class Geometry:
         Unit vector from the sphere centre towards the light at arm angle 0, in the camera
         frame, perpendicular to the axis. Default: towards the camera, so that the arm angle
         is the angle between light and camera seen from the sphere.
+    light_diameter_mm
+        The light's emitting disk, facing the sphere (0: a point light). Near the specular
+        peak a pixel sees the BRDF averaged over the light's extent as well as its own.
     reference_albedo
         Albedo of the white reference sphere (Lambertian), for the radiometric scale.
     stage_sample_mm, stage_reference_mm
@@ -84,6 +87,7 @@ class Geometry:
     camera: Intrinsics
     limits: Mapping[str, SoftLimits] = field(default_factory=dict)
     light_arm_zero: tuple[float, float, float] = (0.0, 0.0, -1.0)
+    light_diameter_mm: float = 0.0
     reference_albedo: float = 0.99
     stage_sample_mm: float | None = None
     stage_reference_mm: float | None = None
@@ -98,6 +102,7 @@ class Geometry:
             light_arm_radius_mm=self.light_arm_radius_mm,
             light_arm_axis=self.light_arm_axis,
             light_arm_zero=self.light_arm_zero,
+            light_diameter_mm=self.light_diameter_mm,
             fx=cam.fx,
             fy=cam.fy,
             cx=cam.cx,
@@ -294,6 +299,9 @@ def _geometry(sec: Section, roles: Mapping[str, RoleConfig]) -> Geometry:
         if value is not None and value not in limits["stage"]:
             raise sec.error(key, f"{value:g} mm is outside the stage's soft limits")
         stage_at[key] = value
+    light_diameter = sec.float("light_diameter_mm", 0.0, min=0.0)
+    if light_diameter >= sec.float("light_arm_radius_mm", positive=True):
+        raise sec.error("light_diameter_mm", "expected less than the light arm's radius")
     geometry = Geometry(
         sphere_diameter_mm=diameter,
         camera_distance_mm=sec.float("camera_distance_mm", positive=True),
@@ -303,6 +311,7 @@ def _geometry(sec: Section, roles: Mapping[str, RoleConfig]) -> Geometry:
         camera=intrinsics,
         limits=limits,
         light_arm_zero=zero,
+        light_diameter_mm=light_diameter,
         reference_albedo=sec.float("reference_albedo", 0.99, min=0.0, max=1.0),
         **stage_at,
     )

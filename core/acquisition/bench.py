@@ -17,10 +17,15 @@ Conventions
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
+
+#: Points :meth:`LightArm.light_points` spreads over a light of finite size.
+LIGHT_SAMPLES = 16
 
 # ---------------------------------------------------------------------------------------------
 # Small vector helpers
@@ -188,7 +193,7 @@ class Sphere:
 
 @dataclass(frozen=True, eq=False)
 class LightArm:
-    """A point light on an arm that turns about an axis through ``pivot``.
+    """A light on an arm that turns about an axis through ``pivot``.
 
     Parameters
     ----------
@@ -203,12 +208,17 @@ class LightArm:
     pivot : ndarray, shape (3,)
         A point on the rotation axis (normally the sphere centre), mm. The light moves in
         the plane through the pivot perpendicular to the axis.
+    diameter : float
+        The light's emitting disk, facing the pivot, mm (0: a point). The measurement's
+        geometry is the disk's centre; only near the specular peak, where the BRDF changes
+        within the light's extent, does the disk count (:meth:`light_points`).
     """
 
     radius: float
     axis: np.ndarray
     zero: np.ndarray
     pivot: np.ndarray
+    diameter: float = 0.0
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.radius) and self.radius > 0):
@@ -218,7 +228,12 @@ class LightArm:
         zero = zero - axis * (zero @ axis)
         if np.linalg.norm(zero) < 1e-9 * max(1.0, float(np.linalg.norm(self.zero))):
             raise ValueError("arm zero direction must not be parallel to the arm axis")
+        if not (np.isfinite(self.diameter) and 0 <= self.diameter < self.radius):
+            raise ValueError(
+                f"light diameter must be within 0 and the arm radius, got {self.diameter}"
+            )
         object.__setattr__(self, "radius", float(self.radius))
+        object.__setattr__(self, "diameter", float(self.diameter))
         object.__setattr__(self, "axis", _frozen(axis))
         object.__setattr__(self, "zero", _frozen(zero / np.linalg.norm(zero)))
         object.__setattr__(self, "pivot", _frozen(_vec3(self.pivot, "arm pivot")))
@@ -239,6 +254,35 @@ class LightArm:
         )
         return self.pivot + self.radius * direction
 
+    def light_points(self, angle_deg: float, samples: int = LIGHT_SAMPLES) -> np.ndarray:
+        """Points spread evenly over the light's disk at arm angle ``angle_deg`` (degrees).
+
+        Each stands for an equal part of its area (a sunflower pattern: radii ∝ √((k + ½)/n),
+        turned by the golden angle), so a light of intensity I is n point lights of I/n.
+        The disk faces the pivot, in the plane of the arm's axis.
+
+        Returns
+        -------
+        ndarray, shape (n, 3)
+            mm; n = ``samples``, or 1 (the centre, :meth:`light_position`) for a point light.
+        """
+        centre = self.light_position(float(angle_deg))
+        if not self.diameter > 0 or samples <= 1:
+            return centre[None, :]
+        towards = self.pivot - centre
+        towards = towards / np.linalg.norm(towards)
+        u = self.axis - towards * (self.axis @ towards)
+        u = u / np.linalg.norm(u)
+        v = np.cross(towards, u)
+        k = np.arange(samples) + 0.5
+        r = 0.5 * self.diameter * np.sqrt(k / samples)
+        phi = k * math.pi * (3.0 - math.sqrt(5.0))
+        return centre + np.outer(r * np.cos(phi), u) + np.outer(r * np.sin(phi), v)
+
+    def about(self, pivot: np.ndarray) -> LightArm:
+        """The same arm (radius, directions, light) pivoting about ``pivot``."""
+        return dataclasses.replace(self, pivot=np.asarray(pivot, dtype=float))
+
 
 @dataclass(frozen=True, eq=False)
 class Bench:
@@ -256,6 +300,7 @@ def nominal_bench(
     light_arm_radius_mm: float,
     light_arm_axis: object,
     light_arm_zero: object = (0.0, 0.0, -1.0),
+    light_diameter_mm: float = 0.0,
     fx: float,
     fy: float,
     cx: float,
@@ -278,7 +323,11 @@ def nominal_bench(
         camera=PinholeCamera(fx, fy, cx, cy, width, height),
         sphere=Sphere(centre, sphere_diameter_mm / 2),
         arm=LightArm(
-            light_arm_radius_mm, np.asarray(light_arm_axis), np.asarray(light_arm_zero), centre
+            light_arm_radius_mm,
+            np.asarray(light_arm_axis),
+            np.asarray(light_arm_zero),
+            centre,
+            light_diameter_mm,
         ),
     )
 

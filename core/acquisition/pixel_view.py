@@ -15,7 +15,9 @@ photo's pixels fall in, the weights of the table's bins in what those pixels see
 row. Each pixel's area is ``samples`` × ``samples`` stratified rays per photosite; a channel
 takes the photosites of its colour in the 2×2 Bayer block the binning averages
 (:func:`core.acquisition.hdr.bin_rgb`), each ray's field weighted by its irradiance over the
-centre's. Applied to a table (:meth:`PeakView.apply`) it gives what the pixels measure of it:
+centre's. A light of finite size (``LightArm.diameter``) blurs the peak as the pixel's area
+does: every ray is traced to each of the light's points
+(:meth:`core.acquisition.bench.LightArm.light_points`), and the pixel sees their mean. Applied to a table (:meth:`PeakView.apply`) it gives what the pixels measure of it:
 the rows footprint-fit fits near the peak, and what the ideal of a photo plan samples there.
 """
 
@@ -145,7 +147,10 @@ def peak_view(
     offsets = subpixel_offsets(samples)
     # each photosite of the binned pixel's 2×2 block, then the rays within it, in raw pixels
     raw_offsets = (SITES[:, None, :] + offsets[None, :, :]).reshape(-1, 2)
-    ray_colour = np.repeat(colour_of_site, len(offsets))
+    # every ray with every point of the light (one for a point light): the mean over them is
+    # what a pixel collects from a light of that extent, each point an equal part of it
+    n_lights = len(bench.arm.light_points(0.0))
+    ray_colour = np.tile(np.repeat(colour_of_site, len(offsets)), n_lights)
     channel_rays = [(ray_colour == c) | (ray_colour < 0) for c in range(3)]
     per_channel: list[list[sparse.csr_matrix]] = [[], [], []]
     row_bins: list[np.ndarray] = []
@@ -160,22 +165,16 @@ def peak_view(
         # raw coordinate of binned pixel c's first photosite is 2c (its centre 2c + 0.5)
         uv = (np.stack([2 * col, 2 * row], axis=1)[:, None, :] + raw_offsets[None]).reshape(-1, 2)
         hit, points, normals = ray_hits(bench.camera, bench.sphere, uv)
-        wi, wo = local_directions(points, normals, light, bench.camera.centre)
-        e = light_terms(points, normals, light).irradiance
-        lit = (e > 0) & (wo[:, 2] > 0)
-        ratio = np.zeros(hit.size)
-        ratio[np.flatnonzero(hit)[lit]] = e[lit]
-        ratio = ratio.reshape(near.size, -1) / e_centre[:, None]
         # The binning divides each colour by its photosites' irradiance when it knows the
         # pattern (BinningOptions.cfa): the centre's times the gain it applies.
         gains = geometry.colour_gains(light, pb.pixel[near])
         gains = gains if gains is not None else np.ones((near.size, 3))
-        th, _, td, pd = half_diff(wi, wo)
-        corners = np.zeros((8, hit.size), dtype=np.int64)
-        weights = np.zeros((8, hit.size))
-        corners[:, hit], weights[:, hit] = grid.trilinear_corners(th, td, pd)
-        corners = corners.reshape(8, near.size, -1)
-        weights = weights.reshape(8, near.size, -1) * ratio[None]
+        parts = [
+            _ray_weights(grid, hit, points, normals, p, bench.camera.centre, e_centre)
+            for p in bench.arm.light_points(float(a))
+        ]
+        corners = np.concatenate([c for c, _ in parts], axis=2)  # (8, pixel, light · ray)
+        weights = np.concatenate([w for _, w in parts], axis=2)
         row_bins.append(bins)
         for c, rays in enumerate(channel_rays):
             # the mean over the channel's rays
@@ -198,6 +197,31 @@ def peak_view(
     )
     rows = tuple((to_bins @ sparse.vstack(per_channel[c]).tocsr()).tocsr() for c in range(3))
     return PeakView(grid, n_peak, bins.astype(np.int64), counts.astype(np.int64), rows)  # type: ignore[arg-type]
+
+
+def _ray_weights(
+    grid: Grid,
+    hit: np.ndarray,
+    points: np.ndarray,
+    normals: np.ndarray,
+    light: np.ndarray,
+    camera_centre: np.ndarray,
+    e_centre: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Each ray's trilinear corners and weights under a point light at ``light``: (8, pixels,
+    rays) each, the weights times the ray's irradiance over its pixel centre's (``e_centre``)."""
+    n_pix = e_centre.size
+    wi, wo = local_directions(points, normals, light, camera_centre)
+    e = light_terms(points, normals, light).irradiance
+    lit = (e > 0) & (wo[:, 2] > 0)
+    ratio = np.zeros(hit.size)
+    ratio[np.flatnonzero(hit)[lit]] = e[lit]
+    ratio = ratio.reshape(n_pix, -1) / e_centre[:, None]
+    th, _, td, pd = half_diff(wi, wo)
+    corners = np.zeros((8, hit.size), dtype=np.int64)
+    weights = np.zeros((8, hit.size))
+    corners[:, hit], weights[:, hit] = grid.trilinear_corners(th, td, pd)
+    return corners.reshape(8, n_pix, -1), weights.reshape(8, n_pix, -1) * ratio[None]
 
 
 def bin_positions(

@@ -90,6 +90,8 @@ def bench_to_dict(bench: Bench) -> dict[str, Any]:
             "axis": arm.axis.tolist(),
             "zero": arm.zero.tolist(),
             "pivot": arm.pivot.tolist(),
+            # a point light writes nothing: sessions and plans' rig identities stay as before
+            **({"diameter": arm.diameter} if arm.diameter > 0 else {}),
         },
     }
 
@@ -115,6 +117,7 @@ def bench_from_dict(data: Mapping[str, Any], *, where: str = "bench") -> Bench:
                 np.asarray(a["axis"], dtype=float),
                 np.asarray(a["zero"], dtype=float),
                 np.asarray(a["pivot"], dtype=float),
+                float(a.get("diameter", 0.0)),  # sessions before the light had a size
             ),
         )
     except (KeyError, TypeError, ValueError) as err:

@@ -108,12 +108,14 @@ def pixel_means(
     *,
     samples: int,
     intensity: float = 1.0,
+    light_points: np.ndarray | None = None,
 ) -> np.ndarray:
     """Radiance averaged over the area of each pixel, as a photosite integrates it.
 
     Near the specular peak the BRDF changes by a large factor across one pixel, so the value
     at its centre is not what the pixel collects. ``samples`` × ``samples`` stratified rays
-    per pixel; a ray that misses the sphere or sees it unlit adds zero.
+    per pixel; a ray that misses the sphere or sees it unlit adds zero. A light of finite
+    size is ``light_points``, each a point light of an equal part of the intensity.
 
     Parameters
     ----------
@@ -124,6 +126,9 @@ def pixel_means(
     samples : int, keyword-only
         Rays per pixel along each axis (1: the centre only).
     intensity : float, keyword-only
+    light_points : ndarray, shape (n, 3), keyword-only
+        Points over the light's extent (:meth:`core.acquisition.bench.LightArm.light_points`);
+        None: the point ``light_position``.
 
     Returns
     -------
@@ -134,13 +139,15 @@ def pixel_means(
     uv = (np.asarray(pixels, dtype=float)[:, None, :] + offsets[None]).reshape(-1, 2)
     hit, points, normals = ray_hits(camera, sphere, uv)
     radiance = np.zeros((uv.shape[0], 3))
-    wi, wo = local_directions(points, normals, light_position, camera.centre)
-    terms = light_terms(points, normals, light_position, intensity=intensity)
-    lit = (terms.irradiance > 0) & (wo[:, 2] > 0)
+    lights = np.atleast_2d(light_position if light_points is None else light_points)
     inner = np.zeros((int(hit.sum()), 3))
-    if lit.any():
-        f = np.asarray(brdf(wi[lit], wo[lit]), dtype=float)
-        inner[lit] = np.nan_to_num(f, nan=0.0) * terms.irradiance[lit, None]
+    for light in lights:
+        wi, wo = local_directions(points, normals, light, camera.centre)
+        terms = light_terms(points, normals, light, intensity=intensity / len(lights))
+        lit = (terms.irradiance > 0) & (wo[:, 2] > 0)
+        if lit.any():
+            f = np.asarray(brdf(wi[lit], wo[lit]), dtype=float)
+            inner[lit] += np.nan_to_num(f, nan=0.0) * terms.irradiance[lit, None]
     radiance[hit] = inner
     return radiance.reshape(-1, k, 3).mean(axis=1)
 

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from core import merl
-from core.acquisition.bench import Bench, LightArm, Sphere, SpherePixels, sphere_pixels
+from core.acquisition.bench import Bench, Sphere, SpherePixels, sphere_pixels
 from core.acquisition.calibration.fits import adjusted_arm
 from core.acquisition.sphere_render import BrdfFunction, pixel_means, render_sphere
 from core.errors import BrdflabError, ConfigError
@@ -419,11 +419,14 @@ class SimCamera:
                 cam, self.bench.sphere, light, brdf, intensity=self.intensity, hits=self._hits
             )
             radiance = out.radiance
-            if self.pixel_samples > 1:
-                # cos θh = the half vector's z in the local frame
+            arm = self.bench.arm
+            if self.pixel_samples > 1 or arm.diameter > 0:
+                # cos θh = the half vector's z in the local frame; the light's extent moves
+                # the half vector by up to half its angular radius
                 h = out.wi + out.wo
                 cos_h = h[:, 2] / np.maximum(np.linalg.norm(h, axis=1), 1e-300)
-                near = np.flatnonzero(cos_h > math.cos(self.integrate_theta_h))
+                reach = self.integrate_theta_h + 0.5 * math.atan2(0.5 * arm.diameter, arm.radius)
+                near = np.flatnonzero(cos_h > math.cos(min(reach, 0.5 * math.pi)))
                 if near.size:
                     radiance = radiance.copy()
                     radiance[near] = pixel_means(
@@ -434,6 +437,7 @@ class SimCamera:
                         out.pixels[near],
                         samples=self.pixel_samples,
                         intensity=self.intensity,
+                        light_points=arm.light_points(arm_angle_deg),
                     )
             image = mosaic(out.pixels, radiance, self._colours)
         image.setflags(write=False)
@@ -457,7 +461,7 @@ def true_bench(
     offset = np.asarray(sphere_offset_mm, dtype=float)
     sphere = Sphere(nominal.sphere.centre + offset, nominal.sphere.radius)
     arm = adjusted_arm(nominal.arm, arm_zero_offset_deg, tuple(arm_tilt_deg))
-    return Bench(nominal.camera, sphere, LightArm(arm.radius, arm.axis, arm.zero, sphere.centre))
+    return Bench(nominal.camera, sphere, arm.about(sphere.centre))
 
 
 def _looks_like_path(spec: str) -> bool:

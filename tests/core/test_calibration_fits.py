@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -120,6 +121,20 @@ def test_arm_tilt_recovered(bench):
     fit = fit_arm_zero(highlights, angles, bench.camera, bench.sphere, bench.arm, fit_tilt=True)
     assert abs(fit.zero_offset_deg + 1.0) < 0.1
     assert abs(fit.tilt_deg[1] - 1.5) < 0.2
+
+
+def test_calibration_keeps_the_lights_size(bench):
+    arm = dataclasses.replace(bench.arm, diameter=5.0)
+    assert adjusted_arm(arm, 2.0, (0.5, -1.0)).diameter == 5.0
+    calibration = RigCalibration(
+        intrinsics=(bench.camera.fx, bench.camera.fy, bench.camera.cx, bench.camera.cy),
+        sphere_centre_mm=tuple(bench.sphere.centre + 1.0),
+        sphere_radius_mm=bench.sphere.radius,
+        arm_zero_offset_deg=1.0,
+    )
+    calibrated = calibration.bench(Bench(bench.camera, bench.sphere, arm))
+    assert calibrated.arm.diameter == 5.0
+    np.testing.assert_allclose(calibrated.arm.pivot, bench.sphere.centre + 1.0)
 
 
 def charuco_views(camera: PinholeCamera, spec: CharucoSpec, distance: float, shift: float):

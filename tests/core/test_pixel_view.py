@@ -3,6 +3,7 @@ and the peak view (core.acquisition.pixel_view) models it for the fit and the id
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -109,6 +110,51 @@ def test_the_sim_camera_integrates_the_peak_and_the_peak_view_models_it(bench, s
         assert np.sqrt(np.mean(err**2)) < 0.03, c
         assert np.max(np.abs(err)) < 0.1, c
         assert np.sqrt(np.mean(naive**2)) > 3 * np.sqrt(np.mean(err**2)), c
+
+
+def test_a_light_of_finite_size_is_integrated_by_the_camera_and_modelled_by_the_view(bench, sharp):
+    """A light 40 mm across at 600 mm spreads the half vector by ~1°, a binned pixel's span
+    on sim-small: the peak a pixel sees is blurred by the light as much as by its own area."""
+    table, path = sharp
+    wide = Bench(bench.camera, bench.sphere, dataclasses.replace(bench.arm, diameter=40.0))
+    images = {}
+    for name, b in (("point", bench), ("disk", wide)):
+        cam = SimCamera(b, material=path, pixel_samples=5, integrate_theta_h_deg=MAX_TH_DEG + 2)
+        cam.link(arm_angle=lambda: ANGLE)
+        cam.connect()
+        images[name] = cam.radiance_mosaic(ANGLE)
+    views = {
+        name: peak_view(b, GRID, [ANGLE], cfa="RGGB", samples=3, max_theta_h_deg=MAX_TH_DEG)
+        for name, b in (("point", bench), ("disk", wide))
+    }
+    flat = table.values.reshape(3, -1)
+    bins, values = measured_bins(bench, images["disk"], GRID)  # binned by the light's centre
+    for c in range(3):
+        errs = {}
+        for name, view in views.items():
+            keep = np.isin(bins, view.bins)
+            at = np.searchsorted(view.bins, bins[keep])
+            errs[name] = values[c, keep] / view.apply(flat[c], c)[at] - 1
+        assert np.sqrt(np.mean(errs["disk"] ** 2)) < 0.03, c
+        assert np.sqrt(np.mean(errs["point"] ** 2)) > 3 * np.sqrt(np.mean(errs["disk"] ** 2)), c
+    # the light's extent lowers the brightest pixel: the peak is spread over more of them
+    assert images["disk"].max() < 0.9 * images["point"].max()
+
+
+def test_the_light_points_cover_its_disk_evenly_facing_the_sphere(bench):
+    arm = dataclasses.replace(bench.arm, diameter=30.0)
+    centre = arm.light_position(ANGLE)
+    pts = arm.light_points(ANGLE, 64)
+    towards = (arm.pivot - centre) / np.linalg.norm(arm.pivot - centre)
+    r = np.linalg.norm(pts - centre, axis=1)
+    assert pts.shape == (64, 3) and np.all(r <= 15.0 + 1e-9)
+    assert np.allclose((pts - centre) @ towards, 0, atol=1e-9)  # in the disk's plane
+    assert np.allclose(pts.mean(axis=0), centre, atol=0.5)
+    # equal areas: the fraction within radius ρ is (ρ / 15)²
+    assert abs(np.mean(r < 7.5) - 0.25) < 0.03
+    assert np.array_equal(bench.arm.light_points(ANGLE), bench.arm.light_position(ANGLE)[None])
+    with pytest.raises(ValueError, match="light diameter"):
+        dataclasses.replace(bench.arm, diameter=-1.0)
 
 
 def test_the_peak_view_is_what_the_fit_and_the_ideal_take(bench, sharp):

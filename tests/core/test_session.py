@@ -12,6 +12,7 @@ import pytest
 from core import plans
 from core.acquisition import scan as scan_mod
 from core.acquisition import session as session_mod
+from core.acquisition.bench import Bench
 from core.acquisition.binning import Samples, SphereGeometry, brdf_samples, trimmed_mean
 from core.acquisition.calibration.files import RigCalibration
 from core.acquisition.calibration.procedure import white_reference
@@ -70,6 +71,12 @@ def test_bench_round_trips_through_plain_data():
     np.testing.assert_allclose(back.camera.matrix, b.camera.matrix)
     np.testing.assert_allclose(back.arm.light_position(33.0), b.arm.light_position(33.0))
     assert back.sphere.radius == b.sphere.radius
+    # the light's size travels too; a session written before it had one reads as a point
+    wide = Bench(b.camera, b.sphere, dataclasses.replace(b.arm, diameter=6.0))
+    data = bench_to_dict(wide)
+    assert bench_from_dict(json.loads(json.dumps(data))).arm.diameter == 6.0
+    del data["arm"]["diameter"]
+    assert bench_from_dict(data).arm.diameter == 0.0
 
 
 def test_create_and_open(tmp_path):

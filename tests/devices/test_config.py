@@ -129,6 +129,14 @@ def test_unknown_key_is_an_error_naming_it(tmp_path):
             lambda d: d["turntable"].update(map={"status_bits": {"alarm": 16}}),
             r"turntable.map.status_bits.alarm: expected at most 15",
         ),
+        (
+            lambda d: d["geometry"].update(light_diameter_mm=-2),
+            r"geometry.light_diameter_mm: expected .*0",
+        ),
+        (
+            lambda d: d["geometry"].update(light_diameter_mm=700.0),
+            r"geometry.light_diameter_mm: expected less than the light arm's radius",
+        ),
         (lambda d: d.update(extra={}), r"sim.toml: unknown key extra"),
         (
             lambda d: d["stage"].update(port=5021),
@@ -141,6 +149,13 @@ def test_validation_messages(edit, message):
     edit(data)
     with pytest.raises(ConfigError, match=message):
         parse_rig(data, file="sim.toml")
+
+
+def test_the_lights_size_reaches_the_bench():
+    data = sim_data()
+    assert parse_rig(data, file="sim.toml").geometry.bench().arm.diameter == 0.0
+    data["geometry"]["light_diameter_mm"] = 5
+    assert parse_rig(data, file="sim.toml").geometry.bench().arm.diameter == 5.0
 
 
 def test_optional_stage_and_its_limits(tmp_path):

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from core.acquisition.bench import Bench, LightArm, PinholeCamera, Sphere
+from core.acquisition.bench import Bench, PinholeCamera, Sphere
 from core.acquisition.calibration.fits import adjusted_arm
 from core.acquisition.radiometry import RadiometricScale
 from core.atomic import atomic_write
@@ -96,8 +96,7 @@ class RigCalibration:
         camera = PinholeCamera(fx, fy, cx, cy, cam.width, cam.height, cam.rotation, cam.translation)
         sphere = Sphere(np.asarray(self.sphere_centre_mm), self.sphere_radius_mm)
         arm = adjusted_arm(nominal.arm, self.arm_zero_offset_deg, self.arm_tilt_deg)
-        arm = LightArm(arm.radius, arm.axis, arm.zero, sphere.centre)
-        return Bench(camera, sphere, arm)
+        return Bench(camera, sphere, arm.about(sphere.centre))
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-able data (for ``session.json`` or a rig's calibration file)."""

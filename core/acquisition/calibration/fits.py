@@ -33,6 +33,7 @@ the Fresnel and shadowing terms; calibrate with a glossy sphere (a mirror ball).
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from typing import NamedTuple
 
@@ -435,7 +436,7 @@ def adjusted_arm(
     zero = np.cos(off) * arm.zero + np.sin(off) * np.cross(arm.axis, arm.zero)
     tx, tz = np.deg2rad(np.asarray(tilt_deg, dtype=float))
     tilt = _rot(np.array([0.0, 0.0, 1.0]), tz) @ _rot(np.array([1.0, 0.0, 0.0]), tx)
-    return LightArm(arm.radius, tilt @ arm.axis, tilt @ zero, arm.pivot)
+    return dataclasses.replace(arm, axis=tilt @ arm.axis, zero=tilt @ zero)
 
 
 class ArmFit(NamedTuple):

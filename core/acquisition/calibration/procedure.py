@@ -378,7 +378,7 @@ def _fit_geometry(
 ) -> RigCalibration:
     """The arm's zero and tilt from the highlights (the arm pivoting about the fitted centre),
     and the geometry with its residuals (and the ChArUco ones of given intrinsics)."""
-    arm = LightArm(nominal_arm.radius, nominal_arm.axis, nominal_arm.zero, sphere.centre)
+    arm = nominal_arm.about(sphere.centre)
     try:
         arm_fit = fit_arm_zero(np.array(highlights), actuals, binned, sphere, arm)
     except ValueError as err:
