@@ -17,8 +17,9 @@ takes the photosites of its colour in the 2×2 Bayer block the binning averages
 (:func:`core.acquisition.hdr.bin_rgb`), each ray's field weighted by its irradiance over the
 centre's. A light of finite size (``LightArm.diameter``) blurs the peak as the pixel's area
 does: every ray is traced to each of the light's points
-(:meth:`core.acquisition.bench.LightArm.light_points`), and the pixel sees their mean. Applied to a table (:meth:`PeakView.apply`) it gives what the pixels measure of it:
-the rows footprint-fit fits near the peak, and what the ideal of a photo plan samples there.
+(:meth:`core.acquisition.bench.LightArm.light_points`), and the pixel sees their mean.
+Applied to a table (:meth:`PeakView.apply`) it gives what the pixels measure of it: the rows
+footprint-fit fits near the peak, and what the ideal of a photo plan samples there.
 """
 
 from __future__ import annotations
