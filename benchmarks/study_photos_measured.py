@@ -71,14 +71,15 @@ def main(argv: list[str] | None = None) -> int:
         truths[name] = work / f"{name}.binary"
         if not truths[name].is_file():
             brdflab("import-nbrdf", ZIP, "--name", name, "--out", truths[name])
-    cal = work / f"calibration-{args.rig}.json"
+    tag = Path(args.rig).stem  # a rig's name, or its file's (--rig lab.toml)
+    cal = work / f"calibration-{tag}.json"
     if not cal.is_file():
         brdflab("calibrate", "--rig", args.rig, "--instant", "--out", cal, "--work", work / "cal")
     rows = []
     for k in args.photos.split(","):
         plan = args.plans / f"photos-{k}.npz"
         for name, truth in truths.items():
-            session = work / f"s-{args.rig}-{k}-{name}"
+            session = work / f"s-{tag}-{k}-{name}"
             started = time.perf_counter()
             if not (session / "session.json").is_file():
                 brdflab(
@@ -86,11 +87,11 @@ def main(argv: list[str] | None = None) -> int:
                     "--material", truth, "--calibration", cal,
                 )  # fmt: skip
             scan_s = time.perf_counter() - started
-            measured = work / f"m-{args.rig}-{k}-{name}.binary"
+            measured = work / f"m-{tag}-{k}-{name}.binary"
             made = brdflab(
                 "reconstruct", session, "--corpus", args.corpus, "--out", measured
             )  # fmt: skip
-            ideal = work / f"i-{args.rig}-{k}-{name}.binary"
+            ideal = work / f"i-{tag}-{k}-{name}.binary"
             brdflab(
                 "evaluate", "--truth", truth, "--plan", plan, "--rig", args.rig,
                 "--corpus", args.corpus, "--out", ideal,

@@ -187,8 +187,9 @@ def _plain(obj: Any) -> Any:
 
 
 #: The shipped rigs whose devices are simulators that brdflab starts itself (``--rig sim``):
-#: ``sim`` the lab rig, ``sim-small`` the same bench with a small camera, for fast tests.
-SIMULATED_RIGS = ("sim", "sim-small")
+#: ``sim`` the lab rig, ``sim-small`` the same bench with a small camera, for fast tests,
+#: ``sim-light`` the lab rig with a light 5 mm across (not a point).
+SIMULATED_RIGS = ("sim", "sim-small", "sim-light")
 
 
 def is_simulated(source: str | Path) -> bool:

@@ -33,7 +33,8 @@ def register(sub):
     p.add_argument(
         "--rig",
         default="sim",
-        help="rig file, or a shipped simulated rig: sim, sim-small (simulators in-process)",
+        help="rig file, or a shipped simulated rig: sim, sim-small, sim-light (simulators "
+        "in-process)",
     )
     p.add_argument("--timeout", type=float, default=None, help="seconds a move or home may take")
     p.set_defaults(func=run)

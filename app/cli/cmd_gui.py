@@ -5,7 +5,7 @@ from __future__ import annotations
 
 def register(sub):
     p = sub.add_parser("gui", help="the operator's GUI (default command)")
-    p.add_argument("--rig", default="sim", help="sim, sim-small or a rig .toml file")
+    p.add_argument("--rig", default="sim", help="sim, sim-small, sim-light or a rig .toml file")
     p.add_argument(
         "--session",
         help="open this session folder (with --demo: a new folder the demo scans into)",

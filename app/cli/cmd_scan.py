@@ -21,7 +21,7 @@ from core.errors import ConfigError
 from core.grid import parse_grid
 from core.progress import Progress
 from core.reconstruction.reconstruct import CORPUS_METHODS
-from devices.config import is_simulated
+from devices.config import SIMULATED_RIGS, is_simulated
 from devices.errors import DeviceError
 
 from ..rig_link import stop_note
@@ -89,7 +89,8 @@ def add_rig_argument(p) -> None:
     p.add_argument(
         "--rig",
         default="sim",
-        help="rig file, or a shipped simulated rig: sim, sim-small (simulators in-process)",
+        help="rig file, or a shipped simulated rig: sim, sim-small, sim-light (simulators "
+        "in-process)",
     )
 
 
@@ -114,8 +115,9 @@ def instant_clock(args):
         return None
     if not is_simulated(args.rig):
         raise ConfigError(
-            f"--instant is for the simulated rigs (--rig sim, sim-small) only: rig {args.rig} "
-            "moves in real time, and its drivers would time out; leave --instant out"
+            f"--instant is for the simulated rigs (--rig {', '.join(SIMULATED_RIGS)}) only: "
+            f"rig {args.rig} moves in real time, and its drivers would time out; "
+            "leave --instant out"
         )
     from devices.clock import FakeClock
 

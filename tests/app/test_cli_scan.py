@@ -283,7 +283,7 @@ def test_instant_is_refused_on_a_rig_that_is_not_simulated(tiny_plan, tmp_path, 
     err = one_line_error(
         capsys, ["scan", *args, "--plan", str(tiny_plan), "--session", str(tmp_path / "s")]
     )
-    assert "--instant is for the simulated rigs (--rig sim, sim-small) only" in err
+    assert "--instant is for the simulated rigs (--rig sim, sim-small, sim-light) only" in err
     assert "lab.toml" in err
     err = one_line_error(capsys, ["calibrate", *args, "--out", str(tmp_path / "c.json")])
     assert "--instant is for the simulated rig" in err

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import tomllib
 from importlib import metadata
 from pathlib import Path
@@ -12,7 +13,7 @@ from core.acquisition.bench import sphere_outline
 from core.errors import ConfigError, FormatError
 from devices import registry
 from devices.cameras.sim_camera import SimCamera
-from devices.config import builtin_rig, load_rig, parse_rig
+from devices.config import builtin_rig, is_simulated, load_rig, parse_rig
 from devices.modbus_turntable import ModbusTurntable
 from devices.protocols import SoftLimits
 from devices.zaber_stage import ZaberStage
@@ -149,6 +150,16 @@ def test_validation_messages(edit, message):
     edit(data)
     with pytest.raises(ConfigError, match=message):
         parse_rig(data, file="sim.toml")
+
+
+def test_sim_light_is_the_lab_rig_with_a_5_mm_light():
+    rig, light = load_rig("sim"), load_rig("sim-light")
+    assert light.name == "sim-light" and is_simulated("sim-light")
+    assert rig.geometry.light_diameter_mm == 0.0 and light.geometry.light_diameter_mm == 5.0
+    assert dataclasses.replace(light.geometry, light_diameter_mm=0.0) == rig.geometry
+    assert {r: c.settings for r, c in rig.roles.items()} == {
+        r: c.settings for r, c in light.roles.items()
+    }
 
 
 def test_the_lights_size_reaches_the_bench():

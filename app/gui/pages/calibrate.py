@@ -340,6 +340,10 @@ class CalibratePage(Page):
             ("sphere diameter", f"{g.sphere_diameter_mm:g} mm"),
             ("camera distance", f"{g.camera_distance_mm:g} mm"),
             ("light-arm radius", f"{g.light_arm_radius_mm:g} mm"),
+            (
+                "light",
+                f"{g.light_diameter_mm:g} mm across" if g.light_diameter_mm > 0 else "a point",
+            ),
             ("camera", f"{cam.width}×{cam.height} px, f = {cam.fx:g} px"),
             ("exposures", ", ".join(f"{t:g}" for t in g.exposure_ladder_s) + " s"),
         ]
