@@ -279,6 +279,12 @@ class LightArm:
         phi = k * math.pi * (3.0 - math.sqrt(5.0))
         return centre + np.outer(r * np.cos(phi), u) + np.outer(r * np.sin(phi), v)
 
+    @property
+    def half_vector_blur(self) -> float:
+        """How far (radians) the light's extent moves the half vector: half its angular radius
+        seen from the pivot, atan(d/2R)/2 (0 for a point light)."""
+        return 0.5 * math.atan2(0.5 * self.diameter, self.radius)
+
     def about(self, pivot: np.ndarray) -> LightArm:
         """The same arm (radius, directions, light) pivoting about ``pivot``."""
         return dataclasses.replace(self, pivot=np.asarray(pivot, dtype=float))

@@ -8,8 +8,11 @@ measures there is one footprint mean per θd, not bin values (``docs/photo-plans
 ``/work/shared/REFERENCE.md``, "What one photo of a sphere measures"). On the simulated rig
 (a 320×240 camera, the sphere ~102 binned pixels across) that is θh < 0.56°, the first 8 of
 MERL's 90 θh bins; on a lab camera with the sphere 820 binned pixels across, θh < 0.07°, 3 bins.
-A real light of diameter d at distance R blurs the peak over ~d/R more; a rig file does not
-say its light's size, so ``factor`` is where to add it.
+A light of diameter d at distance R (the rig file's ``light_diameter_mm``, the arm's radius)
+moves the half vector by up to half its angular radius, atan(d/2R)/2, and the pixel at the
+mirror point sees the peak over both: the footprint is their sum (the union of the half
+vectors a pixel's normals and the light's points make). On ``--rig sim-light`` (5 mm at
+600 mm) that is 0.068° + 0.119°: 5 θh bins, not 3.
 """
 
 from __future__ import annotations
@@ -35,7 +38,8 @@ def sphere_diameter_px(bench: Bench) -> float:
 
 
 def footprint_theta_h(bench: Bench, *, factor: float = 1.0) -> float:
-    """θh (radians) below which the rig's pixels average the peak: ``factor``/D."""
+    """θh (radians) below which the rig's pixels average the peak: ``factor``/D, plus the
+    light's :attr:`~core.acquisition.bench.LightArm.half_vector_blur` (0 for a point)."""
     if not (math.isfinite(factor) and factor > 0):
         raise ConfigError(f"footprint factor must be a positive number, got {factor}")
-    return factor / sphere_diameter_px(bench)
+    return factor / sphere_diameter_px(bench) + bench.arm.half_vector_blur

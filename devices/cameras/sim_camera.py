@@ -425,7 +425,7 @@ class SimCamera:
                 # the half vector by up to half its angular radius
                 h = out.wi + out.wo
                 cos_h = h[:, 2] / np.maximum(np.linalg.norm(h, axis=1), 1e-300)
-                reach = self.integrate_theta_h + 0.5 * math.atan2(0.5 * arm.diameter, arm.radius)
+                reach = self.integrate_theta_h + arm.half_vector_blur
                 near = np.flatnonzero(cos_h > math.cos(min(reach, 0.5 * math.pi)))
                 if near.size:
                     radiance = radiance.copy()

@@ -67,6 +67,19 @@ def photo_plans(corpora, sim):
     )
 
 
+def test_a_lights_extent_widens_the_footprint_by_the_half_vectors_spread():
+    point = load_rig("sim").geometry.bench()
+    light = load_rig("sim-light").geometry.bench()  # 5 mm at 600 mm
+    assert point.arm.half_vector_blur == 0.0
+    assert math.degrees(light.arm.half_vector_blur) == pytest.approx(0.1194, abs=1e-3)
+    assert footprint_theta_h(light) == pytest.approx(
+        footprint_theta_h(point) + light.arm.half_vector_blur
+    )
+    # the lab camera resolves all but 3 θh bins with a point light, 5 with the 5 mm one
+    assert footprint_fit.footprint_bins(Grid(), footprint_theta_h(point)) == 3
+    assert footprint_fit.footprint_bins(Grid(), footprint_theta_h(light)) == 5
+
+
 def test_the_sim_rigs_footprint_comes_from_its_geometry(sim):
     bench, _ = sim
     # 25.4 mm at 1 m with fx = 8000 raw, 4000 binned: ~101.6 px; 1/D rad ≈ 0.564°.
