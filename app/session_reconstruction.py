@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,6 +27,8 @@ from core.atomic import atomic_write
 from core.brdf import TabulatedBrdf
 from core.errors import ConfigError
 from core.output.export import provenance_path
+from core.planning.footprint import footprint_theta_h
+from core.planning.photo_plan import is_photo_plan
 from core.plans import Plan
 from core.reconstruction.footprint_fit import NAME as FOOTPRINT_FIT
 from core.reconstruction.reconstruct import reconstruct
@@ -116,6 +119,10 @@ def reconstruct_session(
         options |= what_pixels_see(
             session.bench, session.grid, angles, options=session.options, cfa=session_cfa(session)
         )
+        if is_photo_plan(plan):  # the footprint of the rig that measured, its light included
+            factor = float(plan.meta.get("footprint_factor", 1.0))
+            theta = footprint_theta_h(session.bench, factor=factor)
+            options["footprint_theta_h_deg"] = math.degrees(theta)
     started = time.perf_counter()
     result = reconstruct(method, measured, plan=plan, corpus=corpus, **options)
     seconds = time.perf_counter() - started

@@ -2,13 +2,21 @@
 
 from __future__ import annotations
 
+import dataclasses
+import json
+import math
+
 import numpy as np
 import pytest
 
 from app.cli.main import main
+from app.session_reconstruction import reconstruct_session
 from core import merl, plans
+from core.acquisition.bench import Bench
 from core.acquisition.session import Session
+from core.materials import corpus
 from core.metrics import relative_rms
+from core.planning.footprint import footprint_theta_h
 
 from .cli_run import kill_after_photos, run_json, scan_args
 from .test_cli_bad_input import one_line_error
@@ -133,6 +141,27 @@ def test_a_scan_of_a_photo_plan_reconstructs_with_the_plans_method(
     assert res["method"] == "footprint-fit"
     est = merl.load(out)
     assert np.all(np.isfinite(est.values[:, est.grid.valid]))
+
+
+def test_a_session_is_fitted_with_its_own_rigs_footprint_light_included(
+    plan_dir, corpus_dir, tmp_path
+):
+    """The plan may come from another rig (a point light): the footprint the fit takes is the
+    one of the rig that measured, whose light spreads the peak over more θh bins."""
+    session = tmp_path / "s"
+    assert main(scan_args(plan_dir / "photos-1.npz", session)) == 0
+    info = json.loads((session / "session.json").read_text())
+    info["bench"]["arm"]["diameter"] = 40.0  # as a scan on a rig with a 40 mm light writes it
+    (session / "session.json").write_text(json.dumps(info))
+    s = Session.open(session)
+    c = corpus.load(corpus_dir)
+    made = reconstruct_session(s, "footprint-fit", corpus=c)
+    as_point = Bench(s.bench.camera, s.bench.sphere, dataclasses.replace(s.bench.arm, diameter=0))
+    point = math.degrees(footprint_theta_h(as_point))
+    wide = math.degrees(footprint_theta_h(s.bench))
+    assert wide == pytest.approx(point + math.degrees(s.bench.arm.half_vector_blur))
+    assert made.result.meta["footprint_theta_h_deg"] == pytest.approx(wide)
+    assert s.plan.meta["footprint_theta_h_deg"] == pytest.approx(point, rel=0.01)
 
 
 def test_kill_9_mid_scan_of_a_photo_plan_then_resume_gives_the_same_result(
