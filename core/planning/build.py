@@ -27,7 +27,7 @@ from core.acquisition.binning import BinningOptions
 from core.acquisition.pixel_view import PeakView, peak_view
 from core.errors import ConfigError
 from core.planning import select
-from core.planning.footprint import footprint_theta_h, sphere_diameter_px
+from core.planning.footprint import FOOTPRINT_FACTOR, footprint_theta_h, sphere_diameter_px
 from core.planning.photo_plan import Coverage, PhotoPlan, coverage, rig_identity
 from core.reconstruction.footprint_fit import NAME as METHOD
 from core.reconstruction.footprint_fit import Layout, Options
@@ -69,7 +69,7 @@ def build_photo_plans(
     binning: BinningOptions | None = None,
     cfa: str | None = None,
     fit: Options | None = None,
-    footprint_factor: float = 1.0,
+    footprint_factor: float = FOOTPRINT_FACTOR,
     loo_materials: int | None = select.LOO_MATERIALS,
     exchange_passes: int = 1,
     exchange_window_deg: float = select.EXCHANGE_WINDOW_DEG,

@@ -7,7 +7,12 @@ about a half pixel of it, θh ≲ 1/D: bins with θh below that are *sub-pixel* 
 measures there is one footprint mean per θd, not bin values (``docs/photo-plans.md``;
 ``/work/shared/REFERENCE.md``, "What one photo of a sphere measures"). On the simulated rig
 (a 320×240 camera, the sphere ~102 binned pixels across) that is θh < 0.56°, the first 8 of
-MERL's 90 θh bins; on a lab camera with the sphere 820 binned pixels across, θh < 0.07°, 3 bins.
+MERL's 90 θh bins; on a lab camera with the sphere 838 binned pixels across, θh < 0.068°, 3 bins.
+
+The fit does better to treat as footprint means the bins within a whole pixel's span, 2/D
+(:data:`FOOTPRINT_FACTOR`): the pixels beside the mirror point integrate them too, and a bin
+whose own pixels' view is a blur of the peak is better made from the peak's fit than fitted
+as a value (``docs/photo-plans.md``: 24 corpus materials, the paper's four measured).
 A light of diameter d at distance R (the rig file's ``light_diameter_mm``, the arm's radius)
 moves the half vector by up to half its angular radius, atan(d/2R)/2, and the pixel at the
 mirror point sees the peak over both: the footprint is their sum (the union of the half
@@ -25,6 +30,10 @@ from core.acquisition.bench import Bench
 from core.acquisition.hdr import binned_camera
 from core.errors import ConfigError
 
+#: The footprint in units of 1/D (D the sphere's diameter in binned pixels): 2, one pixel's
+#: span of normals. Plans record theirs (``footprint_factor``); those made before it, 1.
+FOOTPRINT_FACTOR = 2.0
+
 
 def sphere_diameter_px(bench: Bench) -> float:
     """The sphere's apparent diameter in binned pixels (the HDR images' grid)."""
@@ -37,7 +46,7 @@ def sphere_diameter_px(bench: Bench) -> float:
     return float(2.0 * 0.5 * (cam.fx + cam.fy) * math.tan(half_angle))
 
 
-def footprint_theta_h(bench: Bench, *, factor: float = 1.0) -> float:
+def footprint_theta_h(bench: Bench, *, factor: float = FOOTPRINT_FACTOR) -> float:
     """θh (radians) below which the rig's pixels average the peak: ``factor``/D, plus the
     light's :attr:`~core.acquisition.bench.LightArm.half_vector_blur` (0 for a point)."""
     if not (math.isfinite(factor) and factor > 0):

@@ -17,7 +17,7 @@ from core.materials.models.registry import parse_spec
 from core.metrics import cosine_weighted_rms
 from core.planning import select
 from core.planning.build import build_photo_plans, candidates, spread_rows
-from core.planning.footprint import footprint_theta_h, sphere_diameter_px
+from core.planning.footprint import FOOTPRINT_FACTOR, footprint_theta_h, sphere_diameter_px
 from core.planning.ideal import ideal, trimmed_noise
 from core.planning.photo_plan import PhotoPlan, check_photo_counts, coverage, on_rig
 from core.reconstruction import footprint_fit
@@ -75,8 +75,11 @@ def test_a_lights_extent_widens_the_footprint_by_the_half_vectors_spread():
     assert footprint_theta_h(light) == pytest.approx(
         footprint_theta_h(point) + light.arm.half_vector_blur
     )
-    # the lab camera resolves all but 3 θh bins with a point light, 5 with the 5 mm one
-    assert footprint_fit.footprint_bins(Grid(), footprint_theta_h(point)) == 3
+    # the lab camera's pixel at the mirror point integrates 3 θh bins with a point light, 5
+    # with the 5 mm one; the fit's footprint (a whole pixel's span) takes 4 and 5
+    assert footprint_fit.footprint_bins(Grid(), footprint_theta_h(point, factor=1)) == 3
+    assert footprint_fit.footprint_bins(Grid(), footprint_theta_h(light, factor=1)) == 5
+    assert footprint_fit.footprint_bins(Grid(), footprint_theta_h(point)) == 4
     assert footprint_fit.footprint_bins(Grid(), footprint_theta_h(light)) == 5
 
 
@@ -84,8 +87,9 @@ def test_the_sim_rigs_footprint_comes_from_its_geometry(sim):
     bench, _ = sim
     # 25.4 mm at 1 m with fx = 8000 raw, 4000 binned: ~101.6 px; 1/D rad ≈ 0.564°.
     assert sphere_diameter_px(bench) == pytest.approx(101.6, abs=0.2)
-    theta = footprint_theta_h(bench)
+    theta = footprint_theta_h(bench, factor=1)
     assert math.degrees(theta) == pytest.approx(0.564, abs=0.005)
+    assert footprint_theta_h(bench) == pytest.approx(FOOTPRINT_FACTOR * theta)
     assert footprint_fit.footprint_bins(Grid(), theta) == 8
     assert footprint_fit.footprint_bins(GRID, theta) == 2
     assert footprint_fit.footprint_bins(GRID, 0.0) == 0
