@@ -27,7 +27,7 @@ from core.atomic import atomic_write
 from core.brdf import TabulatedBrdf
 from core.errors import ConfigError
 from core.output.export import provenance_path
-from core.planning.footprint import footprint_theta_h
+from core.planning.footprint import footprint_theta_h, recorded_factor
 from core.planning.photo_plan import is_photo_plan
 from core.plans import Plan
 from core.reconstruction.footprint_fit import NAME as FOOTPRINT_FIT
@@ -120,8 +120,7 @@ def reconstruct_session(
             session.bench, session.grid, angles, options=session.options, cfa=session_cfa(session)
         )
         if is_photo_plan(plan):  # the footprint of the rig that measured, its light included
-            factor = float(plan.meta.get("footprint_factor", 1.0))
-            theta = footprint_theta_h(session.bench, factor=factor)
+            theta = footprint_theta_h(session.bench, factor=recorded_factor(plan.meta))
             options["footprint_theta_h_deg"] = math.degrees(theta)
     started = time.perf_counter()
     result = reconstruct(method, measured, plan=plan, corpus=corpus, **options)

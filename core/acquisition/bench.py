@@ -254,7 +254,12 @@ class LightArm:
         )
         return self.pivot + self.radius * direction
 
-    def light_points(self, angle_deg: float, samples: int = LIGHT_SAMPLES) -> np.ndarray:
+    @property
+    def n_light_points(self) -> int:
+        """How many points :meth:`light_points` gives by default: 1 for a point light."""
+        return LIGHT_SAMPLES if self.diameter > 0 else 1
+
+    def light_points(self, angle_deg: float, samples: int | None = None) -> np.ndarray:
         """Points spread evenly over the light's disk at arm angle ``angle_deg`` (degrees).
 
         Each stands for an equal part of its area (a sunflower pattern: radii ∝ √((k + ½)/n),
@@ -264,8 +269,10 @@ class LightArm:
         Returns
         -------
         ndarray, shape (n, 3)
-            mm; n = ``samples``, or 1 (the centre, :meth:`light_position`) for a point light.
+            mm; n = ``samples`` (default :attr:`n_light_points`), or 1 (the centre,
+            :meth:`light_position`) for a point light.
         """
+        samples = self.n_light_points if samples is None else samples
         centre = self.light_position(float(angle_deg))
         if not self.diameter > 0 or samples <= 1:
             return centre[None, :]

@@ -150,8 +150,7 @@ def peak_view(
     raw_offsets = (SITES[:, None, :] + offsets[None, :, :]).reshape(-1, 2)
     # every ray with every point of the light (one for a point light): the mean over them is
     # what a pixel collects from a light of that extent, each point an equal part of it
-    n_lights = len(bench.arm.light_points(0.0))
-    ray_colour = np.tile(np.repeat(colour_of_site, len(offsets)), n_lights)
+    ray_colour = np.tile(np.repeat(colour_of_site, len(offsets)), bench.arm.n_light_points)
     channel_rays = [(ray_colour == c) | (ray_colour < 0) for c in range(3)]
     per_channel: list[list[sparse.csr_matrix]] = [[], [], []]
     row_bins: list[np.ndarray] = []

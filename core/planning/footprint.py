@@ -23,6 +23,7 @@ vectors a pixel's normals and the light's points make). On ``--rig sim-light`` (
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -52,3 +53,9 @@ def footprint_theta_h(bench: Bench, *, factor: float = FOOTPRINT_FACTOR) -> floa
     if not (math.isfinite(factor) and factor > 0):
         raise ConfigError(f"footprint factor must be a positive number, got {factor}")
     return factor / sphere_diameter_px(bench) + bench.arm.half_vector_blur
+
+
+def recorded_factor(meta: Mapping) -> float:
+    """The footprint factor a photo plan records (``footprint_factor``; plans made before it
+    record none and were made with 1)."""
+    return float(meta.get("footprint_factor", 1.0))

@@ -369,7 +369,7 @@ def on_rig(
     what ``bench`` sees at the plan's angles (``meta["rig"]`` and ``meta["rig_identity"]`` the
     new rig's, ``meta["planned_on"]`` the old one).
     """
-    from core.planning.footprint import footprint_theta_h, sphere_diameter_px
+    from core.planning.footprint import footprint_theta_h, recorded_factor, sphere_diameter_px
 
     options = options or BinningOptions()
     ident = rig_identity(bench, limits_deg, options)
@@ -382,9 +382,7 @@ def on_rig(
             f"rig {rig}: arm angle(s) {', '.join(f'{a:g}°' for a in outside)} of plan "
             f"{plan.name} lie outside its turntable limits [{low:g}°, {high:g}°]"
         )
-    factor = float(
-        plan.meta.get("footprint_factor", 1.0) if footprint_factor is None else footprint_factor
-    )
+    factor = recorded_factor(plan.meta) if footprint_factor is None else float(footprint_factor)
     theta_fp = footprint_theta_h(bench, factor=factor)
     cov = coverage(bench, plan.grid, plan.angles_deg, theta_fp=theta_fp, options=options)
     meta = {
